@@ -1,0 +1,266 @@
+"""Frozen configuration of the compact-formation environment.
+
+Defaults follow the paper (Sections 2.2, 3.1 and 6.1) and are derived in the field docstrings.
+Every field is validated on construction; :func:`make_config` rejects unknown keys by name.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from swarm_env.scenarios import SCENARIO_NAMES, Relay
+
+CUSTOM_SCENARIO = "custom"
+"""Scenario name used when the robots' start positions are given directly."""
+DEFAULT_SCENARIO = "paper_case_1"
+
+
+@dataclass(frozen=True)
+class RewardConfig:
+    """Weights of the named reward terms (see :mod:`swarm_env.rewards`).
+
+    Each term is computed per robot, blended with its team mean by ``team_ratio`` and multiplied by
+    its weight; ``infos[agent]["reward/<term>"]`` reports the weighted, blended contribution, and the
+    reward is their sum. A zero weight skips the term's computation.
+    """
+
+    team_ratio: float = 0.25
+    """Share of the team mean in each robot's reward, in [0, 1] (PettingZoo MPE's ``local_ratio``
+    read the other way round). A quarter keeps credit mostly local, which eases learning, while the
+    shared part rewards the formation as a whole."""
+    links: float = 0.05
+    """Per robot–robot link held (1/link). Small: the spacing and angle terms carry the shape."""
+    links_lost: float = 1.0
+    """Penalty per link of the robot lost this step (1/link). Dominant: Theorem 3.2 loses none."""
+    algebraic_connectivity: float = 0.0
+    """Team term on the Laplacian's Fiedler value, relays included (1/unit of lambda_2). Off by
+    default: it costs an eigenvalue problem per step and its signal duplicates ``links_lost``."""
+    angle: float = 0.5
+    """Penalty on (|theta| - pi/3)^2 (1/rad^2), summed over the Connected Triplets the robot is in
+    (as centre or end), the compactness objective of Section 4."""
+    complete_triplets: float = 0.05
+    """Bonus per Complete Triplet (triangle) the robot is part of (1/triangle)."""
+    spacing: float = 1.0
+    """Penalty on (|q_ij| - d1)^2 (1/m^2), summed over the robot's robot links: the dispersion
+    objective of Section 3, every link at d1."""
+    collision: float = 1.0
+    """Penalty per other robot closer than ``collision_distance`` (1/robot)."""
+    effort: float = 0.01
+    """Penalty on ||a||^2 of the normalised action (1/unit): small, it only breaks ties."""
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if not isinstance(value, (int, float)) or isinstance(value, bool):
+                raise TypeError(f"reward.{f.name} must be a real number, got {value!r}")
+            if not math.isfinite(value):
+                raise ValueError(f"reward.{f.name} must be finite, got {value!r}")
+        if not 0.0 <= self.team_ratio <= 1.0:
+            raise ValueError(f"reward.team_ratio must lie in [0, 1], got {self.team_ratio!r}")
+
+    @property
+    def term_names(self) -> tuple[str, ...]:
+        """Names of the reward terms, in reporting order (``team_ratio`` excluded)."""
+        return tuple(f.name for f in dataclasses.fields(self) if f.name != "team_ratio")
+
+
+@dataclass(frozen=True)
+class EnvConfig:
+    """Configuration of :class:`swarm_env.env.CompactFormationEnv`.
+
+    Radii: Table 1's neighbour counts hold exactly only for ``d2`` in [1.044, 1.118) m (Case 2's
+    2–3 and 3–4 links), the base range in [4.798, 5.142) m and the operator range in
+    [1.697, 1.836) m (see :mod:`swarm_env.scenarios`). We take d1 = 1.0 m (the paper's
+    "d1 ≃ d2 ≃ 1"), d2 = 1.1 m and eta = 0.08 m, so that d1 + eta < d2 with a 2 cm margin.
+    """
+
+    scenario: str | None = None
+    """Initial condition: one of :data:`swarm_env.scenarios.SCENARIO_NAMES`, or ``"custom"`` with
+    ``positions``. ``None`` means ``"custom"`` when ``positions`` is given, else ``paper_case_1``."""
+    n_agents: int | None = None
+    """Number of robots N for the generated scenarios (``random_cluster``, ``chain``, ``star``);
+    ``None`` takes the scenario's default. Paper cases fix N."""
+    positions: tuple[tuple[float, float], ...] | None = None
+    """A user's own start: robot positions (m), one (x, y) pair per robot."""
+    relays: tuple[Relay, ...] | None = None
+    """Relays for a custom start (static nodes with their own range); ``None`` means none."""
+    d1: float = 1.0
+    """Dispersion radius (m): links are driven to length d1 (Section 3)."""
+    d2: float = 1.1
+    """Sensing radius (m): j is a neighbour of i when beta_ij <= d2^2 (Section 2.2)."""
+    eta: float = 0.08
+    """Confinement half-width (m): psi keeps confined links in (d1 - eta, d1 + eta) (Section 3.1)."""
+    switch_tol: float = 0.02
+    """Switching tolerance (m) for t*_ij and t**_ij: a C^2 gamma reaches d1 only asymptotically, so
+    "beta = d1^2" is read as "within switch_tol of d1"; must be below eta."""
+    dt: float = 0.05
+    """Environment step (s): the action is held for dt (zero-order hold of q_dot = u, eq. 2.1)."""
+    max_speed: float = 0.2
+    """Speed (m/s) of an action of norm-1 components: u = max_speed * a. With dt it bounds a link's
+    change per step to 2 * max_speed * dt = 2 cm, well inside the barrier margin eta - switch_tol."""
+    max_neighbors: int = 8
+    """Neighbour-table slots K per robot: the triangular lattice's 6 plus two relays. Nodes in range
+    beyond K (the farthest) are left out of the observation and counted in ``metric/overflow``."""
+    max_steps: int = 3000
+    """Truncation horizon (steps)."""
+    terminate_on_collision: bool = False
+    """End the episode (terminated) when two robots come closer than ``collision_distance``."""
+    collision_distance: float = 0.05
+    """Safety distance (m) for the collision penalty and termination; below Case 2's closest pair
+    (0.1 m) so the paper's starts are not collisions."""
+    terminate_on_convergence: bool = False
+    """End the episode (terminated) once every robot's commanded speed is below
+    ``convergence_speed``."""
+    convergence_speed: float = 1e-3
+    """Speed threshold (m/s) for convergence."""
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    """Reward weights."""
+
+    def __post_init__(self) -> None:
+        if isinstance(self.reward, Mapping):
+            object.__setattr__(self, "reward", make_reward_config(**self.reward))
+        if not isinstance(self.reward, RewardConfig):
+            raise TypeError(f"reward must be a RewardConfig or a dict, got {self.reward!r}")
+        for name in (
+            "d1",
+            "d2",
+            "eta",
+            "switch_tol",
+            "dt",
+            "max_speed",
+            "collision_distance",
+            "convergence_speed",
+        ):
+            _check_real(name, getattr(self, name))
+        _check_positive("d1", self.d1)
+        _check_positive("eta", self.eta)
+        _check_positive("switch_tol", self.switch_tol)
+        _check_positive("dt", self.dt)
+        _check_positive("max_speed", self.max_speed)
+        _check_positive("convergence_speed", self.convergence_speed)
+        if self.collision_distance < 0:
+            raise ValueError(
+                f"collision_distance must be >= 0 m, got {self.collision_distance!r}"
+            )
+        if not self.d1 < self.d2:
+            raise ValueError(f"d1 must be smaller than d2, got d1={self.d1!r}, d2={self.d2!r}")
+        if not self.d1 + self.eta < self.d2:
+            raise ValueError(
+                f"d1 + eta must be smaller than d2 (Section 3.1), got d1={self.d1!r}, "
+                f"eta={self.eta!r}, d2={self.d2!r}"
+            )
+        if not self.eta < self.d1:
+            raise ValueError(f"eta must be smaller than d1, got eta={self.eta!r}, d1={self.d1!r}")
+        if not self.switch_tol < self.eta:
+            raise ValueError(
+                f"switch_tol must be smaller than eta, got switch_tol={self.switch_tol!r}, "
+                f"eta={self.eta!r}"
+            )
+        _check_int("max_neighbors", self.max_neighbors, minimum=1)
+        _check_int("max_steps", self.max_steps, minimum=1)
+        if self.n_agents is not None:
+            _check_int("n_agents", self.n_agents, minimum=1)
+        for name in ("terminate_on_collision", "terminate_on_convergence"):
+            if not isinstance(getattr(self, name), (bool, np.bool_)):
+                raise TypeError(f"{name} must be a bool, got {getattr(self, name)!r}")
+        self._check_scenario()
+
+    def _check_scenario(self) -> None:
+        if self.positions is not None:
+            if self.scenario not in (None, CUSTOM_SCENARIO):
+                raise ValueError(
+                    f"positions are given, so scenario must be None or {CUSTOM_SCENARIO!r}, "
+                    f"got scenario={self.scenario!r}"
+                )
+            positions = np.asarray(self.positions, dtype=float)
+            object.__setattr__(self, "positions", tuple(map(tuple, positions.tolist())))
+            object.__setattr__(self, "scenario", CUSTOM_SCENARIO)
+            if self.n_agents is not None and self.n_agents != len(positions):
+                raise ValueError(
+                    f"n_agents={self.n_agents!r} disagrees with the {len(positions)} positions given"
+                )
+            # Validates shape, finiteness and coincident points with named errors.
+            from swarm_env.scenarios import custom_scenario
+
+            custom_scenario(positions, self.relays or ())
+            return
+        if self.scenario is None:
+            object.__setattr__(self, "scenario", DEFAULT_SCENARIO)
+        if self.scenario == CUSTOM_SCENARIO:
+            raise ValueError("scenario='custom' needs positions=((x, y), ...)")
+        if self.scenario not in SCENARIO_NAMES:
+            raise ValueError(
+                f"unknown scenario {self.scenario!r}; valid scenarios: "
+                f"{', '.join(SCENARIO_NAMES + (CUSTOM_SCENARIO,))}"
+            )
+        if self.relays is not None:
+            raise ValueError("relays can only be given with positions (a custom start)")
+
+
+def _check_real(name: str, value: Any) -> None:
+    if not isinstance(value, (int, float, np.integer, np.floating)) or isinstance(value, bool):
+        raise TypeError(f"{name} must be a real number, got {value!r}")
+    if not math.isfinite(value):
+        raise ValueError(f"{name} must be finite, got {value!r}")
+
+
+def _check_positive(name: str, value: float) -> None:
+    if not value > 0:
+        raise ValueError(f"{name} must be > 0, got {value!r}")
+
+
+def _check_int(name: str, value: Any, *, minimum: int) -> None:
+    if not isinstance(value, (int, np.integer)) or isinstance(value, bool):
+        raise TypeError(f"{name} must be an int, got {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {value!r}")
+
+
+def _reject_unknown(cls: type, kwargs: Mapping[str, Any], prefix: str = "") -> None:
+    valid = [f.name for f in dataclasses.fields(cls)]
+    unknown = [k for k in kwargs if k not in valid]
+    if unknown:
+        hints = []
+        for key in unknown:
+            close = difflib.get_close_matches(key, valid, n=1)
+            hints.append(f"{prefix}{key!r}" + (f" (did you mean {close[0]!r}?)" if close else ""))
+        raise TypeError(
+            f"unknown config key(s): {', '.join(hints)}; valid keys: {', '.join(valid)}"
+        )
+
+
+def make_reward_config(**kwargs: Any) -> RewardConfig:
+    """Build a :class:`RewardConfig`, naming any unknown key."""
+    _reject_unknown(RewardConfig, kwargs, prefix="reward.")
+    return RewardConfig(**kwargs)
+
+
+def make_config(config: EnvConfig | None = None, **kwargs: Any) -> EnvConfig:
+    """Build an :class:`EnvConfig` from keyword arguments, naming any unknown key.
+
+    Args:
+        config: an optional base configuration that the keyword arguments override.
+        **kwargs: fields of :class:`EnvConfig`; ``reward`` may be a dict of
+            :class:`RewardConfig` fields.
+    """
+    _reject_unknown(EnvConfig, kwargs)
+    if isinstance(kwargs.get("reward"), Mapping):
+        kwargs["reward"] = make_reward_config(**kwargs["reward"])
+    if config is None:
+        return EnvConfig(**kwargs)
+    return dataclasses.replace(config, **kwargs)
+
+
+def config_defaults() -> dict[str, Any]:
+    """The default value of every field, reward weights nested under ``reward``."""
+    base = EnvConfig()
+    out = {f.name: getattr(base, f.name) for f in dataclasses.fields(EnvConfig)}
+    out["reward"] = dataclasses.asdict(base.reward)
+    return out

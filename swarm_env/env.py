@@ -1,0 +1,309 @@
+"""The compact-formation PettingZoo ParallelEnv: it only orchestrates the pure modules."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+from pettingzoo import ParallelEnv
+
+from swarm_env import core
+from swarm_env.config import EnvConfig, make_config
+from swarm_env.metrics import graph_metrics
+from swarm_env.scenarios import Scenario, custom_scenario, make_scenario
+
+AGENT_PREFIX = "robot_"
+RENDER_FPS = 20
+
+
+class CompactFormationEnv(ParallelEnv):
+    """Compact deployment of a robot swarm (Rodrigues de Campos et al., IMA J. Math. Control Inf.).
+
+    ## Description
+    N planar robots with single-integrator dynamics ``q_dot = u`` (eq. 2.1) sense each other
+    within ``d2`` and should spread to link length ``d1`` without losing a link (Section 3), then
+    close every inter-agent angle to pi/3 so the swarm becomes a triangular lattice (Sections 4–5).
+    Static relays (the base station and the human operator of Section 6.1) are not agents; robots
+    in their range observe them and they count in the graph metrics.
+
+    ## Action space
+    ``Box(-1, 1, (2,), float32)`` per robot: a velocity, scaled by ``max_speed`` (m/s) and held for
+    ``dt`` (s). Components outside [-1, 1] are clipped; float64 and integer arrays are accepted.
+    A robot missing from the action dict stays still (zero velocity). An unknown agent, a wrong
+    shape, a non-numeric value, NaN or inf raise ``ValueError``/``TypeError`` before any state
+    changes.
+
+    ## Observation space
+    A flat ``float32`` ``Box`` per robot, laid out by :attr:`layout`
+    (:class:`swarm_env.observations.ObservationLayout`); read fields by name with
+    ``env.layout.get(obs, name)``. With ``K = max_neighbors`` slots, closest first:
+
+    | field | shape | meaning |
+    |---|---|---|
+    | ``nbr_rel_pos`` | (K, 2) | ``q_j - q_i`` of the neighbour in slot s (m) |
+    | ``nbr_valid`` | (K,) | slot holds a neighbour |
+    | ``nbr_is_relay`` | (K,) | the neighbour is a relay |
+    | ``nbr_phase`` | (K, 3) | one-hot link phase DISPERSING / CONFINED / NEW |
+    | ``hop_rel_pos`` | (K, K, 2) | ``q_k - q_j``: neighbour s's t-th neighbour k (m) |
+    | ``hop_valid`` | (K, K) | neighbour s reports a node in its slot t |
+    | ``hop_is_self`` | (K, K) | that node is this robot |
+    | ``hop_is_relay`` | (K, K) | that node is a relay |
+    | ``hop_is_my_neighbor`` | (K, K) | that node (not self) is linked to this robot |
+    | ``hop_theta`` | (K, K) | signed ``theta_ijk`` measured at j, CCW positive (rad) |
+    | ``hop_phase`` | (K, K, 3) | one-hot phase of link j-k |
+
+    The ``hop_*`` fields are one communication hop: what each robot neighbour measures of its own
+    neighbourhood (relays report nothing). Link phases are the per-link memory of the paper's hybrid
+    controller (the switching instants t*_ij, t**_ij of Section 3.2; triplet (i, j, k) has passed
+    t*_ijk when links j-i and j-k are both CONFINED); the environment keeps it as state so every
+    policy acts on its observation alone. Empty entries are zeros.
+
+    ## Rewards
+    Named terms (:mod:`swarm_env.rewards`), each blended with the team mean by
+    ``reward.team_ratio`` and weighted: ``links``, ``links_lost``, ``algebraic_connectivity``,
+    ``angle``, ``complete_triplets``, ``spacing``, ``collision``, ``effort``. Each weighted term is
+    reported as ``infos[agent]["reward/<term>"]``.
+
+    ## Metrics
+    ``infos[agent]["metric/<name>"]`` carries the per-step team metrics of
+    :data:`swarm_env.metrics.STEP_METRICS` plus the robot's own ``degree``; :meth:`metrics`
+    adds the graph metrics (algebraic connectivity, connectivity, hops from the base, coverage).
+
+    ## Starting state
+    The configured scenario (:mod:`swarm_env.scenarios`): the paper's Cases 1–5, ``random_cluster``,
+    ``chain``, ``star``, or user-given positions; generated ones draw from the env's generator.
+
+    ## Episode end
+    Truncation after ``max_steps``. Optional termination on collision (two robots closer than
+    ``collision_distance``) or on convergence (every commanded speed below ``convergence_speed``),
+    both off by default. The agents list empties when the episode ends.
+
+    ## Arguments
+    ``CompactFormationEnv(config=None, render_mode=None, **config_fields)``; see
+    :class:`swarm_env.config.EnvConfig` for every field, its unit and default.
+
+    ## Version history
+    * v0: initial release.
+    """
+
+    metadata = {
+        "name": "compact_formation_v0",
+        "render_modes": ["human", "rgb_array"],
+        "render_fps": RENDER_FPS,
+        "is_parallelizable": True,
+    }
+
+    def __init__(
+        self, config: EnvConfig | None = None, render_mode: str | None = None, **kwargs: Any
+    ) -> None:
+        self.config = make_config(config, **kwargs) if kwargs or config is None else config
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(
+                f"render_mode must be one of {self.metadata['render_modes']} or None, "
+                f"got {render_mode!r}"
+            )
+        self.render_mode = render_mode
+        self._rng = np.random.default_rng()
+        probe = self._scenario(np.random.default_rng(0))
+        self.n_agents = probe.n_agents
+        self.relay_names = tuple(r.name for r in probe.relays)
+        self.relay_ranges = np.array([r.range for r in probe.relays], dtype=float)
+        self.possible_agents = [f"{AGENT_PREFIX}{i}" for i in range(self.n_agents)]
+        self.agents: list[str] = []
+        self._index = {a: i for i, a in enumerate(self.possible_agents)}
+        self.layout = core.make_layout(self.config, self.relay_ranges)
+        self._observation_space = self.layout.space()
+        self._action_space = gymnasium.spaces.Box(-1.0, 1.0, (2,), np.float32)
+        n_nodes = self.n_agents + len(self.relay_names)
+        self.state_space = gymnasium.spaces.Box(-np.inf, np.inf, (2 * n_nodes,), np.float64)
+        self._state: core.SwarmState | None = None
+        self._outcome: core.Outcome | None = None
+        self._human_figure: Any = None
+
+    # -- spaces ---------------------------------------------------------------------------------
+    def observation_space(self, agent: str) -> gymnasium.spaces.Box:
+        """The observation space of ``agent`` (built once: the same object every call)."""
+        self._check_agent(agent)
+        return self._observation_space
+
+    def action_space(self, agent: str) -> gymnasium.spaces.Box:
+        """The action space of ``agent`` (built once: the same object every call)."""
+        self._check_agent(agent)
+        return self._action_space
+
+    # -- episode --------------------------------------------------------------------------------
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, np.ndarray], dict[str, dict[str, Any]]]:
+        """Start an episode.
+
+        Args:
+            seed: reseeds the env's generator (the only source of randomness).
+            options: ``{"positions": (N, 2)}`` overrides the start positions for this episode.
+        """
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        scenario = self._scenario(self._rng)
+        positions = scenario.positions
+        if options and "positions" in options:
+            positions = custom_scenario(options["positions"], scenario.relays).positions
+            if positions.shape != (self.n_agents, 2):
+                raise ValueError(
+                    f"options['positions'] has shape {positions.shape}, "
+                    f"expected ({self.n_agents}, 2)"
+                )
+        relay_positions = np.array([r.position for r in scenario.relays], float).reshape(1, -1, 2)
+        self._state, self._outcome = core.reset(
+            self.config, self.layout, positions[None], relay_positions, self.relay_ranges
+        )
+        self.agents = list(self.possible_agents)
+        return self._obs_dict(), self._infos()
+
+    def step(
+        self, actions: dict[str, Any]
+    ) -> tuple[
+        dict[str, np.ndarray],
+        dict[str, float],
+        dict[str, bool],
+        dict[str, bool],
+        dict[str, dict[str, Any]],
+    ]:
+        """Apply one velocity per robot for ``dt``; see the class docstring for the conventions."""
+        if self._state is None:
+            raise RuntimeError("call reset() before step()")
+        if not self.agents:
+            raise RuntimeError("the episode has ended; call reset()")
+        action_array = self._action_array(actions)
+        self._state, self._outcome = core.step(
+            self.config, self.layout, self._state, action_array, self.relay_ranges
+        )
+        out = self._outcome
+        terminated, truncated = bool(out.terminated[0]), bool(out.truncated[0])
+        rewards = dict(zip(self.agents, out.rewards[0].tolist(), strict=True))
+        terminations = dict.fromkeys(self.agents, terminated)
+        truncations = dict.fromkeys(self.agents, truncated)
+        obs, infos = self._obs_dict(), self._infos()
+        if terminated or truncated:
+            self.agents = []
+        if self.render_mode == "human":
+            self.render()
+        return obs, rewards, terminations, truncations, infos
+
+    def state(self) -> np.ndarray:
+        """Global state for centralised critics: robot then relay positions, flattened (m)."""
+        if self._state is None:
+            raise RuntimeError("call reset() before state()")
+        s = self._state
+        return np.concatenate([s.positions[0].ravel(), s.relay_positions[0].ravel()])
+
+    def metrics(self) -> dict[str, Any]:
+        """All metrics of the current state: the per-step ones and the graph ones (on demand)."""
+        if self._outcome is None or self._state is None:
+            raise RuntimeError("call reset() before metrics()")
+        out = {name: value[0].item() for name, value in self._outcome.metrics.items()}
+        out.update(
+            graph_metrics(
+                self._state.positions[0],
+                self._state.relay_positions[0],
+                self.relay_ranges,
+                self.relay_names,
+                self.config.d2,
+            )
+        )
+        return out
+
+    @property
+    def swarm_state(self) -> core.SwarmState:
+        """The current state arrays (for rendering, evaluation and tests; not for policies)."""
+        if self._state is None:
+            raise RuntimeError("call reset() first")
+        return self._state
+
+    # -- rendering ------------------------------------------------------------------------------
+    def render(self) -> np.ndarray | None:
+        """An RGB frame (``rgb_array``) or a window update (``human``), drawn from the state."""
+        if self.render_mode is None:
+            gymnasium.logger.warn("render() called without a render_mode; returning None")
+            return None
+        from swarm_env import render as rendering
+
+        frame = rendering.frame_from_state(self)
+        if self.render_mode == "rgb_array":
+            return rendering.render_rgb(frame)
+        self._human_figure = rendering.show(frame, self._human_figure, fps=RENDER_FPS)
+        return None
+
+    def close(self) -> None:
+        """Release the human-mode window, if any."""
+        if self._human_figure is not None:
+            from swarm_env import render as rendering
+
+            rendering.close(self._human_figure)
+            self._human_figure = None
+
+    # -- helpers --------------------------------------------------------------------------------
+    def _scenario(self, rng: np.random.Generator) -> Scenario:
+        c = self.config
+        if c.positions is not None:
+            return custom_scenario(c.positions, c.relays or ())
+        return make_scenario(c.scenario, n_agents=c.n_agents, rng=rng, d1=c.d1, d2=c.d2)
+
+    def _check_agent(self, agent: str) -> None:
+        if agent not in self._index:
+            raise KeyError(
+                f"unknown agent {agent!r}; agents are {AGENT_PREFIX}0 .. "
+                f"{AGENT_PREFIX}{self.n_agents - 1}"
+            )
+
+    def _action_array(self, actions: dict[str, Any]) -> np.ndarray:
+        if not isinstance(actions, dict):
+            raise TypeError(f"actions must be a dict agent -> action, got {type(actions).__name__}")
+        out = np.zeros((1, self.n_agents, 2))
+        for agent, action in actions.items():
+            if agent not in self._index:
+                raise ValueError(
+                    f"action for unknown agent {agent!r}; live agents: {', '.join(self.agents)}"
+                )
+            a = np.asarray(action)
+            if a.dtype.kind not in "fiu" or a.dtype == np.bool_:
+                raise TypeError(
+                    f"actions[{agent!r}] must be a real numeric array, got dtype {a.dtype} "
+                    f"({action!r})"
+                )
+            if a.shape != (2,):
+                raise ValueError(f"actions[{agent!r}] must have shape (2,), got {a.shape}")
+            if not np.isfinite(a).all():
+                raise ValueError(f"actions[{agent!r}] must be finite, got {a.tolist()}")
+            out[0, self._index[agent]] = a
+        return out
+
+    def _obs_dict(self) -> dict[str, np.ndarray]:
+        obs = self._outcome.obs[0]
+        return {agent: obs[self._index[agent]] for agent in self.agents}
+
+    def _infos(self) -> dict[str, dict[str, Any]]:
+        out = self._outcome
+        team = {f"metric/{k}": v[0].item() for k, v in out.metrics.items()}
+        terms = {name: v[0].tolist() for name, v in out.terms.items()}
+        degree = out.table.degree[0].tolist()
+        infos = {}
+        for agent in self.agents:
+            i = self._index[agent]
+            info = {f"reward/{name}": values[i] for name, values in terms.items()}
+            info.update(team)
+            info["metric/degree"] = degree[i]
+            infos[agent] = info
+        return infos
+
+
+def parallel_env(render_mode: str | None = None, **config: Any) -> CompactFormationEnv:
+    """The ParallelEnv: ``swarm_env.parallel_env(scenario="paper_case_1", d2=1.1, ...)``."""
+    return CompactFormationEnv(render_mode=render_mode, **config)
+
+
+def env(render_mode: str | None = None, **config: Any) -> Any:
+    """The AEC version, through PettingZoo's ``parallel_to_aec`` converter."""
+    from pettingzoo.utils.conversions import parallel_to_aec
+
+    return parallel_to_aec(parallel_env(render_mode=render_mode, **config))
