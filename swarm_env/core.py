@@ -83,7 +83,7 @@ def _observe(
         )
     triplets = central_triplets(positions, table, config.d2)
     hop = hop_table(positions, relay_positions, relay_ranges, table, phase, config.d2)
-    return table, phase, triplets, build_observations(layout, table, phase, hop)
+    return table, phase, triplets, build_observations(layout, table, phase, triplets, hop)
 
 
 def reset(

@@ -45,6 +45,8 @@ class CompactFormationEnv(ParallelEnv):
     | ``nbr_valid`` | (K,) | slot holds a neighbour |
     | ``nbr_is_relay`` | (K,) | the neighbour is a relay |
     | ``nbr_phase`` | (K, 3) | one-hot link phase DISPERSING / CONFINED / NEW |
+    | ``nbr_pair_linked`` | (K, K) | robot neighbours s and t are linked to each other |
+    | ``nbr_pair_phase`` | (K, K, 3) | one-hot phase of link s-t, as neighbour s reports it |
     | ``hop_rel_pos`` | (K, K, 2) | ``q_k - q_j``: neighbour s's t-th neighbour k (m) |
     | ``hop_valid`` | (K, K) | neighbour s reports a node in its slot t |
     | ``hop_is_self`` | (K, K) | that node is this robot |
@@ -52,6 +54,7 @@ class CompactFormationEnv(ParallelEnv):
     | ``hop_is_my_neighbor`` | (K, K) | that node (not self) is linked to this robot |
     | ``hop_theta`` | (K, K) | signed ``theta_ijk`` measured at j, CCW positive (rad) |
     | ``hop_phase`` | (K, K, 3) | one-hot phase of link j-k |
+    | ``hop_my_phase`` | (K, K, 3) | one-hot phase of this robot's own link to k |
 
     The ``hop_*`` fields are one communication hop: what each robot neighbour measures of its own
     neighbourhood (relays report nothing). Link phases are the per-link memory of the paper's hybrid

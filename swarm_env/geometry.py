@@ -248,6 +248,8 @@ class HopTable:
     is_my_neighbor: np.ndarray  # (B, N, K, K) bool, k != i is also linked to i
     theta: np.ndarray  # (B, N, K, K) signed theta_ijk at j (rad), 0 where invalid or k == i
     phase: np.ndarray  # (B, N, K, K) int8 phase of link j-k (swarm_env.links)
+    my_phase: np.ndarray  # (B, N, K, K) int8 phase of this robot's own link i-k (NONE if none)
+    pair_phase: np.ndarray  # (B, N, K, K) int8 phase of link s-t between i's neighbours, as s has it
 
 
 def hop_table(
@@ -284,6 +286,14 @@ def hop_table(
     else:
         linked = np.zeros_like(others)
     theta = signed_angle(-table.rel[..., :, None, :], rel)
+    hop_phase = np.where(valid, gather_rows(phase, j), 0).astype(np.int8)
+    # (B, N, K, K, K) id matches, O(N K^3): where k sits in i's own table, and where i's neighbour
+    # t sits in neighbour s's table.
+    mine = (ids[..., None] == table.ids[:, :, None, None, :]) & others[..., None]
+    my_phase = np.where(mine, phase[:, :, None, None, :], 0).max(axis=-1)
+    theirs = (ids[:, :, :, None, :] == table.ids[:, :, None, :, None]) & valid[:, :, :, None, :]
+    theirs &= robot[:, :, None, :, None]
+    pair_phase = np.where(theirs, hop_phase[:, :, :, None, :], 0).max(axis=-1)
     return HopTable(
         ids=ids,
         rel=rel,
@@ -292,5 +302,7 @@ def hop_table(
         is_relay=valid & gather_rows(table.is_relay, j),
         is_my_neighbor=others & linked,
         theta=np.where(others, theta, 0.0),
-        phase=np.where(valid, gather_rows(phase, j), 0).astype(np.int8),
+        phase=hop_phase,
+        my_phase=my_phase.astype(np.int8),
+        pair_phase=pair_phase.astype(np.int8),
     )

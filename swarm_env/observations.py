@@ -14,7 +14,7 @@ import gymnasium
 import numpy as np
 
 from swarm_env import links
-from swarm_env.geometry import HopTable, NeighborTable
+from swarm_env.geometry import HopTable, NeighborTable, Triplets
 
 PHASES: tuple[int, ...] = (links.DISPERSING, links.CONFINED, links.NEW)
 """Link phases in the order of the one-hot columns of ``nbr_phase`` and ``hop_phase``."""
@@ -62,6 +62,8 @@ class ObservationLayout:
             Field("nbr_valid", (k,), 0.0, 1.0, "1 if slot s holds a neighbour"),
             Field("nbr_is_relay", (k,), 0.0, 1.0, "1 if the neighbour is a relay"),
             Field("nbr_phase", (k, n_ph), 0.0, 1.0, "one-hot link phase DISPERSING/CONFINED/NEW"),
+            Field("nbr_pair_linked", (k, k), 0.0, 1.0, "1 if robot neighbours s and t are linked"),
+            Field("nbr_pair_phase", (k, k, n_ph), 0.0, 1.0, "one-hot phase of link s-t, from s"),
             Field("hop_rel_pos", (k, k, 2), -p, p, "q_k - q_j: neighbour s's t-th neighbour k"),
             Field("hop_valid", (k, k), 0.0, 1.0, "1 if neighbour s reports a neighbour in slot t"),
             Field("hop_is_self", (k, k), 0.0, 1.0, "1 if that node k is this robot"),
@@ -69,6 +71,7 @@ class ObservationLayout:
             Field("hop_is_my_neighbor", (k, k), 0.0, 1.0, "1 if k (not self) is linked to this robot"),
             Field("hop_theta", (k, k), -math.pi, math.pi, "signed theta_ijk measured at j (rad)"),
             Field("hop_phase", (k, k, n_ph), 0.0, 1.0, "one-hot phase of link j-k"),
+            Field("hop_my_phase", (k, k, n_ph), 0.0, 1.0, "one-hot phase of this robot's link to k"),
         )
 
     @cached_property
@@ -121,7 +124,11 @@ def one_hot_phase(phase: np.ndarray) -> np.ndarray:
 
 
 def build_observations(
-    layout: ObservationLayout, table: NeighborTable, phase: np.ndarray, hop: HopTable
+    layout: ObservationLayout,
+    table: NeighborTable,
+    phase: np.ndarray,
+    triplets: Triplets,
+    hop: HopTable,
 ) -> np.ndarray:
     """Every robot's observation.
 
@@ -129,6 +136,7 @@ def build_observations(
         layout: the layout.
         table: neighbour tables, (B, N, K) slots.
         phase: (B, N, K) int8 link phases.
+        triplets: triplets centred on each robot (its neighbour pairs).
         hop: the 2-hop table.
 
     Returns:
@@ -141,6 +149,8 @@ def build_observations(
         "nbr_valid": table.valid,
         "nbr_is_relay": table.is_relay,
         "nbr_phase": one_hot_phase(phase),
+        "nbr_pair_linked": triplets.complete,
+        "nbr_pair_phase": one_hot_phase(hop.pair_phase),
         "hop_rel_pos": hop.rel,
         "hop_valid": hop.valid,
         "hop_is_self": hop.is_self,
@@ -148,6 +158,7 @@ def build_observations(
         "hop_is_my_neighbor": hop.is_my_neighbor,
         "hop_theta": hop.theta,
         "hop_phase": one_hot_phase(hop.phase),
+        "hop_my_phase": one_hot_phase(hop.my_phase),
     }
     for name, sl in layout.slices.items():
         obs[..., sl] = values[name].reshape(batch, n, -1)
