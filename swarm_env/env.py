@@ -231,7 +231,16 @@ class CompactFormationEnv(ParallelEnv):
             return None
         from swarm_env import render as rendering
 
-        frame = rendering.frame_from_state(self)
+        st = self.swarm_state
+        frame = rendering.frame_from_state(
+            st.positions[0],
+            st.relay_positions[0],
+            self.relay_ranges,
+            self.relay_names,
+            self.config.d1,
+            self.config.d2,
+            title=f"step {int(st.steps[0])}",
+        )
         if self.render_mode == "rgb_array":
             return rendering.render_rgb(frame)
         self._human_figure = rendering.show(frame, self._human_figure, fps=RENDER_FPS)
