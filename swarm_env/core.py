@@ -1,4 +1,4 @@
-"""The environment's transition as one batched pipeline, shared by the ParallelEnv and the batch engine.
+"""The environment's transition as one batched pipeline, shared by the ParallelEnv and batch engine.
 
 ``step()`` reads: integrate -> neighbour tables -> link phases -> 2-hop table -> observations ->
 metrics -> rewards -> episode end. Everything here acts on arrays with a leading batch dimension.

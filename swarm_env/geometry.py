@@ -249,7 +249,7 @@ class HopTable:
     theta: np.ndarray  # (B, N, K, K) signed theta_ijk at j (rad), 0 where invalid or k == i
     phase: np.ndarray  # (B, N, K, K) int8 phase of link j-k (swarm_env.links)
     my_phase: np.ndarray  # (B, N, K, K) int8 phase of this robot's own link i-k (NONE if none)
-    pair_phase: np.ndarray  # (B, N, K, K) int8 phase of link s-t between i's neighbours, as s has it
+    pair_phase: np.ndarray  # (B, N, K, K) int8 phase of link s-t of i's neighbours, as s has it
 
 
 def hop_table(

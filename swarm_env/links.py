@@ -1,9 +1,10 @@
 """Per-link hybrid memory of the paper's controller (Sections 3.2 and 5.1).
 
-The sequential controller (eq. 5.2) switches per link at ``t*_ij`` (psi switched on when an initially
-close pair first reaches ``d1``) and ``t**_ij`` (a new edge's psi^h handed over to psi), and per
-triplet at ``t*_ijk``. A policy must act on its observation alone, so this memory is environment
-state: one ``int8`` phase per neighbour-table slot, carried from step to step by neighbour identity.
+The sequential controller (eq. 5.2) switches per link at ``t*_ij`` (psi switched on when an
+initially close pair first reaches ``d1``) and ``t**_ij`` (a new edge's psi^h handed over to psi),
+and per triplet at ``t*_ijk``. A policy must act on its observation alone, so this memory is
+environment state: one ``int8`` phase per neighbour-table slot, carried from step to step by
+neighbour identity.
 """
 
 from __future__ import annotations

@@ -68,10 +68,10 @@ class ObservationLayout:
             Field("hop_valid", (k, k), 0.0, 1.0, "1 if neighbour s reports a neighbour in slot t"),
             Field("hop_is_self", (k, k), 0.0, 1.0, "1 if that node k is this robot"),
             Field("hop_is_relay", (k, k), 0.0, 1.0, "1 if that node k is a relay"),
-            Field("hop_is_my_neighbor", (k, k), 0.0, 1.0, "1 if k (not self) is linked to this robot"),
+            Field("hop_is_my_neighbor", (k, k), 0.0, 1.0, "1 if k (not self) links to this robot"),
             Field("hop_theta", (k, k), -math.pi, math.pi, "signed theta_ijk measured at j (rad)"),
             Field("hop_phase", (k, k, n_ph), 0.0, 1.0, "one-hot phase of link j-k"),
-            Field("hop_my_phase", (k, k, n_ph), 0.0, 1.0, "one-hot phase of this robot's link to k"),
+            Field("hop_my_phase", (k, k, n_ph), 0.0, 1.0, "one-hot phase of own link to k"),
         )
 
     @cached_property
@@ -94,7 +94,7 @@ class ObservationLayout:
         return sum(f.size for f in self.fields)
 
     def get(self, obs: np.ndarray, name: str) -> np.ndarray:
-        """Field ``name`` of observations ``obs`` of shape (..., size), reshaped to (..., *shape)."""
+        """Field ``name`` of ``obs`` of shape (..., size), reshaped to (..., *shape)."""
         if name not in self.slices:
             raise KeyError(f"unknown observation field {name!r}; fields: {', '.join(self.slices)}")
         obs = np.asarray(obs)
