@@ -26,9 +26,9 @@ DEFAULT_SCENARIO = "paper_case_1"
 class RewardConfig:
     """Weights of the named reward terms (see :mod:`swarm_env.rewards`).
 
-    Each term is computed per robot, blended with its team mean by ``team_ratio`` and multiplied by
-    its weight; ``infos[agent]["reward/<term>"]`` reports the weighted, blended contribution, and the
-    reward is their sum. A zero weight skips the term's computation.
+    Each term is computed per robot, blended with its team mean by ``team_ratio`` and multiplied
+    by its weight; ``infos[agent]["reward/<term>"]`` reports the weighted, blended contribution,
+    and the reward is their sum. A zero weight skips the term's computation.
     """
 
     team_ratio: float = 0.25
@@ -83,7 +83,8 @@ class EnvConfig:
 
     scenario: str | None = None
     """Initial condition: one of :data:`swarm_env.scenarios.SCENARIO_NAMES`, or ``"custom"`` with
-    ``positions``. ``None`` means ``"custom"`` when ``positions`` is given, else ``paper_case_1``."""
+    ``positions``. ``None`` means ``"custom"`` when ``positions`` is given, else
+    ``paper_case_1``."""
     n_agents: int | None = None
     """Number of robots N for the generated scenarios (``random_cluster``, ``chain``, ``star``);
     ``None`` takes the scenario's default. Paper cases fix N."""
@@ -96,7 +97,8 @@ class EnvConfig:
     d2: float = 1.1
     """Sensing radius (m): j is a neighbour of i when beta_ij <= d2^2 (Section 2.2)."""
     eta: float = 0.08
-    """Confinement half-width (m): psi keeps confined links in (d1 - eta, d1 + eta) (Section 3.1)."""
+    """Confinement half-width (m): psi keeps confined links in (d1 - eta, d1 + eta)
+    (Section 3.1)."""
     switch_tol: float = 0.02
     """Switching tolerance (m) for t*_ij and t**_ij: a C^2 gamma reaches d1 only asymptotically, so
     "beta = d1^2" is read as "within switch_tol of d1"; must be below eta."""
@@ -104,7 +106,8 @@ class EnvConfig:
     """Environment step (s): the action is held for dt (zero-order hold of q_dot = u, eq. 2.1)."""
     max_speed: float = 0.2
     """Speed (m/s) of an action of norm-1 components: u = max_speed * a. With dt it bounds a link's
-    change per step to 2 * max_speed * dt = 2 cm, well inside the barrier margin eta - switch_tol."""
+    change per step to 2 * max_speed * dt = 2 cm, well inside the barrier margin
+    eta - switch_tol."""
     max_neighbors: int = 8
     """Neighbour-table slots K per robot: the triangular lattice's 6 plus two relays. Nodes in range
     beyond K (the farthest) are left out of the observation and counted in ``metric/overflow``."""
@@ -146,9 +149,7 @@ class EnvConfig:
         _check_positive("max_speed", self.max_speed)
         _check_positive("convergence_speed", self.convergence_speed)
         if self.collision_distance < 0:
-            raise ValueError(
-                f"collision_distance must be >= 0 m, got {self.collision_distance!r}"
-            )
+            raise ValueError(f"collision_distance must be >= 0 m, got {self.collision_distance!r}")
         if not self.d1 < self.d2:
             raise ValueError(f"d1 must be smaller than d2, got d1={self.d1!r}, d2={self.d2!r}")
         if not self.d1 + self.eta < self.d2:
@@ -184,7 +185,8 @@ class EnvConfig:
             object.__setattr__(self, "scenario", CUSTOM_SCENARIO)
             if self.n_agents is not None and self.n_agents != len(positions):
                 raise ValueError(
-                    f"n_agents={self.n_agents!r} disagrees with the {len(positions)} positions given"
+                    f"n_agents={self.n_agents!r} disagrees with the {len(positions)} positions "
+                    "given"
                 )
             # Validates shape, finiteness and coincident points with named errors.
             from swarm_env.scenarios import custom_scenario
@@ -230,7 +232,8 @@ def _reject_unknown(cls: type, kwargs: Mapping[str, Any], prefix: str = "") -> N
         hints = []
         for key in unknown:
             close = difflib.get_close_matches(key, valid, n=1)
-            hints.append(f"{prefix}{key!r}" + (f" (did you mean {close[0]!r}?)" if close else ""))
+            hint = f" (did you mean {prefix + close[0]!r}?)" if close else ""
+            hints.append(f"{prefix + key!r}{hint}")
         raise TypeError(
             f"unknown config key(s): {', '.join(hints)}; valid keys: {', '.join(valid)}"
         )
@@ -245,16 +248,31 @@ def make_reward_config(**kwargs: Any) -> RewardConfig:
 def make_config(config: EnvConfig | None = None, **kwargs: Any) -> EnvConfig:
     """Build an :class:`EnvConfig` from keyword arguments, naming any unknown key.
 
+    Overriding the start on a base configuration replaces it whole: ``positions`` without
+    ``scenario`` makes the start custom, and a named ``scenario`` without ``positions`` drops the
+    base's custom positions and relays.
+
     Args:
         config: an optional base configuration that the keyword arguments override.
         **kwargs: fields of :class:`EnvConfig`; ``reward`` may be a dict of
             :class:`RewardConfig` fields.
     """
+    if config is not None and not isinstance(config, EnvConfig):
+        raise TypeError(f"config must be an EnvConfig or None, got {type(config).__name__}")
     _reject_unknown(EnvConfig, kwargs)
     if isinstance(kwargs.get("reward"), Mapping):
         kwargs["reward"] = make_reward_config(**kwargs["reward"])
     if config is None:
         return EnvConfig(**kwargs)
+    if not kwargs:
+        return config
+    # The base's normalised start (scenario "paper_case_1" or "custom" + positions) would
+    # otherwise clash with an override of the other half of the pair.
+    if kwargs.get("positions") is not None and "scenario" not in kwargs:
+        kwargs["scenario"] = None
+    if kwargs.get("scenario") not in (None, CUSTOM_SCENARIO) and "positions" not in kwargs:
+        kwargs.setdefault("positions", None)
+        kwargs.setdefault("relays", None)
     return dataclasses.replace(config, **kwargs)
 
 

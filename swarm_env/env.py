@@ -15,6 +15,8 @@ from swarm_env.scenarios import Scenario, custom_scenario, make_scenario
 
 AGENT_PREFIX = "robot_"
 RENDER_FPS = 20
+ACTION_REPR_THRESHOLD = 8
+"""Largest bad action (in elements) printed whole in an error message; longer ones are elided."""
 
 
 class CompactFormationEnv(ParallelEnv):
@@ -100,7 +102,7 @@ class CompactFormationEnv(ParallelEnv):
     def __init__(
         self, config: EnvConfig | None = None, render_mode: str | None = None, **kwargs: Any
     ) -> None:
-        self.config = make_config(config, **kwargs) if kwargs or config is None else config
+        self.config = make_config(config, **kwargs)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(
                 f"render_mode must be one of {self.metadata['render_modes']} or None, "
@@ -275,16 +277,20 @@ class CompactFormationEnv(ParallelEnv):
         for agent, action in actions.items():
             if agent not in self._index:
                 raise ValueError(
-                    f"action for unknown agent {agent!r}; live agents: {', '.join(self.agents)}"
+                    f"actions has a key for unknown agent {agent!r}; expected keys among the live "
+                    f"agents {', '.join(self.agents)}"
                 )
             a = np.asarray(action)
             if a.dtype.kind not in "fiu" or a.dtype == np.bool_:
                 raise TypeError(
-                    f"actions[{agent!r}] must be a real numeric array, got dtype {a.dtype} "
-                    f"({action!r})"
+                    f"actions[{agent!r}] must be a real numeric array of shape (2,), got dtype "
+                    f"{a.dtype} ({action!r})"
                 )
             if a.shape != (2,):
-                raise ValueError(f"actions[{agent!r}] must have shape (2,), got {a.shape}")
+                raise ValueError(
+                    f"actions[{agent!r}] must have shape (2,), got shape {a.shape} "
+                    f"({np.array2string(a, threshold=ACTION_REPR_THRESHOLD)})"
+                )
             if not np.isfinite(a).all():
                 raise ValueError(f"actions[{agent!r}] must be finite, got {a.tolist()}")
             out[0, self._index[agent]] = a

@@ -1,0 +1,232 @@
+"""Tests of swarm_env.config: validation messages, make_config overrides and config_defaults()."""
+
+from __future__ import annotations
+
+import dataclasses
+import re
+
+import pytest
+
+from swarm_env import Relay
+from swarm_env.config import (
+    CUSTOM_SCENARIO,
+    DEFAULT_SCENARIO,
+    EnvConfig,
+    RewardConfig,
+    config_defaults,
+    make_config,
+    make_reward_config,
+)
+from swarm_env.scenarios import SCENARIO_NAMES
+
+TRIANGLE = ((0.0, 0.0), (0.8, 0.0), (0.4, 0.6))
+
+
+def _raises(exc: type[Exception], *fragments: str):
+    """pytest.raises whose message must contain every fragment (literally)."""
+    return pytest.raises(exc, match="".join(f"(?=.*{re.escape(f)})" for f in fragments))
+
+
+# -- radii and time step ----------------------------------------------------------------------
+@pytest.mark.parametrize(("d1", "d2"), [(1.2, 1.1), (1.1, 1.1)])
+def test_d1_not_below_d2_is_rejected(d1: float, d2: float) -> None:
+    with _raises(ValueError, "d1", "d2", f"d1={d1!r}", f"d2={d2!r}", "smaller"):
+        EnvConfig(d1=d1, d2=d2)
+
+
+@pytest.mark.parametrize("eta", [0.1, 0.2])
+def test_d1_plus_eta_not_below_d2_is_rejected(eta: float) -> None:
+    # d1 + eta >= d2 leaves the confinement band outside the sensing disk (Section 3.1).
+    with _raises(ValueError, "d1 + eta", f"eta={eta!r}", "d2=1.1"):
+        EnvConfig(d1=1.0, d2=1.1, eta=eta)
+
+
+@pytest.mark.parametrize("eta", [0.0, -0.05])
+def test_non_positive_eta_is_rejected(eta: float) -> None:
+    with _raises(ValueError, "eta", repr(eta), "> 0"):
+        EnvConfig(eta=eta)
+
+
+@pytest.mark.parametrize("dt", [0.0, -0.01])
+def test_non_positive_dt_is_rejected(dt: float) -> None:
+    with _raises(ValueError, "dt", repr(dt), "> 0"):
+        EnvConfig(dt=dt)
+
+
+@pytest.mark.parametrize("value", [float("nan"), float("inf")])
+def test_non_finite_radius_is_rejected(value: float) -> None:
+    with _raises(ValueError, "d2", "finite"):
+        EnvConfig(d2=value)
+
+
+def test_non_numeric_radius_is_rejected() -> None:
+    with _raises(TypeError, "d1", "'1.0'", "real number"):
+        EnvConfig(d1="1.0")  # type: ignore[arg-type]
+
+
+# -- integers ---------------------------------------------------------------------------------
+@pytest.mark.parametrize("n_agents", [0, -3])
+def test_n_agents_below_one_is_rejected(n_agents: int) -> None:
+    with _raises(ValueError, "n_agents", repr(n_agents), ">= 1"):
+        EnvConfig(scenario="random_cluster", n_agents=n_agents)
+
+
+@pytest.mark.parametrize("max_neighbors", [0, -1])
+def test_max_neighbors_below_one_is_rejected(max_neighbors: int) -> None:
+    with _raises(ValueError, "max_neighbors", repr(max_neighbors), ">= 1"):
+        EnvConfig(max_neighbors=max_neighbors)
+
+
+@pytest.mark.parametrize("value", [2.5, True])
+def test_non_int_max_neighbors_is_rejected(value: object) -> None:
+    with _raises(TypeError, "max_neighbors", repr(value), "int"):
+        EnvConfig(max_neighbors=value)  # type: ignore[arg-type]
+
+
+def test_non_bool_termination_flag_is_rejected() -> None:
+    with _raises(TypeError, "terminate_on_collision", "'yes'", "bool"):
+        EnvConfig(terminate_on_collision="yes")  # type: ignore[arg-type]
+
+
+# -- unknown keys -----------------------------------------------------------------------------
+def test_unknown_key_is_named_with_a_suggestion() -> None:
+    with _raises(TypeError, "'max_step'", "did you mean 'max_steps'", "valid keys"):
+        make_config(max_step=10)
+
+
+def test_every_unknown_key_is_named() -> None:
+    with _raises(TypeError, "'dd2'", "'zzz_not_a_field'", "did you mean 'd2'"):
+        make_config(dd2=1.2, zzz_not_a_field=1)
+
+
+def test_unknown_reward_key_is_named_with_a_suggestion() -> None:
+    with _raises(TypeError, "'reward.linkz'", "did you mean 'reward.links'", "team_ratio"):
+        make_config(reward={"linkz": 1.0})
+
+
+def test_unknown_reward_key_through_envconfig_is_named() -> None:
+    with _raises(TypeError, "'reward.spacng'", "did you mean 'reward.spacing'"):
+        EnvConfig(reward={"spacng": 1.0})  # type: ignore[arg-type]
+
+
+def test_reward_team_ratio_out_of_range_is_rejected() -> None:
+    with _raises(ValueError, "team_ratio", "1.5", "[0, 1]"):
+        make_reward_config(team_ratio=1.5)
+
+
+def test_reward_weight_must_be_a_number() -> None:
+    with _raises(TypeError, "reward.angle", "'big'"):
+        RewardConfig(angle="big")  # type: ignore[arg-type]
+
+
+def test_reward_dict_becomes_reward_config() -> None:
+    config = make_config(reward={"angle": 2.0})
+    assert isinstance(config.reward, RewardConfig)
+    assert config.reward.angle == 2.0
+    assert config.reward.spacing == RewardConfig().spacing
+
+
+# -- scenarios and custom starts --------------------------------------------------------------
+def test_unknown_scenario_lists_the_valid_ones() -> None:
+    with pytest.raises(ValueError, match="'paper_case_9'") as info:
+        EnvConfig(scenario="paper_case_9")
+    for name in SCENARIO_NAMES:
+        assert name in str(info.value)
+
+
+def test_default_scenario_is_paper_case_1() -> None:
+    assert EnvConfig().scenario == DEFAULT_SCENARIO == "paper_case_1"
+
+
+def test_positions_make_the_scenario_custom() -> None:
+    config = EnvConfig(positions=TRIANGLE)
+    assert config.scenario == CUSTOM_SCENARIO
+    assert config.positions == TRIANGLE
+
+
+def test_coincident_positions_name_the_indices() -> None:
+    positions = ((0.0, 0.0), (0.5, 0.0), (0.3, 0.3), (0.5, 0.0))
+    with _raises(ValueError, "coincident", "(1, 3)"):
+        EnvConfig(positions=positions)
+
+
+def test_positions_with_a_scenario_name_are_rejected() -> None:
+    with _raises(ValueError, "positions", "scenario='chain'", "'custom'"):
+        EnvConfig(scenario="chain", positions=TRIANGLE)
+
+
+def test_custom_scenario_without_positions_is_rejected() -> None:
+    with _raises(ValueError, "custom", "positions"):
+        EnvConfig(scenario="custom")
+
+
+def test_relays_without_positions_are_rejected() -> None:
+    with _raises(ValueError, "relays", "positions"):
+        EnvConfig(scenario="chain", relays=(Relay("base", (0.0, 0.0), 2.0),))
+
+
+def test_n_agents_disagreeing_with_positions_is_rejected() -> None:
+    with _raises(ValueError, "n_agents=4", "3 positions"):
+        EnvConfig(positions=TRIANGLE, n_agents=4)
+
+
+# -- make_config and config_defaults ----------------------------------------------------------
+def test_make_config_overrides_a_base_and_leaves_it_alone() -> None:
+    base = make_config(d2=1.2, max_steps=50)
+    derived = make_config(base, max_steps=7, reward={"angle": 0.0})
+    assert derived.d2 == 1.2
+    assert derived.max_steps == 7
+    assert derived.reward.angle == 0.0
+    assert base.max_steps == 50
+    assert base.reward == RewardConfig()
+
+
+def test_make_config_override_is_validated() -> None:
+    with _raises(ValueError, "d1", "d2"):
+        make_config(make_config(), d1=2.0)
+
+
+def test_make_config_without_overrides_returns_the_base() -> None:
+    base = make_config(max_steps=9)
+    assert make_config(base) is base
+
+
+def test_make_config_rejects_a_non_config_base() -> None:
+    with _raises(TypeError, "config", "EnvConfig", "dict"):
+        make_config({"d2": 1.2})  # type: ignore[arg-type]
+
+
+def test_make_config_positions_override_a_named_scenario() -> None:
+    # The base's normalised scenario ("paper_case_1") must not clash with new positions.
+    derived = make_config(make_config(), positions=TRIANGLE)
+    assert derived.scenario == CUSTOM_SCENARIO
+    assert derived.positions == TRIANGLE
+
+
+def test_make_config_scenario_override_drops_custom_positions() -> None:
+    base = make_config(positions=TRIANGLE, relays=(Relay("base", (-1.0, 0.0), 2.0),))
+    derived = make_config(base, scenario="chain")
+    assert derived.scenario == "chain"
+    assert derived.positions is None
+    assert derived.relays is None
+
+
+def test_config_defaults_lists_every_field() -> None:
+    defaults = config_defaults()
+    assert set(defaults) == {f.name for f in dataclasses.fields(EnvConfig)}
+    assert defaults["reward"] == dataclasses.asdict(RewardConfig())
+    assert defaults["d1"] == 1.0
+    assert defaults["d2"] == 1.1
+    assert defaults["eta"] == 0.08
+    assert defaults["scenario"] == DEFAULT_SCENARIO
+    assert defaults["terminate_on_collision"] is False
+    assert defaults["terminate_on_convergence"] is False
+
+
+def test_config_defaults_round_trip_through_make_config() -> None:
+    assert make_config(**config_defaults()) == EnvConfig()
+
+
+def test_config_is_frozen() -> None:
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        EnvConfig().d2 = 2.0  # type: ignore[misc]

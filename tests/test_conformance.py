@@ -1,0 +1,71 @@
+"""PettingZoo conformance of the ParallelEnv and its AEC conversion.
+
+PettingZoo's own checks are weaker than their names suggest: ``parallel_seed_test`` compares only
+the first step and ``parallel_api_test`` never checks that observations lie in the space. Our
+multi-step determinism and obs-in-space tests live in ``tests/test_env.py``.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import pytest
+from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
+
+import swarm_env
+from swarm_env import Relay
+
+API_CYCLES = 100
+AEC_CYCLES = 50
+# A custom start: a triangle with a base station reaching robot 0 and an operator reaching
+# robot 1 only, and the two relays out of each other's range.
+CUSTOM_WITH_RELAYS: dict[str, Any] = {
+    "positions": ((0.0, 0.0), (0.8, 0.0), (0.4, 0.6)),
+    "relays": (Relay("base", (-1.5, 0.0), 1.6), Relay("operator", (2.0, 0.0), 1.3)),
+}
+SCENARIOS: dict[str, dict[str, Any]] = {
+    "paper_case_1": {"scenario": "paper_case_1"},
+    "paper_case_2": {"scenario": "paper_case_2"},
+    "paper_case_4": {"scenario": "paper_case_4"},
+    "random_cluster_7": {"scenario": "random_cluster", "n_agents": 7},
+    "chain": {"scenario": "chain", "n_agents": 5},
+    "star": {"scenario": "star", "n_agents": 6},
+    "custom_with_relays": CUSTOM_WITH_RELAYS,
+    "single_robot": {"positions": ((0.0, 0.0),)},
+}
+GENERATED = ("random_cluster_7", "chain", "star")
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_parallel_api(name: str) -> None:
+    parallel_api_test(swarm_env.parallel_env(**SCENARIOS[name]), num_cycles=API_CYCLES)
+
+
+def test_parallel_api_with_a_short_horizon() -> None:
+    # Episodes end inside the test's cycles, so the agents list must empty and reset restore it.
+    parallel_api_test(
+        swarm_env.parallel_env(scenario="paper_case_1", max_steps=7), num_cycles=API_CYCLES
+    )
+
+
+def test_parallel_api_with_termination_enabled() -> None:
+    config = {"terminate_on_collision": True, "terminate_on_convergence": True, "max_steps": 30}
+    parallel_api_test(
+        swarm_env.parallel_env(scenario="random_cluster", **config), num_cycles=API_CYCLES
+    )
+
+
+@pytest.mark.parametrize("name", ["paper_case_1", "random_cluster_7", "custom_with_relays"])
+def test_aec_api(name: str) -> None:
+    api_test(swarm_env.env(**SCENARIOS[name]), num_cycles=AEC_CYCLES)
+
+
+@pytest.mark.parametrize("name", [*GENERATED, "paper_case_2"])
+def test_parallel_seed(name: str) -> None:
+    parallel_seed_test(lambda: swarm_env.parallel_env(**SCENARIOS[name]))
+
+
+def test_aec_conversion_keeps_the_metadata() -> None:
+    aec = swarm_env.env(scenario="paper_case_1")
+    assert aec.metadata["name"] == "compact_formation_v0"
+    assert aec.possible_agents == [f"robot_{i}" for i in range(4)]
