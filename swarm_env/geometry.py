@@ -42,7 +42,9 @@ def cross2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def signed_angle(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Signed angle from ``a`` to ``b`` (rad, counter-clockwise positive, in (-pi, pi])."""
-    return np.arctan2(cross2(a, b), np.einsum("...k,...k->...", a, b))
+    # Exactly antiparallel vectors can give a cross product of -0.0, for which atan2 returns -pi;
+    # adding +0.0 turns it into +0.0 so the range stays (-pi, pi].
+    return np.arctan2(cross2(a, b) + 0.0, np.einsum("...k,...k->...", a, b))
 
 
 def rot_cw(v: np.ndarray) -> np.ndarray:
