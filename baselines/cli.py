@@ -1,0 +1,213 @@
+"""``swarm-env run``: the main job, a controller on a scenario, a metrics table and a figure.
+
+Registered through the ``swarm_env.commands`` entry-point group (see :mod:`swarm_env.cli`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from baselines.protocol import controller_names, make_controller
+from baselines.rollout import Rollout, rollout
+from swarm_env.cli import add_config_arguments, config_overrides
+
+TABLE_METRICS: tuple[tuple[str, str], ...] = (
+    ("links", "links"),
+    ("mean_degree", "mean deg"),
+    ("complete_triplets", "triangles"),
+    ("fraction_in_triangle", "in triangle"),
+    ("max_angle_error_deg", "max |θ|-60° (deg)"),
+    ("algebraic_connectivity", "λ2"),
+    ("min_distance", "min dist (m)"),
+    ("coverage", "hull area (m²)"),
+    ("links_lost", "links lost"),
+)
+"""Columns of the printed table: metric key and header."""
+
+
+def snapshot_metrics(env: Any, positions: np.ndarray) -> dict[str, Any]:
+    """All metrics of ``env`` with its robots placed at ``positions`` (for the stage table).
+
+    The env is re-evaluated through its public reset with ``options={"positions": ...}``, so the
+    numbers come from exactly the same code as during the run.
+    """
+    env.reset(options={"positions": positions})
+    return env.metrics()
+
+
+def stage_table(env: Any, result: Rollout) -> list[tuple[str, int, dict[str, Any]]]:
+    """(stage, step, metrics) for the start, the end of dispersion and the end of the run."""
+    stages = [("initial", 0, result.positions[0])]
+    if result.dispersion_positions is not None and result.dispersion_step:
+        stages.append(("after dispersion", result.dispersion_step, result.dispersion_positions))
+    stages.append(("final", result.n_steps, result.final_positions))
+    rows = []
+    for name, step, positions in stages:
+        metrics = snapshot_metrics(env, positions)
+        record = np.searchsorted(result.steps, step)
+        metrics["links_lost"] = int(result.metrics["links_lost"][record])
+        rows.append((name, step, metrics))
+    return rows
+
+
+def _fmt(value: Any) -> str:
+    if isinstance(value, bool):
+        return str(value)
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, float):
+        return "inf" if math.isinf(value) else f"{value:.3g}"
+    return str(value)
+
+
+def format_table(rows: list[tuple[str, int, dict[str, Any]]], relay_names: tuple[str, ...]) -> str:
+    """A markdown table of the stages, with hops from the base when there is one."""
+    headers = ["stage", "step"] + [h for _, h in TABLE_METRICS]
+    has_base = any(r[2].get("hops_from_base") is not None for r in rows)
+    if has_base:
+        headers += ["hops base→robots (max)"] + [f"hops base→{n}" for n in relay_names]
+    lines = ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
+    for name, step, m in rows:
+        cells = [name, str(step)] + [_fmt(m[key]) for key, _ in TABLE_METRICS]
+        if has_base:
+            hops = np.asarray(m["hops_from_base"])
+            n_robots = len(hops) - len(relay_names)
+            robot_hops = hops[:n_robots]
+            cells.append("unreachable" if (robot_hops < 0).any() else str(int(robot_hops.max())))
+            cells += [str(int(h)) if h >= 0 else "unreachable" for h in hops[n_robots:]]
+        lines.append("| " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def frames_of(env: Any, result: Rollout, title: str) -> list[Any]:
+    """Fig. 9-style panels: initial, after dispersion (when reached) and final with trajectories."""
+    from swarm_env.render import frame_from_state
+
+    state = env.swarm_state
+    relays = state.relay_positions[0]
+
+    def frame(positions: np.ndarray, label: str, trails: np.ndarray | None = None) -> Any:
+        return frame_from_state(
+            positions,
+            relays,
+            env.relay_ranges,
+            env.relay_names,
+            env.config.d1,
+            env.config.d2,
+            trails=trails,
+            title=f"{title}: {label}",
+        )
+
+    panels = [frame(result.positions[0], "initial")]
+    if result.dispersion_positions is not None and result.dispersion_step:
+        panels.append(
+            frame(result.dispersion_positions, f"after dispersion (step {result.dispersion_step})")
+        )
+    panels.append(frame(result.final_positions, f"final (step {result.n_steps})", result.positions))
+    return panels
+
+
+def run_command(args: argparse.Namespace) -> int:
+    """Handler of ``swarm-env run``."""
+    import swarm_env
+
+    config = config_overrides(args)
+    config["scenario"] = args.scenario
+    if args.n_agents is not None:
+        config["n_agents"] = args.n_agents
+    env = swarm_env.parallel_env(**config)
+    controller = make_controller(args.controller, env)
+    result = rollout(env, controller, seed=args.seed)
+    final = dict(result.final_metrics)
+    rows = stage_table(env, result)
+    summary = {
+        "scenario": args.scenario,
+        "controller": args.controller,
+        "steps": result.n_steps,
+        "dispersion_step": result.dispersion_step,
+        "converged_step": result.converged_step,
+    }
+    if args.json:
+        print(json.dumps({**final, **summary}, default=_json_default))
+    else:
+        print(
+            f"{args.controller} on {args.scenario} (N = {env.n_agents}, seed {args.seed}): "
+            f"{result.n_steps} steps, dispersion done at step {result.dispersion_step}, "
+            f"converged at step {result.converged_step}"
+        )
+        print(format_table(rows, env.relay_names))
+    if args.figure != "none":
+        from swarm_env.render import save_figure, save_gif
+
+        title = f"{args.scenario} / {args.controller}"
+        panels = frames_of(env, result, title)
+        path = Path(args.figure or f"runs/{args.scenario}-{args.controller}.png")
+        path.parent.mkdir(parents=True, exist_ok=True)
+        save_figure(panels, path, same_limits=True)
+        if not args.json:
+            print(f"figure: {path}")
+        if args.gif:
+            gif = Path(args.gif)
+            gif.parent.mkdir(parents=True, exist_ok=True)
+            stride = max(1, len(result.positions) // args.gif_frames)
+            frames = [
+                _frame_at(env, result.positions[t], f"{title}: step {int(result.steps[t])}")
+                for t in range(0, len(result.positions), stride)
+            ]
+            save_gif(frames, gif)
+            if not args.json:
+                print(f"gif: {gif}")
+    return 0
+
+
+def _frame_at(env: Any, positions: np.ndarray, title: str) -> Any:
+    from swarm_env.render import frame_from_state
+
+    return frame_from_state(
+        positions,
+        env.swarm_state.relay_positions[0],
+        env.relay_ranges,
+        env.relay_names,
+        env.config.d1,
+        env.config.d2,
+        title=title,
+    )
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    raise TypeError(f"not JSON serialisable: {value!r}")
+
+
+def add_run_command(subparsers: Any) -> None:
+    """Register ``swarm-env run``."""
+    p = subparsers.add_parser(
+        "run",
+        help="run a controller on a scenario: metrics table and Fig. 9-style figure",
+        description="Run a scripted controller to convergence, print the metrics at the start, "
+        "after dispersion and at the end, and write a figure.",
+    )
+    p.add_argument("--scenario", default="paper_case_1", help="scenario name (swarm-env info)")
+    p.add_argument(
+        "--controller", default="sequential", choices=controller_names(), help="controller"
+    )
+    p.add_argument("--n-agents", type=int, default=None, help="N for generated scenarios")
+    p.add_argument("--seed", type=int, default=0, help="seed of the env and the controller")
+    p.add_argument("--json", action="store_true", help="print the final metrics as JSON")
+    p.add_argument(
+        "--figure", default=None, help="figure path (default runs/<scenario>-<controller>.png; "
+        "'none' to skip)"
+    )
+    p.add_argument("--gif", default=None, help="also write an animation to this path")
+    p.add_argument("--gif-frames", type=int, default=60, help="frames in the GIF")
+    add_config_arguments(p)
+    p.set_defaults(func=run_command)
