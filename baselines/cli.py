@@ -204,8 +204,9 @@ def add_run_command(subparsers: Any) -> None:
     p.add_argument("--seed", type=int, default=0, help="seed of the env and the controller")
     p.add_argument("--json", action="store_true", help="print the final metrics as JSON")
     p.add_argument(
-        "--figure", default=None, help="figure path (default runs/<scenario>-<controller>.png; "
-        "'none' to skip)"
+        "--figure",
+        default=None,
+        help="figure path (default runs/<scenario>-<controller>.png; 'none' to skip)",
     )
     p.add_argument("--gif", default=None, help="also write an animation to this path")
     p.add_argument("--gif-frames", type=int, default=60, help="frames in the GIF")

@@ -1,0 +1,250 @@
+"""The controller protocol, the observation reader the scripted controllers share, the registry.
+
+A controller is anything callable as ``actions = controller(observations)`` on the env's
+observation dict (agent -> flat float32 vector), returning an action in ``[-1, 1]^2`` per agent;
+``reset(seed)`` is optional for plain callables (a learned policy) and mandatory for the scripted
+ones here. Scripted controllers act on observations only: they are built from the env's public
+``env.layout`` (where each field sits) and ``env.config`` (radii and ``max_speed``), never from its
+state, and they read fields by name through :class:`swarm_env.observations.ObservationLayout`.
+
+Inside, every scripted controller stacks the agents' observations to ``(N, D)``, computes one
+velocity per robot in m/s fully vectorised over robots, slots and triplets, and converts it to an
+action with :func:`velocities_to_actions`: divide by ``max_speed`` and scale any vector of norm
+above 1 back to norm 1. That saturation keeps the commanded direction (the env's own clip is per
+component, which would bend the vector); the env then moves each robot by at most
+``max_speed * dt`` per step.
+"""
+
+from __future__ import annotations
+
+import importlib
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from swarm_env import links
+from swarm_env.config import EnvConfig
+from swarm_env.observations import PHASES, ObservationLayout
+
+BUILTIN_MODULES: tuple[str, ...] = (
+    "baselines.simple",
+    "baselines.dispersion",
+    "baselines.sequential",
+    "baselines.extended",
+    "baselines.bishop",
+)
+"""Modules whose import registers the built-in controllers."""
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """What the rollout loop (and any evaluation) calls."""
+
+    def __call__(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """One action per agent of ``observations``: float32 arrays of shape (2,) in [-1, 1]."""
+        ...
+
+    def reset(self, seed: int | None = None) -> None:
+        """Forget any internal state; reseed any generator with ``seed``."""
+        ...
+
+
+def velocities_to_actions(velocities: np.ndarray, max_speed: float) -> np.ndarray:
+    """Normalised actions from velocities, with direction-preserving saturation.
+
+    Args:
+        velocities: (N, 2) velocities (m/s), finite.
+        max_speed: speed (m/s) of an action of norm 1, ``> 0``.
+
+    Returns:
+        (N, 2) float32 actions ``v / max_speed``, each vector of norm above 1 scaled back to norm
+        1 (its direction kept), so every component lies in [-1, 1].
+    """
+    v = np.asarray(velocities, dtype=np.float64)
+    if v.ndim != 2 or v.shape[-1] != 2:
+        raise ValueError(f"velocities must have shape (N, 2), got shape {v.shape}")
+    if not np.isfinite(v).all():
+        raise ValueError(f"velocities must be finite, got {v[~np.isfinite(v).all(axis=1)]!r}")
+    if not max_speed > 0:
+        raise ValueError(f"max_speed must be > 0 m/s, got {max_speed!r}")
+    a = v / max_speed
+    norm = np.linalg.norm(a, axis=-1, keepdims=True)
+    a = np.where(norm > 1.0, a / np.maximum(norm, 1.0), a)
+    # float32 rounding of a norm-1 vector can exceed 1 by an ulp; the action box is closed.
+    return np.clip(a, -1.0, 1.0).astype(np.float32)
+
+
+def decode_phase(one_hot: np.ndarray) -> np.ndarray:
+    """int8 link phases (:mod:`swarm_env.links`) from the observation's one-hot columns.
+
+    Args:
+        one_hot: (..., len(PHASES)) one-hot in the column order of
+            :data:`swarm_env.observations.PHASES`; all zeros means ``NONE``.
+    """
+    codes = np.asarray(PHASES, dtype=np.int8)
+    hot = np.asarray(one_hot) > 0.5
+    return np.where(hot.any(axis=-1), codes[np.argmax(hot, axis=-1)], links.NONE).astype(np.int8)
+
+
+@dataclass(frozen=True)
+class ObsView:
+    """The observation fields the scripted controllers use, for N robots and K slots.
+
+    Relative positions are float64 copies of the float32 observation (m); flags are bools; phases
+    are int8 codes (``NONE`` wherever the slot is empty or a relay).
+    """
+
+    nbr_rel: np.ndarray  # (N, K, 2) q_j - q_i of neighbour slot s (m)
+    nbr_robot: np.ndarray  # (N, K) bool, slot holds a robot (relay links are not controlled)
+    nbr_phase: np.ndarray  # (N, K) int8 phase of link i-j
+    pair_phase: np.ndarray  # (N, K, K) int8 phase of link s-t as neighbour s has it
+    hop_rel: np.ndarray  # (N, K, K, 2) q_k - q_j, k the t-th neighbour of neighbour s (m)
+    hop_robot: np.ndarray  # (N, K, K) bool, k is a robot other than this one, j a robot
+    hop_theta: np.ndarray  # (N, K, K) signed theta_ijk measured at j (rad)
+    hop_phase: np.ndarray  # (N, K, K) int8 phase of link j-k
+    hop_my_phase: np.ndarray  # (N, K, K) int8 phase of this robot's link i-k (NONE if none)
+
+
+def read_view(layout: ObservationLayout, obs: np.ndarray) -> ObsView:
+    """Decode stacked observations (N, layout.size) into an :class:`ObsView`."""
+    get = layout.get
+    nbr_robot = (get(obs, "nbr_valid") > 0.5) & ~(get(obs, "nbr_is_relay") > 0.5)
+    hop_robot = (
+        nbr_robot[..., :, None]
+        & (get(obs, "hop_valid") > 0.5)
+        & ~(get(obs, "hop_is_self") > 0.5)
+        & ~(get(obs, "hop_is_relay") > 0.5)
+    )
+    none = np.int8(links.NONE)
+    return ObsView(
+        nbr_rel=get(obs, "nbr_rel_pos").astype(np.float64),
+        nbr_robot=nbr_robot,
+        nbr_phase=np.where(nbr_robot, decode_phase(get(obs, "nbr_phase")), none),
+        pair_phase=decode_phase(get(obs, "nbr_pair_phase")),
+        hop_rel=get(obs, "hop_rel_pos").astype(np.float64),
+        hop_robot=hop_robot,
+        hop_theta=get(obs, "hop_theta").astype(np.float64),
+        hop_phase=np.where(hop_robot, decode_phase(get(obs, "hop_phase")), none),
+        hop_my_phase=np.where(hop_robot, decode_phase(get(obs, "hop_my_phase")), none),
+    )
+
+
+def rot_cw(v: np.ndarray) -> np.ndarray:
+    """The paper's ``R_ot``, the clockwise quarter turn ``(x, y) -> (y, -x)`` on the last axis."""
+    return np.stack([v[..., 1], -v[..., 0]], axis=-1)
+
+
+class ObservationController(ABC):
+    """Base of the scripted controllers: stack, compute velocities, saturate.
+
+    Args:
+        layout: the env's observation layout (``env.layout``).
+        config: the env's configuration (``env.config``); only radii, gains and ``max_speed``
+            are read.
+    """
+
+    name: str = ""
+
+    def __init__(self, layout: ObservationLayout, config: EnvConfig) -> None:
+        if not isinstance(layout, ObservationLayout):
+            raise TypeError(f"layout must be an ObservationLayout, got {type(layout).__name__}")
+        if not isinstance(config, EnvConfig):
+            raise TypeError(f"config must be an EnvConfig, got {type(config).__name__}")
+        self.layout = layout
+        self.config = config
+
+    @abstractmethod
+    def velocities(self, obs: np.ndarray) -> np.ndarray:
+        """(N, 2) velocities (m/s) from stacked observations (N, layout.size)."""
+
+    def reset(self, seed: int | None = None) -> None:  # noqa: B027 (a no-op by design)
+        """Scripted controllers are memoryless (the link memory is in the observation)."""
+
+    def stack(self, observations: Mapping[str, np.ndarray]) -> tuple[list[str], np.ndarray]:
+        """Agent names and their observations stacked to (N, layout.size), in the dict's order."""
+        if not isinstance(observations, Mapping):
+            raise TypeError(
+                f"observations must be a mapping agent -> observation, got "
+                f"{type(observations).__name__}"
+            )
+        agents = list(observations)
+        if not agents:
+            return agents, np.zeros((0, self.layout.size), np.float32)
+        obs = np.stack([np.asarray(observations[a]) for a in agents])
+        if obs.shape[1:] != (self.layout.size,):
+            raise ValueError(
+                f"each observation must have shape ({self.layout.size},) for this layout, got "
+                f"stacked shape {obs.shape}"
+            )
+        return agents, obs
+
+    def __call__(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        agents, obs = self.stack(observations)
+        if not agents:
+            return {}
+        actions = velocities_to_actions(self.velocities(obs), self.config.max_speed)
+        return dict(zip(agents, actions, strict=True))
+
+    def __repr__(self) -> str:
+        params = ", ".join(f"{k}={v!r}" for k, v in self.params().items())
+        return f"{type(self).__name__}({params})"
+
+    def params(self) -> dict[str, Any]:
+        """The controller's parameters (for reports)."""
+        return {}
+
+
+ControllerFactory = Callable[..., ObservationController]
+_REGISTRY: dict[str, ControllerFactory] = {}
+
+
+def register(name: str) -> Callable[[type[ObservationController]], type[ObservationController]]:
+    """Class decorator: make ``cls`` available as ``make_controller(name, env, **params)``."""
+
+    def wrap(cls: type[ObservationController]) -> type[ObservationController]:
+        if name in _REGISTRY and _REGISTRY[name] is not cls:
+            raise ValueError(f"controller name {name!r} is already registered")
+        _REGISTRY[name] = cls
+        cls.name = name
+        return cls
+
+    return wrap
+
+
+def _load_builtins() -> None:
+    for module in BUILTIN_MODULES:
+        importlib.import_module(module)
+
+
+def controller_names() -> tuple[str, ...]:
+    """Names accepted by :func:`make_controller`."""
+    _load_builtins()
+    return tuple(_REGISTRY)
+
+
+def make_controller(name: str, env: Any, **params: Any) -> ObservationController:
+    """Build a registered controller for ``env`` from its public ``layout`` and ``config``.
+
+    Args:
+        name: one of :func:`controller_names` (``sequential``, ``sequential-variable``,
+            ``extended``, ``dispersion``, ``bishop``, ``zero``, ``random``).
+        env: anything with ``layout`` (:class:`ObservationLayout`) and ``config``
+            (:class:`EnvConfig`) attributes, e.g. a :class:`swarm_env.CompactFormationEnv`.
+        **params: the controller's own keyword parameters (gains); unknown ones raise.
+    """
+    _load_builtins()
+    if name not in _REGISTRY:
+        raise ValueError(f"unknown controller {name!r}; valid names: {', '.join(_REGISTRY)}")
+    for attr in ("layout", "config"):
+        if not hasattr(env, attr):
+            raise TypeError(
+                f"env must expose a public {attr!r} attribute (a CompactFormationEnv does), got "
+                f"{type(env).__name__}"
+            )
+    try:
+        return _REGISTRY[name](env.layout, env.config, **params)
+    except TypeError as err:
+        raise TypeError(f"controller {name!r}: {err}") from None

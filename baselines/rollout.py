@@ -1,0 +1,218 @@
+"""The one rollout loop: scripted baselines and learned policies are scored by the same code.
+
+A controller is anything callable on the env's observation dict that returns an action dict; an
+optional ``reset(seed)`` is called after the env's reset. The loop records, per recorded step,
+the robots' positions (read from ``env.swarm_state``: this is evaluation, not a policy), the team
+metrics from ``infos`` (``metric/*``), each robot's degree and reward, and two events derived
+from the observations alone:
+
+* ``dispersion_step``: the first step at which no robot–robot link in any observation is
+  DISPERSING or NEW, i.e. every link has passed its switching instant (``t*_ij`` or
+  ``t**_ij``) and is CONFINED. A NEW link parked beyond ``d1 + eta`` (where psi^h is flat) keeps
+  this ``None``.
+* ``converged_step``: the first step of a window of ``convergence_window`` consecutive steps in
+  which every commanded speed (``max_speed`` times the norm of the clipped action) is below
+  ``convergence_speed``; with ``stop_when_converged`` the loop ends when the window completes.
+
+It also tracks the shortest and longest CONFINED link seen in the observations at every step, so
+a test can check that no confined link ever leaves psi's barrier ``(d1 - eta, d1 + eta)``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from baselines.protocol import decode_phase
+from swarm_env.links import CONFINED, DISPERSING, NEW
+
+DEFAULT_CONVERGENCE_WINDOW: int = 20
+"""Consecutive quiet steps (1 s at the default dt) that make a run converged."""
+METRIC_PREFIX = "metric/"
+PER_ROBOT_METRIC = "degree"
+"""The only ``metric/*`` key that differs between robots."""
+
+Policy = Callable[[Mapping[str, np.ndarray]], Mapping[str, Any]]
+
+
+@dataclass
+class Rollout:
+    """What :func:`rollout` recorded; ``T`` recorded steps (the reset included), N robots."""
+
+    steps: np.ndarray  # (T,) int env step of each record (0 = after reset)
+    positions: np.ndarray  # (T, N, 2) robot positions (m)
+    metrics: dict[str, np.ndarray]  # metric name -> (T,) team metric from infos
+    degrees: np.ndarray  # (T, N) robot neighbours of each robot
+    rewards: np.ndarray  # (T, N) reward of the step that led to each record (0 at reset)
+    speeds: np.ndarray  # (n_steps, N) commanded speed (m/s) at every step
+    confined_min: np.ndarray  # (n_steps + 1,) shortest CONFINED link at every step (m; nan: none)
+    confined_max: np.ndarray  # (n_steps + 1,) longest CONFINED link at every step (m; nan: none)
+    n_steps: int  # env steps taken
+    dispersion_step: int | None  # first step with no DISPERSING/NEW robot link
+    converged_step: int | None  # first step of the quiet window
+    terminated: bool
+    truncated: bool
+    final_metrics: dict[str, Any] = field(default_factory=dict)  # env.metrics() at the end
+    dispersion_positions: np.ndarray | None = None  # (N, 2) positions at dispersion_step
+
+    @property
+    def converged(self) -> bool:
+        """Whether a quiet window was found."""
+        return self.converged_step is not None
+
+    @property
+    def final_positions(self) -> np.ndarray:
+        """(N, 2) positions at the end of the run (m)."""
+        return self.positions[-1]
+
+
+def link_phase_summary(obs: Mapping[str, np.ndarray], layout: Any) -> tuple[bool, float, float]:
+    """From the observations only: (no DISPERSING/NEW robot link, min and max CONFINED length)."""
+    stacked = np.stack([np.asarray(o) for o in obs.values()])
+    robot = (layout.get(stacked, "nbr_valid") > 0.5) & ~(layout.get(stacked, "nbr_is_relay") > 0.5)
+    phase = np.where(robot, decode_phase(layout.get(stacked, "nbr_phase")), 0)
+    settled = not np.isin(phase, (DISPERSING, NEW)).any()
+    confined = phase == CONFINED
+    if not confined.any():
+        return settled, float("nan"), float("nan")
+    length = np.linalg.norm(layout.get(stacked, "nbr_rel_pos").astype(np.float64), axis=-1)
+    return settled, float(length[confined].min()), float(length[confined].max())
+
+
+def rollout(
+    env: Any,
+    controller: Policy,
+    *,
+    seed: int | None = None,
+    options: dict[str, Any] | None = None,
+    max_steps: int | None = None,
+    stop_when_converged: bool = True,
+    convergence_speed: float | None = None,
+    convergence_window: int = DEFAULT_CONVERGENCE_WINDOW,
+    record_every: int = 1,
+) -> Rollout:
+    """Run one episode of ``controller`` in ``env`` (a :class:`swarm_env.CompactFormationEnv`).
+
+    Args:
+        env: the ParallelEnv; it is reset here.
+        controller: callable on the observation dict; its ``reset(seed)`` is called if present.
+        seed: passed to ``env.reset`` and to the controller's ``reset``.
+        options: passed to ``env.reset`` (e.g. ``{"positions": ...}``).
+        max_steps: step budget; ``None`` runs until the env truncates (``config.max_steps``).
+        stop_when_converged: end the run once converged.
+        convergence_speed: speed threshold (m/s); ``None`` takes ``env.config.convergence_speed``.
+        convergence_window: consecutive quiet steps needed, ``>= 1``.
+        record_every: record every this many steps (the first and last are always recorded).
+    """
+    for name, value, minimum in (
+        ("convergence_window", convergence_window, 1),
+        ("record_every", record_every, 1),
+        ("max_steps", 1 if max_steps is None else max_steps, 0),
+    ):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+            raise ValueError(f"{name} must be an int >= {minimum}, got {value!r}")
+    config = env.config
+    tolerance = config.convergence_speed if convergence_speed is None else convergence_speed
+    if not tolerance > 0:
+        raise ValueError(f"convergence_speed must be > 0 m/s, got {convergence_speed!r}")
+    budget = config.max_steps if max_steps is None else int(max_steps)
+
+    obs, infos = env.reset(seed=seed, options=options)
+    reset = getattr(controller, "reset", None)
+    if callable(reset):
+        reset(seed)
+    agents = list(env.possible_agents)
+    recorder = _Recorder(agents)
+    recorder.record(0, env, infos, np.zeros(len(agents)))
+    settled, lo, hi = link_phase_summary(obs, env.layout)
+    confined_min, confined_max = [lo], [hi]
+    dispersion_step = 0 if settled else None
+    dispersion_positions = recorder.last_positions() if settled else None
+    quiet_since: int | None = None
+    converged_step: int | None = None
+    terminated = truncated = False
+    step = 0
+    speeds: list[np.ndarray] = []
+    while step < budget and env.agents:
+        actions = dict(controller(obs))
+        # The env validates the actions (with clear errors) before they are measured here.
+        obs, rewards, terms, truncs, infos = env.step(actions)
+        speed = _speeds(actions, agents, config.max_speed)
+        speeds.append(speed)
+        if (speed < tolerance).all():
+            quiet_since = step if quiet_since is None else quiet_since
+        else:
+            quiet_since = None
+        step += 1
+        terminated = any(terms.values())
+        truncated = any(truncs.values())
+        window_done = quiet_since is not None and step - quiet_since >= convergence_window
+        if window_done and converged_step is None:
+            converged_step = quiet_since
+        last = terminated or truncated or step >= budget or (window_done and stop_when_converged)
+        if step % record_every == 0 or last:
+            recorder.record(step, env, infos, np.array([rewards.get(a, 0.0) for a in agents]))
+        settled, lo, hi = link_phase_summary(obs, env.layout)
+        confined_min.append(lo)
+        confined_max.append(hi)
+        if settled and dispersion_step is None:
+            dispersion_step = step
+            dispersion_positions = env.swarm_state.positions[0].copy()
+        if last:
+            break
+    return Rollout(
+        steps=np.array(recorder.steps),
+        positions=np.array(recorder.positions),
+        metrics={k: np.array(v) for k, v in recorder.metrics.items()},
+        degrees=np.array(recorder.degrees),
+        rewards=np.array(recorder.rewards),
+        speeds=np.array(speeds).reshape(-1, len(agents)),
+        confined_min=np.array(confined_min),
+        confined_max=np.array(confined_max),
+        n_steps=step,
+        dispersion_step=dispersion_step,
+        converged_step=converged_step,
+        terminated=terminated,
+        truncated=truncated,
+        final_metrics=env.metrics(),
+        dispersion_positions=dispersion_positions,
+    )
+
+
+def _speeds(actions: Mapping[str, Any], agents: list[str], max_speed: float) -> np.ndarray:
+    """(N,) commanded speeds (m/s) as the env applies them (clipped per component)."""
+    still = np.zeros(2)
+    stacked = np.stack([np.asarray(actions.get(a, still), dtype=np.float64) for a in agents])
+    return max_speed * np.linalg.norm(np.clip(stacked, -1.0, 1.0), axis=-1)
+
+
+class _Recorder:
+    """Accumulates the recorded steps."""
+
+    def __init__(self, agents: list[str]) -> None:
+        self.agents = agents
+        self.steps: list[int] = []
+        self.positions: list[np.ndarray] = []
+        self.metrics: dict[str, list[Any]] = {}
+        self.degrees: list[list[float]] = []
+        self.rewards: list[np.ndarray] = []
+
+    def record(
+        self, step: int, env: Any, infos: Mapping[str, Mapping[str, Any]], rewards: np.ndarray
+    ) -> None:
+        self.steps.append(step)
+        self.positions.append(env.swarm_state.positions[0].copy())
+        first = next(iter(infos.values()), {})
+        for key, value in first.items():
+            if key.startswith(METRIC_PREFIX) and key != METRIC_PREFIX + PER_ROBOT_METRIC:
+                self.metrics.setdefault(key[len(METRIC_PREFIX) :], []).append(value)
+        self.degrees.append(
+            [infos.get(a, {}).get(METRIC_PREFIX + PER_ROBOT_METRIC, np.nan) for a in self.agents]
+        )
+        self.rewards.append(rewards)
+
+    def last_positions(self) -> np.ndarray:
+        return self.positions[-1].copy()
