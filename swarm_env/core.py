@@ -18,11 +18,11 @@ from swarm_env.geometry import (
     Triplets,
     central_triplets,
     hop_table,
-    neighbor_table,
 )
 from swarm_env.metrics import lost_links, step_metrics
 from swarm_env.observations import ObservationLayout, build_observations
 from swarm_env.rewards import compute_rewards
+from swarm_env.spatial import neighbor_table_auto
 
 
 @dataclass(frozen=True)
@@ -66,7 +66,7 @@ def _observe(
     relay_ranges: np.ndarray,
     prev: SwarmState | None,
 ) -> tuple[NeighborTable, np.ndarray, Triplets, np.ndarray]:
-    table = neighbor_table(
+    table = neighbor_table_auto(
         positions, relay_positions, relay_ranges, config.d2, config.max_neighbors
     )
     if prev is None:

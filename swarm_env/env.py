@@ -274,6 +274,8 @@ class CompactFormationEnv(ParallelEnv):
         if not isinstance(actions, dict):
             raise TypeError(f"actions must be a dict agent -> action, got {type(actions).__name__}")
         out = np.zeros((1, self.n_agents, 2))
+        if self._fill_valid_actions(actions, out):
+            return out
         for agent, action in actions.items():
             if agent not in self._index:
                 raise ValueError(
@@ -296,6 +298,29 @@ class CompactFormationEnv(ParallelEnv):
             out[0, self._index[agent]] = a
         return out
 
+    def _fill_valid_actions(self, actions: dict[str, Any], out: np.ndarray) -> bool:
+        """Write ``actions`` into ``out`` at once when they are certainly valid, else False.
+
+        The fast path of :meth:`_action_array` for large swarms: arrays of one numeric dtype,
+        shape (2,) and finite, for known agents. Anything else takes the per-agent checks, which
+        raise the named errors; both paths store the same float64 values.
+        """
+        values = list(actions.values())
+        if not values or not all(type(a) is np.ndarray for a in values):
+            return False
+        dtype = values[0].dtype
+        if dtype.kind not in "fiu" or dtype == np.bool_ or any(a.dtype != dtype for a in values):
+            return False
+        try:
+            rows = [self._index[agent] for agent in actions]
+            stacked = np.stack(values)
+        except (KeyError, ValueError):
+            return False
+        if stacked.shape != (len(values), 2) or not np.isfinite(stacked).all():
+            return False
+        out[0, rows] = stacked
+        return True
+
     def _obs_dict(self) -> dict[str, np.ndarray]:
         obs = self._outcome.obs[0]
         return {agent: obs[self._index[agent]] for agent in self.agents}
@@ -303,12 +328,15 @@ class CompactFormationEnv(ParallelEnv):
     def _infos(self) -> dict[str, dict[str, Any]]:
         out = self._outcome
         team = {f"metric/{k}": v[0].item() for k, v in out.metrics.items()}
-        terms = {name: v[0].tolist() for name, v in out.terms.items()}
+        keys = [f"reward/{name}" for name in out.terms]
+        # Per-robot rows of the reward terms, built once (zip of columns) instead of N x terms
+        # dict look-ups.
+        rows = list(zip(*(v[0].tolist() for v in out.terms.values()), strict=True))
         degree = out.table.degree[0].tolist()
         infos = {}
         for agent in self.agents:
             i = self._index[agent]
-            info = {f"reward/{name}": values[i] for name, values in terms.items()}
+            info = dict(zip(keys, rows[i], strict=True)) if keys else {}
             info.update(team)
             info["metric/degree"] = degree[i]
             infos[agent] = info

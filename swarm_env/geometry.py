@@ -141,10 +141,15 @@ def pad_table(table: NeighborTable, max_neighbors: int) -> NeighborTable:
     if missing <= 0:
         return table
 
+    width = table.ids.shape[-1]
+
     def pad(a: np.ndarray, value: float | int | bool, extra: int = 0) -> np.ndarray:
-        widths = [(0, 0)] * a.ndim
-        widths[a.ndim - 1 - extra] = (0, missing)
-        return np.pad(a, widths, constant_values=value)
+        # A filled array and one slice copy: np.pad costs ~40 us a call, a third of a small step.
+        axis = a.ndim - 1 - extra
+        shape = a.shape[:axis] + (max_neighbors,) + a.shape[axis + 1 :]
+        out = np.full(shape, value, dtype=a.dtype)
+        out[(slice(None),) * axis + (slice(0, width),)] = a
+        return out
 
     return NeighborTable(
         ids=pad(table.ids, EMPTY),
@@ -197,6 +202,61 @@ def adjacent(
     return beta <= radius_sq[k]
 
 
+def _radius_sq(n: int, relay_ranges: np.ndarray, d2: float) -> np.ndarray:
+    """(N + R,) squared link radius of each node: d2^2 for robots, range^2 for relays."""
+    return np.concatenate([np.full(n, d2 * d2), np.asarray(relay_ranges, float) ** 2])
+
+
+def neighbour_rows(table: NeighborTable) -> np.ndarray:
+    """(B, N, K) flat row ``b * N + j`` of the robot in each slot; ``B * N`` (a sentinel) elsewhere.
+
+    Rows index arrays of shape (B * N + 1, ...) built by :func:`take_rows`.
+    """
+    batch, n, _ = table.ids.shape
+    return np.where(table.robot, table.ids + (np.arange(batch) * n)[:, None, None], batch * n)
+
+
+def take_rows(values: np.ndarray, rows: np.ndarray, fill: float | int | bool) -> np.ndarray:
+    """Per-robot ``values`` (B, N, ...) at flat ``rows`` (from :func:`neighbour_rows`).
+
+    The sentinel row ``B * N`` reads ``fill``, so masked slots need no ``np.where`` pass.
+    """
+    flat = values.reshape((-1,) + values.shape[2:])
+    sentinel = np.full((1,) + flat.shape[1:], fill, dtype=values.dtype)
+    return np.concatenate([flat, sentinel]).take(rows, axis=0)
+
+
+def slot_of(
+    table: NeighborTable, rows: np.ndarray, nodes: np.ndarray, *, dense: bool | None = None
+) -> np.ndarray:
+    """Where node ``nodes`` sits in the table of flat row ``rows``: slot + 1, or 0 if absent.
+
+    ``rows`` (flat rows, ``B * N`` for none) and ``nodes`` (node ids >= 0) broadcast together.
+    Node ids are unique within a table, so the answer is well defined. With few nodes a dense
+    (B * N + 1, N + R) slot map answers by one gather; it is never larger than one
+    (B, N, K, K, K) array (``N + R <= K^3``). Larger swarms compare against each of the K slots
+    in turn, O(N K^3) time but O(N K^2) memory, so nothing is (N, N). ``dense`` forces a path
+    (both give identical answers).
+    """
+    batch, n, k_slots = table.ids.shape
+    dtype = np.min_scalar_type(k_slots)
+    # The map spans every node id present in the tables or the queries.
+    width = max(int(table.ids.max(initial=0)), int(np.max(nodes, initial=0))) + 1
+    if dense if dense is not None else width <= k_slots**3:
+        slots = np.zeros((batch * n + 1, width), dtype)
+        valid = table.valid
+        row = np.broadcast_to(np.arange(batch * n).reshape(batch, n, 1), valid.shape)[valid]
+        slot = np.broadcast_to(np.arange(1, k_slots + 1, dtype=dtype), valid.shape)[valid]
+        slots[row, table.ids[valid]] = slot
+        return slots[rows, nodes]
+    ids = take_rows(table.ids, rows, EMPTY)  # (..., K)
+    out = np.zeros(np.broadcast_shapes(rows.shape, nodes.shape), dtype)
+    # One (B, N, K, K) pass per slot: a (B, N, K, K, K) match would cost K times the memory.
+    for u in range(k_slots):
+        out = np.where(ids[..., u] == nodes, dtype.type(u + 1), out)
+    return out
+
+
 @dataclass(frozen=True)
 class Triplets:
     """Triplets seen from their central agent ``j``: slot pair ``(s, t)`` of ``j``'s table.
@@ -228,8 +288,16 @@ def central_triplets(positions: np.ndarray, table: NeighborTable, d2: float) -> 
     pair = robot[..., :, None] & robot[..., None, :] & ~np.eye(k_slots, dtype=bool)
     theta = signed_angle(table.rel[..., :, None, :], table.rel[..., None, :, :])
     ids = np.where(robot, table.ids, 0)
-    diff = gather_rows(positions, ids[..., None, :]) - gather_rows(positions, ids[..., :, None])
-    complete = pair & (np.einsum("...k,...k->...", diff, diff) <= d2 * d2)
+    rows = neighbour_rows(table)
+    # k in i's table means linked (the table holds exactly the nodes with beta <= d2^2, by the
+    # same formula); k absent is unlinked unless i's table overflowed, where only the distance
+    # can tell.
+    complete = pair & (slot_of(table, rows[..., :, None], ids[..., None, :]) > 0)
+    unsure = pair & ~complete & take_rows(table.overflow > 0, rows, False)[..., :, None]
+    if unsure.any():
+        b, c, s, t = np.nonzero(unsure)
+        diff = positions[b, ids[b, c, t]] - positions[b, ids[b, c, s]]
+        complete[b, c, s, t] = np.einsum("...k,...k->...", diff, diff) <= d2 * d2
     return Triplets(theta=np.where(pair, theta, 0.0), pair=pair, complete=complete)
 
 
@@ -273,38 +341,48 @@ def hop_table(
         d2: sensing radius (m).
     """
     robot = table.robot
-    j = np.where(robot, table.ids, 0)  # (B, N, K)
-    valid = robot[..., None] & gather_rows(table.valid, j)  # (B, N, K, K)
-    ids = np.where(valid, gather_rows(table.ids, j), EMPTY)
-    rel = np.where(valid[..., None], gather_rows(table.rel, j), 0.0)
-    n = positions.shape[1]
-    i = np.broadcast_to(np.arange(n)[None, :, None, None], ids.shape)
+    batch, n, k_slots = table.ids.shape
+    # Empty slots of a table hold EMPTY ids, zeros and NONE phases, and non-robot slots read the
+    # sentinel row, so every gathered field is already masked.
+    rows = neighbour_rows(table)  # (B, N, K)
+    valid = take_rows(table.valid, rows, False)  # (B, N, K, K)
+    ids = take_rows(table.ids, rows, EMPTY)
+    rel = take_rows(table.rel, rows, 0.0)
+    hop_phase = take_rows(phase, rows, 0).astype(np.int8, copy=False)
+    i = np.arange(n)[None, :, None, None]
     is_self = valid & (ids == i)
     others = valid & ~is_self
     k = np.where(others, ids, 0)  # masked entries point anywhere valid; `others` hides them
-    if others.any():
+    own = np.arange(batch * n).reshape(batch, n, 1, 1)
+    # phase_of[row, slot + 1] is that slot's phase; column 0 (absent) and the sentinel read NONE.
+    phase_of = np.zeros((batch * n + 1, k_slots + 1), np.int8)
+    phase_of[:-1, 1:] = phase.reshape(batch * n, k_slots)
+    my_slot = slot_of(table, own, k)
+    my_phase = np.where(others, phase_of[own, my_slot], 0).astype(np.int8)
+    # k in i's table is linked; absent, only an overflowed table leaves the distance to decide.
+    linked = my_slot > 0
+    unsure = others & ~linked & (table.overflow > 0)[..., None, None]
+    if unsure.any():
+        b, c, s, t = np.nonzero(unsure)
         nodes = node_positions(positions, relay_positions)
-        linked = adjacent(positions, nodes, relay_ranges, i, k, d2)
-    else:
-        linked = np.zeros_like(others)
+        kk = k[b, c, s, t]
+        diff = nodes[b, kk] - positions[b, c]
+        beta = np.einsum("...k,...k->...", diff, diff)
+        linked[b, c, s, t] = beta <= _radius_sq(n, relay_ranges, d2)[kk]
     theta = signed_angle(-table.rel[..., :, None, :], rel)
-    hop_phase = np.where(valid, gather_rows(phase, j), 0).astype(np.int8)
-    # (B, N, K, K, K) id matches, O(N K^3): where k sits in i's own table, and where i's neighbour
-    # t sits in neighbour s's table.
-    mine = (ids[..., None] == table.ids[:, :, None, None, :]) & others[..., None]
-    my_phase = np.where(mine, phase[:, :, None, None, :], 0).max(axis=-1)
-    theirs = (ids[:, :, :, None, :] == table.ids[:, :, None, :, None]) & valid[:, :, :, None, :]
-    theirs &= robot[:, :, None, :, None]
-    pair_phase = np.where(theirs, hop_phase[:, :, :, None, :], 0).max(axis=-1)
+    # Link s-t as neighbour s has it: where i's neighbour t sits in s's table.
+    t_ids = np.where(robot, table.ids, 0)[:, :, None, :]
+    pair_slot = slot_of(table, rows[..., :, None], t_ids)
+    pair_phase = np.where(robot[:, :, None, :], phase_of[rows[..., :, None], pair_slot], 0)
     return HopTable(
         ids=ids,
         rel=rel,
         valid=valid,
         is_self=is_self,
-        is_relay=valid & gather_rows(table.is_relay, j),
+        is_relay=take_rows(table.is_relay, rows, False),
         is_my_neighbor=others & linked,
         theta=np.where(others, theta, 0.0),
         phase=hop_phase,
-        my_phase=my_phase.astype(np.int8),
+        my_phase=my_phase,
         pair_phase=pair_phase.astype(np.int8),
     )

@@ -1,0 +1,195 @@
+"""Neighbour tables by a spatial index for large swarms, and the dispatcher that picks a path.
+
+:func:`neighbor_table_kdtree` returns exactly the table of the dense
+:func:`swarm_env.geometry.neighbor_table` (same ids in the same closest-first order, ties by node
+id, bit-identical floats) in O(N log N + N deg) time and O(N deg) memory per copy instead of
+O(N^2): robot pairs within ``d2`` come from ``scipy.spatial.cKDTree.query_pairs`` and every
+value is then recomputed from the positions with the dense path's formulas, so the tree only
+proposes candidates and never decides a boundary case. Relays are few (R ~ 2) and are handled
+densely. :func:`neighbor_table_auto` switches between the two paths at a measured cross-over.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from swarm_env.geometry import EMPTY, NeighborTable, neighbor_table, node_positions
+
+KDTREE_MIN_ROBOTS_BY_BATCH: tuple[tuple[int, int], ...] = (
+    (1, 72),
+    (2, 56),
+    (4, 48),
+    (8, 40),
+    (16, 32),
+    (32, 28),
+)
+"""(copies B from, robots N from) at which :func:`neighbor_table_auto` takes the k-d tree path.
+Measured (2-CPU Xeon container, numpy 2.4, scipy 1.17, random_cluster starts, K = 8, medians,
+per copy): at B = 1 dense 152 us vs k-d 150 us at N = 64 and 215 vs 175 us at N = 80; at B = 4
+83 vs 79 us at N = 48; at B = 16 57 vs 48 us at N = 32; at B = 32 39 vs 45 us at N = 24 and 60
+vs 49 us at N = 32, the same at B = 1024 (55 vs 65 us at N = 24, 89 vs 68 us at N = 32). The
+tree's fixed cost per call (~100 us) is shared by the copies, while the dense (B, N, N + R)
+arrays fall out of cache as B grows, so the cross-over falls with B and settles near N = 28."""
+
+KD_RADIUS_RELATIVE_SLACK: float = 1e-9
+"""Relative inflation of every radius handed to the tree. Its candidates are re-tested with the
+dense path's exact ``beta <= d2 * d2``, so a tree that rounds its own distances differently
+(about 1e-16 relative) can only propose extra candidates, never lose one."""
+
+_NEAREST_QUERY_K: int = 2
+"""k of the nearest-robot query: the point itself and its nearest other robot."""
+
+
+def _robot_pairs(tree: cKDTree, d2: float) -> np.ndarray:
+    """(E, 2) int64 unordered candidate robot pairs ``i < j`` with distance about ``<= d2``."""
+    pairs = tree.query_pairs(d2 * (1.0 + KD_RADIUS_RELATIVE_SLACK), output_type="ndarray")
+    return pairs.astype(np.int64, copy=False).reshape(-1, 2)
+
+
+def _isolated_nearest_beta(tree: cKDTree, points: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """Exact squared distance from each robot in ``rows`` to its nearest other robot.
+
+    Used only for robots with no robot within ``d2`` (rare in a connected swarm). The tree's own
+    nearest distance fixes a search radius; every robot within it (inflated by the slack) is
+    re-measured with the exact formula, so a near-tie the tree resolves by its own rounding
+    cannot change the result.
+    """
+    query = points[rows]
+    dist, _ = tree.query(query, k=_NEAREST_QUERY_K)
+    radius = dist[:, _NEAREST_QUERY_K - 1] * (1.0 + KD_RADIUS_RELATIVE_SLACK)
+    found = tree.query_ball_point(query, radius)
+    counts = tree.query_ball_point(query, radius, return_length=True)
+    others = np.concatenate(found).astype(np.int64)
+    owner = np.repeat(rows, counts)
+    diff = points[others] - points[owner]
+    beta = np.einsum("...k,...k->...", diff, diff)
+    beta = np.where(others == owner, np.inf, beta)
+    out = np.full(rows.shape[0], np.inf)
+    np.minimum.at(out, np.repeat(np.arange(rows.shape[0]), counts), beta)
+    return out
+
+
+def neighbor_table_kdtree(
+    positions: np.ndarray,
+    relay_positions: np.ndarray,
+    relay_ranges: np.ndarray,
+    d2: float,
+    max_neighbors: int,
+) -> NeighborTable:
+    """Neighbour tables through a k-d tree per copy, identical to the dense path.
+
+    Args:
+        positions: (B, N, 2) robot positions (m).
+        relay_positions: (B, R, 2) relay positions (m).
+        relay_ranges: (R,) relay communication ranges (m).
+        d2: sensing radius (m).
+        max_neighbors: slots K per robot.
+
+    Returns:
+        The :class:`swarm_env.geometry.NeighborTable`, equal (``np.array_equal`` on every field,
+        same dtypes) to :func:`swarm_env.geometry.neighbor_table`'s.
+    """
+    positions = np.asarray(positions, dtype=float)
+    relay_positions = np.asarray(relay_positions, dtype=float)
+    batch, n, _ = positions.shape
+    k_slots = max_neighbors
+    nodes = node_positions(positions, relay_positions)  # (B, N + R, 2)
+
+    n_nodes = nodes.shape[1]
+    n_rows = batch * n
+    # Candidates as sorted keys row * (N + R) + node id, row = b * N + i: one integer sort puts
+    # them in (row, node id) order, the order of the dense path's columns.
+    trees = [cKDTree(positions[b]) for b in range(batch)]
+    keys = []
+    for b, tree in enumerate(trees):
+        pairs = _robot_pairs(tree, d2) + b * n
+        keys.append(pairs[:, 0] * n_nodes + (pairs[:, 1] - b * n))
+        keys.append(pairs[:, 1] * n_nodes + (pairs[:, 0] - b * n))
+    # Relays: a dense (B, N, R) test, R being small; the same formulas as the dense path.
+    relay_q = relay_positions[:, None, :, :] - positions[:, :, None, :]
+    relay_beta = np.einsum("...k,...k->...", relay_q, relay_q)
+    rb, ri, rr = np.nonzero(relay_beta <= np.asarray(relay_ranges, float) ** 2)
+    keys.append((rb * n + ri) * n_nodes + n + rr)
+    key = np.sort(np.concatenate(keys))
+    rows, cols = key // n_nodes, key % n_nodes
+
+    q = nodes[rows // n, cols] - positions.reshape(-1, 2)[rows]
+    beta = np.einsum("...k,...k->...", q, q)
+    is_robot = cols < n
+    keep = ~is_robot | (beta <= d2 * d2)
+    rows, cols, q, beta, is_robot = rows[keep], cols[keep], q[keep], beta[keep], is_robot[keep]
+    n_in_range = np.bincount(rows, minlength=n_rows)
+    degree = np.bincount(rows[is_robot], minlength=n_rows)
+
+    # Each row's candidates, in node-id order, padded to the widest row; a stable sort by beta
+    # then gives closest first with ties by node id, as in the dense path.
+    width = max(int(n_in_range.max(initial=0)), 1)
+    start = np.cumsum(n_in_range) - n_in_range
+    column = np.arange(rows.shape[0]) - start[rows]
+    padded_beta = np.full((n_rows, width), np.inf)
+    padded_beta[rows, column] = beta
+    padded_index = np.zeros((n_rows, width), dtype=np.int64)
+    padded_index[rows, column] = np.arange(rows.shape[0])
+    k = min(k_slots, width) if rows.size else 0  # no candidate anywhere: every slot empty
+    order = np.argsort(padded_beta, axis=-1, kind="stable")[:, :k]
+    valid_k = np.take_along_axis(padded_beta, order, axis=-1) < np.inf
+    pick = np.take_along_axis(padded_index, order, axis=-1)
+
+    valid = np.zeros((n_rows, k_slots), dtype=bool)
+    valid[:, :k] = valid_k
+    ids = np.full((n_rows, k_slots), EMPTY, dtype=np.int64)
+    ids[:, :k] = np.where(valid_k, cols[pick], EMPTY)
+    rel = np.zeros((n_rows, k_slots, 2))
+    rel[:, :k] = np.where(valid_k[..., None], q[pick], 0.0)
+    beta_table = np.zeros((n_rows, k_slots))
+    beta_table[:, :k] = np.where(valid_k, beta[pick], 0.0)
+    is_relay = np.zeros((n_rows, k_slots), dtype=bool)
+    is_relay[:, :k] = valid_k & ~is_robot[pick]
+
+    # Robots beyond d2 are farther than any robot within it, so a row's nearest robot is its
+    # closest robot candidate whenever it has one.
+    relay_entry = ~is_robot
+    padded_beta[rows[relay_entry], column[relay_entry]] = np.inf
+    nearest_beta = padded_beta.min(axis=-1)
+    if n > 1:
+        isolated = np.flatnonzero(degree == 0)
+        for b in np.unique(isolated // n):
+            here = isolated[isolated // n == b]
+            nearest_beta[here] = _isolated_nearest_beta(trees[b], positions[b], here - b * n)
+    nearest = np.sqrt(nearest_beta) if n > 1 else nearest_beta
+
+    shape = (batch, n, k_slots)
+    return NeighborTable(
+        ids=ids.reshape(shape),
+        rel=rel.reshape(shape + (2,)),
+        beta=beta_table.reshape(shape),
+        valid=valid.reshape(shape),
+        is_relay=is_relay.reshape(shape),
+        degree=degree.astype(np.int64).reshape(batch, n),
+        n_in_range=n_in_range.astype(np.int64).reshape(batch, n),
+        nearest=nearest.reshape(batch, n),
+    )
+
+
+def kdtree_min_robots(batch: int) -> int:
+    """Smallest N for which the k-d tree path is faster at B = ``batch`` copies."""
+    return next(n for b, n in reversed(KDTREE_MIN_ROBOTS_BY_BATCH) if batch >= b)
+
+
+def neighbor_table_auto(
+    positions: np.ndarray,
+    relay_positions: np.ndarray,
+    relay_ranges: np.ndarray,
+    d2: float,
+    max_neighbors: int,
+) -> NeighborTable:
+    """Neighbour tables by the faster path: dense for few robots, else k-d tree.
+
+    The switch is at :func:`kdtree_min_robots` (measured). Both paths return identical tables;
+    the choice only changes speed and memory (the dense path allocates (B, N, N + R, 2) arrays).
+    """
+    batch, n = positions.shape[:2]
+    if n < kdtree_min_robots(batch):
+        return neighbor_table(positions, relay_positions, relay_ranges, d2, max_neighbors)
+    return neighbor_table_kdtree(positions, relay_positions, relay_ranges, d2, max_neighbors)

@@ -1,0 +1,274 @@
+"""The batch engine: B copies of the environment stepped together on arrays.
+
+Every copy runs through the same :func:`swarm_env.core.reset` / :func:`swarm_env.core.step` as the
+ParallelEnv (which is this pipeline at B = 1), so dynamics, geometry, observations, metrics and
+rewards exist once; this module only seeds, draws starts, validates actions and auto-resets.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import fields, replace
+from typing import Any
+
+import gymnasium
+import numpy as np
+
+from swarm_env import core
+from swarm_env.config import EnvConfig, make_config
+from swarm_env.metrics import graph_metrics
+from swarm_env.scenarios import Scenario, custom_scenario, make_scenario
+
+FINAL_OBS_KEY = "final_obs"
+"""``infos`` key of the last observations of the episodes that ended this step."""
+FINAL_INFO_KEY = "final_info"
+"""``infos`` key of the infos of the step that ended those episodes."""
+MASK_PREFIX = "_"
+"""Prefix of the (B,) bool mask that goes with ``final_obs`` / ``final_info`` (Gymnasium's)."""
+ACTION_DIM: int = 2
+"""A robot's action: a planar velocity."""
+
+ArraySeed = int | Sequence[int | None] | None
+
+
+class BatchEnv:
+    """``num_envs`` independent copies of the compact-formation environment, on batched arrays.
+
+    ## Description
+    The environment of :class:`swarm_env.env.CompactFormationEnv` (see its docstring for the
+    task, the observation fields, the reward terms and the metrics), B copies at a time. All copies
+    share one configuration, hence the same N robots, R relays and observation layout; each has its
+    own generator, start and episode clock.
+
+    ## Spaces
+    ``single_observation_space`` / ``single_action_space`` are one robot's spaces (those of the
+    ParallelEnv). Observations come as a (B, N, D) float32 array, actions go in as a (B, N, 2)
+    array of normalised velocities in [-1, 1] (clipped; any real dtype; NaN/inf rejected).
+
+    ## Returns
+    ``reset`` -> ``(obs, infos)``; ``step`` -> ``(obs, rewards, terminated, truncated, infos)``
+    with ``rewards`` (B, N) float64 and ``terminated`` / ``truncated`` (B,) bool. ``infos`` is a
+    dict of arrays with the ParallelEnv's keys: ``"reward/<term>"`` (B, N), ``"metric/<name>"``
+    (B,) for the team metrics and ``"metric/degree"`` (B, N).
+
+    ## Auto-reset (Gymnasium's "same-step" mode)
+    A copy whose episode ends (terminated or truncated) is reset inside the same ``step``: its row
+    of ``obs`` and ``infos`` is already the first of its next episode, while ``rewards``,
+    ``terminated`` and ``truncated`` belong to the step that ended the old one. That step's own
+    outputs are then under ``infos["final_obs"]`` (a (B,) object array holding the (N, D) final
+    observation of each ended copy, ``None`` elsewhere) and ``infos["final_info"]`` (the step's
+    infos, a dict of (B, ...) arrays), with (B,) bool masks ``infos["_final_obs"]`` and
+    ``infos["_final_info"]``. These four keys appear only on steps where some copy ended.
+
+    ## Seeding
+    ``reset(seed=s)`` gives copy b the generator ``np.random.default_rng(s + b)`` (a list gives
+    copy b ``default_rng(seed[b])``), so copy b replays a ParallelEnv reset with that seed, and
+    its auto-resets replay that env's later ``reset()`` calls. Without a seed, each copy keeps
+    its generator (independent streams spawned from fresh entropy at construction).
+
+    ## Arguments
+    ``BatchEnv(num_envs, config=None, **config_fields)``; see :class:`swarm_env.config.EnvConfig`.
+    """
+
+    metadata = {"autoreset_mode": "same_step"}
+
+    def __init__(self, num_envs: int, config: EnvConfig | None = None, **config_fields: Any):
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
+            raise TypeError(f"num_envs must be an int, got {num_envs!r}")
+        if num_envs < 1:
+            raise ValueError(f"num_envs must be >= 1, got {num_envs}")
+        self.num_envs = int(num_envs)
+        if config_fields or config is None:
+            self.config = make_config(config, **config_fields)
+        else:
+            self.config = config
+        probe = self._scenario(np.random.default_rng(0))
+        self.n_agents = probe.n_agents
+        self.relay_names = tuple(r.name for r in probe.relays)
+        self.relay_ranges = np.array([r.range for r in probe.relays], dtype=float)
+        self.layout = core.make_layout(self.config, self.relay_ranges)
+        self.single_observation_space = self.layout.space()
+        self.single_action_space = gymnasium.spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
+        self._rngs = [
+            np.random.default_rng(s) for s in np.random.SeedSequence().spawn(self.num_envs)
+        ]
+        self._state: core.SwarmState | None = None
+
+    # -- episode --------------------------------------------------------------------------------
+    def reset(
+        self, seed: ArraySeed = None, options: dict[str, Any] | None = None
+    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Reset every copy.
+
+        Args:
+            seed: an int ``s`` (copy b uses ``s + b``), one seed per copy (``None`` entries keep
+                that copy's generator), or ``None`` (every copy keeps its generator).
+            options: ``{"positions": (N, 2) or (B, N, 2)}`` overrides the start positions.
+
+        Returns:
+            ``obs`` (B, N, D) float32 and ``infos`` (dict of arrays).
+        """
+        for b, s in enumerate(self._copy_seeds(seed)):
+            if s is not None:
+                self._rngs[b] = np.random.default_rng(s)
+        override = None
+        if options and "positions" in options:
+            override = np.asarray(options["positions"], dtype=float)
+            if override.shape == (self.n_agents, ACTION_DIM):
+                override = np.broadcast_to(override, (self.num_envs, *override.shape))
+            elif override.shape != (self.num_envs, self.n_agents, ACTION_DIM):
+                raise ValueError(
+                    f"options['positions'] has shape {override.shape}, expected "
+                    f"({self.n_agents}, 2) or ({self.num_envs}, {self.n_agents}, 2)"
+                )
+        copies = np.arange(self.num_envs)
+        positions, relay_positions = self._starts(copies, override)
+        self._state, first = core.reset(
+            self.config, self.layout, positions, relay_positions, self.relay_ranges
+        )
+        return first.obs, _info_arrays(first)
+
+    def step(
+        self, actions: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """Step every copy by ``dt``; copies whose episode ends are reset (see the class doc).
+
+        Args:
+            actions: (B, N, 2) normalised velocities.
+
+        Returns:
+            ``obs`` (B, N, D) float32, ``rewards`` (B, N), ``terminated`` (B,), ``truncated``
+            (B,) and ``infos``.
+        """
+        if self._state is None:
+            raise RuntimeError("call reset() before step()")
+        action_array = self._check_actions(actions)
+        state, out = core.step(
+            self.config, self.layout, self._state, action_array, self.relay_ranges
+        )
+        obs, infos = out.obs, _info_arrays(out)
+        done = out.terminated | out.truncated
+        if done.any():
+            copies = np.flatnonzero(done)
+            final_obs = np.full(self.num_envs, None, dtype=object)
+            for b, rows in zip(copies, obs[copies], strict=True):
+                final_obs[b] = rows
+            final_info = infos
+            positions, relay_positions = self._starts(copies, None)
+            start, first = core.reset(
+                self.config, self.layout, positions, relay_positions, self.relay_ranges
+            )
+            state = _splice_state(state, start, copies)
+            obs[copies] = first.obs  # `obs` is this step's fresh array: overwrite in place
+            infos = {}
+            for key, value in _info_arrays(first).items():
+                infos[key] = final_info[key].copy()
+                infos[key][copies] = value
+            infos[FINAL_OBS_KEY] = final_obs
+            infos[MASK_PREFIX + FINAL_OBS_KEY] = done
+            infos[FINAL_INFO_KEY] = final_info
+            infos[MASK_PREFIX + FINAL_INFO_KEY] = done
+        self._state = state
+        return obs, out.rewards, out.terminated, out.truncated, infos
+
+    def graph_metrics(self, copy: int) -> dict[str, Any]:
+        """The on-demand graph metrics (algebraic connectivity, hops, coverage) of copy ``copy``."""
+        if self._state is None:
+            raise RuntimeError("call reset() before graph_metrics()")
+        if not 0 <= copy < self.num_envs:
+            raise IndexError(f"copy must lie in [0, {self.num_envs}), got {copy}")
+        s = self._state
+        return graph_metrics(
+            s.positions[copy], s.relay_positions[copy], self.relay_ranges, self.relay_names,
+            self.config.d2,
+        )
+
+    @property
+    def swarm_state(self) -> core.SwarmState:
+        """The current state arrays (B leading); after an auto-reset, the new episodes' starts."""
+        if self._state is None:
+            raise RuntimeError("call reset() first")
+        return self._state
+
+    # -- helpers --------------------------------------------------------------------------------
+    def _scenario(self, rng: np.random.Generator) -> Scenario:
+        # The ParallelEnv's start rule (CompactFormationEnv._scenario), so copy b draws what a
+        # ParallelEnv with the same generator would.
+        c = self.config
+        if c.positions is not None:
+            return custom_scenario(c.positions, c.relays or ())
+        return make_scenario(c.scenario, n_agents=c.n_agents, rng=rng, d1=c.d1, d2=c.d2)
+
+    def _starts(
+        self, copies: np.ndarray, override: np.ndarray | None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(M, N, 2) robot and (M, R, 2) relay start positions of ``copies``, drawn per copy."""
+        n, r = self.n_agents, self.relay_ranges.shape[0]
+        positions = np.empty((copies.shape[0], n, 2))
+        relay_positions = np.empty((copies.shape[0], r, 2))
+        # One draw per copy from its own generator: the scenario generators are per swarm.
+        for m, b in enumerate(copies):
+            scenario = self._scenario(self._rngs[b])
+            ranges = np.array([x.range for x in scenario.relays], dtype=float)
+            if not np.array_equal(ranges, self.relay_ranges):
+                raise ValueError(
+                    f"copy {b}'s scenario has relay ranges {ranges.tolist()}, but every copy must "
+                    f"share the first one's {self.relay_ranges.tolist()}"
+                )
+            positions[m] = scenario.positions
+            if override is not None:
+                positions[m] = custom_scenario(override[b], scenario.relays).positions
+            relay_positions[m] = np.array([x.position for x in scenario.relays]).reshape(r, 2)
+        return positions, relay_positions
+
+    def _copy_seeds(self, seed: ArraySeed) -> list[int | None]:
+        if seed is None:
+            return [None] * self.num_envs
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            return [int(seed) + b for b in range(self.num_envs)]
+        if isinstance(seed, Sequence) and not isinstance(seed, str):
+            if len(seed) != self.num_envs:
+                raise ValueError(
+                    f"seed must hold one entry per copy ({self.num_envs}), got {len(seed)}"
+                )
+            for s in seed:
+                if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer))):
+                    raise TypeError(f"seed entries must be ints or None, got {s!r}")
+            return [None if s is None else int(s) for s in seed]
+        raise TypeError(f"seed must be an int, a sequence of ints or None, got {seed!r}")
+
+    def _check_actions(self, actions: Any) -> np.ndarray:
+        a = np.asarray(actions)
+        if a.dtype.kind not in "fiu" or a.dtype == np.bool_:
+            raise TypeError(f"actions must be a real numeric array, got dtype {a.dtype}")
+        expected = (self.num_envs, self.n_agents, ACTION_DIM)
+        if a.shape != expected:
+            raise ValueError(f"actions must have shape {expected}, got {a.shape}")
+        a = a.astype(np.float64, copy=False)
+        finite = np.isfinite(a).all(axis=-1)
+        if not finite.all():
+            b, i = np.argwhere(~finite)[0]
+            raise ValueError(
+                f"actions must be finite, got {a[b, i].tolist()} at copy {b}, robot {i}"
+            )
+        return a
+
+
+def _info_arrays(out: core.Outcome) -> dict[str, np.ndarray]:
+    """The ParallelEnv's per-agent infos as arrays: reward terms, team metrics, degree."""
+    infos = {f"reward/{name}": value for name, value in out.terms.items()}
+    infos.update({f"metric/{name}": value for name, value in out.metrics.items()})
+    infos["metric/degree"] = out.table.degree
+    return infos
+
+
+def _splice_state(
+    state: core.SwarmState, start: core.SwarmState, copies: np.ndarray
+) -> core.SwarmState:
+    """``state`` with the rows of ``copies`` replaced by the fresh ``start`` (same field order)."""
+    rows = {}
+    for f in fields(core.SwarmState):
+        value = getattr(state, f.name).copy()
+        value[copies] = getattr(start, f.name)
+        rows[f.name] = value
+    return replace(state, **rows)
