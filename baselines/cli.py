@@ -212,3 +212,35 @@ def add_run_command(subparsers: Any) -> None:
     p.add_argument("--gif-frames", type=int, default=60, help="frames in the GIF")
     add_config_arguments(p)
     p.set_defaults(func=run_command)
+
+
+def reproduce_command(args: argparse.Namespace) -> int:
+    """Handler of ``swarm-env reproduce``."""
+    # Imported here: the report pulls in matplotlib, which `swarm-env run --figure none` avoids.
+    from baselines.reproduce import reproduce
+
+    report = reproduce(
+        args.out, quick=args.quick, progress=not args.no_progress, workers=args.workers
+    )
+    print(f"report: {report}")
+    return 0
+
+
+def add_reproduce_command(subparsers: Any) -> None:
+    """Register ``swarm-env reproduce``."""
+    p = subparsers.add_parser(
+        "reproduce",
+        help="run every claim of the paper and write REPRODUCTION.md with figures",
+        description="Run every claim of the paper's Sections 3-6 with the default parameters, "
+        "then the extended-vs-faithful comparison, and write DIR/REPRODUCTION.md (claim, the "
+        "paper's statement, measured numbers, verdict), claims.json and the Fig. 9-12 figures.",
+    )
+    p.add_argument("--out", required=True, type=Path, help="output folder (created if needed)")
+    p.add_argument(
+        "--quick",
+        action="store_true",
+        help="fewer seeds, N = 5 and short budgets: a pipeline check, labelled as quick",
+    )
+    p.add_argument("--workers", type=int, default=1, help="processes for the extended table's runs")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.set_defaults(func=reproduce_command)

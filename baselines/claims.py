@@ -1,0 +1,1136 @@
+"""The paper's claims (Sections 3-6) as functions: run the controllers, measure, judge.
+
+Each claim function runs the scripted controllers through the shared loop
+(:func:`baselines.rollout`) with the env's and the controllers' defaults, measures what the claim
+is about, and returns a :class:`ClaimResult`. This module is the single source of the claim
+logic: ``tests/test_paper_claims.py`` asserts on ``ClaimResult.measured`` and
+:mod:`baselines.reproduce` writes the results as the report. Nothing here is tuned per claim.
+
+The verdict follows from named checks on the measured values (``measured["checks"]``): all
+hold -> ``reproduced``, some -> ``partial``, none -> ``not reproduced``. Tolerances come from the
+convergence criterion, not from the measured values: a run stops once every commanded speed has
+stayed below ``convergence_speed`` (1e-3 m/s) for a window, and the gains turn that bound into a
+bound on the residual error (see each constant). Every verdict other than ``reproduced`` carries
+a ``why`` note built from the measured numbers.
+
+Claim functions take keyword arguments only: the seeds or budgets they sweep, ``runs`` (a
+:class:`Runs` memo shared by the claims of one report, so a rollout used by two claims runs once)
+and ``figure`` (a PNG path for the claim's paper-style figure; ``None`` draws nothing).
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+import swarm_env
+from baselines.protocol import make_controller
+from baselines.rollout import Rollout, rollout
+from swarm_env import graph
+
+Verdict = Literal["reproduced", "partial", "not reproduced"]
+VERDICTS: tuple[str, ...] = ("reproduced", "partial", "not reproduced")
+
+CONFIG = swarm_env.EnvConfig()
+D1, D2, ETA = CONFIG.d1, CONFIG.d2, CONFIG.eta
+"""The env defaults every claim runs with (m)."""
+
+TRIANGLE_SIDE_TOL = 1e-3
+"""(m) At rest (speed < 1e-3 m/s) a triangle held by psi alone has every side within ~3e-4 m of
+d1: psi's slope near d1 gives a robot speed of about 3.1 |side - d1| m/s at psi's default gain."""
+TRIANGLE_ANGLE_TOL_DEG = 0.2
+"""(deg) Sides within TRIANGLE_SIDE_TOL of d1 keep every angle within ~0.13 deg of 60."""
+STAR_ANGLE_TOL_DEG = 1.5
+"""(deg) At rest an arm of the star moves at lambda K d1 |da - dc| < 1e-3 m/s, so neighbouring
+angle deviations differ by < 0.02 rad = 1.15 deg, and (summing to zero) each is < 0.8 deg."""
+BISHOP_ANGLE_TOL_DEG = 0.5
+"""(deg) At rest k_B |alpha - pi/3| 2 cos(alpha/2) < 1e-3 m/s: |alpha - pi/3| < 0.33 deg."""
+INVARIANCE_TOL = 1e-5
+"""(m) Rotating/translating the start must move the end the same way; observations are float32
+(relative positions rounded to ~1e-7 m per step), so the runs differ by rounding only."""
+ROTATION_DEG = 37.0
+"""Rotation of the start in the invariance claim (deg); any angle off the lattice's symmetries."""
+TRANSLATION: tuple[float, float] = (5.0, -3.0)
+"""Translation of the start in the invariance claim (m)."""
+
+EQUILATERAL_DEG = 60.0
+STAR_DEG = 120.0
+PAPER_BISHOP_SCALE = 15.0
+"""The paper's Fig. 12(c): Bishop's triangle ends with sides of about 15 d2."""
+FAITHFUL_DRIFT_MIN_M = 0.5
+"""(m) Drift that counts as "translates": half a d1, far beyond any settling motion."""
+EXTENDED_DRIFT_MAX_M = 0.05
+"""(m) Drift that counts as "stays in place": the extended forces sum to zero, so only the
+direction-preserving saturation of fast robots and float32 rounding can move the centroid."""
+TABLE_1_HOP_LIMIT = 2
+"""Section 6.1: after compaction the base reaches every agent and the operator within 2 hops."""
+TABLE_1_MIN_NEIGHBOURS = 2
+"""Section 6.1: after compaction every agent has at least two neighbours."""
+
+FIGURE_MAX_COLUMNS = 3
+PANEL_WIDTH_IN = 4.5
+"""Width of one figure panel (in)."""
+PANEL_AXES_FRACTION = 0.8
+"""Share of a panel's width left to the axes box after the tick labels (dimensionless)."""
+PANEL_TITLE_IN = 0.7
+"""Height added to a panel for its title and axis labels (in)."""
+PANEL_MIN_ASPECT = 0.45
+"""Flattest panel (height / width) drawn: keeps axis labels readable for very wide views."""
+PANEL_MAX_TICKS = 6
+"""Most x ticks per panel."""
+FIGURE_DPI = 110
+"""Resolution of the report's PNGs; a six-panel figure stays well under 500 kB."""
+
+CLUSTER_SEEDS: tuple[int, ...] = tuple(range(10))
+CLUSTER_AGENTS = 7
+CLUSTER_BUDGET = 800
+"""Steps for a dispersion run from random_cluster; converging seeds stop by step 400."""
+ROBUST_SEEDS: tuple[int, ...] = tuple(range(1, 5))
+DRIFT_AGENTS = 7
+DRIFT_BUDGET = 2000
+"""Steps of the drift claim: 100 s, long enough for the extended law to converge at N = 7."""
+INVARIANCE_CASES: tuple[tuple[str, str], ...] = (
+    ("paper_case_3", "sequential"),
+    ("paper_case_4", "sequential-variable"),
+)
+
+TABLE_1_PAPER_START: dict[str, dict[str, list[int]]] = {
+    # Table 1: neighbours including the base (BS) and the operator (HO) of agents 1-4, BS, HO,
+    # e.g. Case 1: (1+1) (2) (2+1) (1), BS, HO. Hops from the base: Case 1's are stated in
+    # Section 6.1 (agent 3: 1, agents 2 and 4: 2, agent 1: 3, HO: 4); Case 2's follow from
+    # Table 1's positions, the text stating only that the HO is isolated (-1: unreachable).
+    "paper_case_1": {"neighbours": [2, 2, 3, 1, 1, 1], "hops": [3, 2, 1, 2, 0, 4]},
+    "paper_case_2": {"neighbours": [2, 2, 3, 1, 2, 0], "hops": [1, 2, 1, 3, 0, -1]},
+}
+
+
+@dataclass(frozen=True)
+class ClaimResult:
+    """One claim as measured.
+
+    Attributes:
+        claim_id: stable short id (e.g. ``thm-4.3``).
+        claim: what is tested, in a few words.
+        paper_statement: the paper's statement, paraphrased, with its section.
+        measured: the measured numbers (JSON-friendly), ``checks`` among them.
+        summary: the measured numbers in one line, for the report.
+        verdict: ``reproduced``, ``partial`` or ``not reproduced``.
+        figure: the claim's figure, when one was drawn.
+        why: why the claim did not fully reproduce; required unless ``reproduced``.
+    """
+
+    claim_id: str
+    claim: str
+    paper_statement: str
+    measured: dict[str, Any]
+    summary: str
+    verdict: Verdict
+    figure: Path | None = None
+    why: str = ""
+
+    def __post_init__(self) -> None:
+        if self.verdict not in VERDICTS:
+            raise ValueError(f"verdict must be one of {VERDICTS}, got {self.verdict!r}")
+        if self.verdict != "reproduced" and not self.why.strip():
+            raise ValueError(f"claim {self.claim_id!r} is {self.verdict!r}: a why note is required")
+
+
+# ---------------------------------------------------------------------------------------------
+# Runs and measurements.
+
+
+@dataclass
+class Run:
+    """One rollout and its env (read afterwards for static fields only: layout, relays, config)."""
+
+    env: swarm_env.CompactFormationEnv
+    result: Rollout
+
+
+@dataclass
+class Runs:
+    """Memo of rollouts, keyed by scenario, controller, seed, budget and config overrides.
+
+    Runs are deterministic, so sharing one between the claims of a report only saves time.
+    """
+
+    cache: dict[tuple[Any, ...], Run] = field(default_factory=dict)
+
+    def get(
+        self,
+        scenario: str | None,
+        controller: str,
+        *,
+        seed: int = 0,
+        max_steps: int | None = None,
+        **config: Any,
+    ) -> Run:
+        """The rollout of ``controller`` on ``scenario`` (``None``: ``positions=`` in config)."""
+        key = (scenario, controller, seed, max_steps, tuple(sorted(config.items())))
+        if key not in self.cache:
+            kwargs = dict(config) if scenario is None else {"scenario": scenario, **config}
+            env = swarm_env.parallel_env(**kwargs)
+            result = rollout(env, make_controller(controller, env), seed=seed, max_steps=max_steps)
+            self.cache[key] = Run(env, result)
+        return self.cache[key]
+
+
+def _runs(runs: Runs | None) -> Runs:
+    return Runs() if runs is None else runs
+
+
+def adjacency(positions: np.ndarray, d2: float = D2) -> np.ndarray:
+    """(N, N) bool robot-robot links (``beta_ij <= d2**2``), no self-links."""
+    p = np.asarray(positions, dtype=np.float64)
+    beta = ((p[:, None, :] - p[None, :, :]) ** 2).sum(axis=-1)
+    return (beta <= d2**2) & ~np.eye(len(p), dtype=bool)
+
+
+def robot_links(positions: np.ndarray, d2: float = D2) -> tuple[np.ndarray, np.ndarray]:
+    """Robot-robot links ``(E, 2)`` (i < j, row-major order) and their lengths ``(E,)`` (m)."""
+    p = np.asarray(positions, dtype=np.float64)
+    i, j = np.nonzero(np.triu(adjacency(p, d2)))
+    return np.stack([i, j], axis=1), np.linalg.norm(p[i] - p[j], axis=-1)
+
+
+def in_complete_triplet(positions: np.ndarray, d2: float = D2) -> np.ndarray:
+    """(N,) bool: robot is a vertex of a Complete Triplet (a triangle of links)."""
+    a = adjacency(positions, d2).astype(np.int64)
+    # (A^2)_ij counts common neighbours; a linked pair with one closes a triangle.
+    return ((a @ a) * a).sum(axis=1) > 0
+
+
+def angular_gaps_deg(positions: np.ndarray, j: int, d2: float = D2) -> np.ndarray:
+    """Sorted angles (deg) between consecutive robot neighbours around robot ``j``."""
+    p = np.asarray(positions, dtype=np.float64)
+    rel = p[adjacency(p, d2)[j]] - p[j]
+    heading = np.sort(np.arctan2(rel[:, 1], rel[:, 0]))
+    return np.sort(np.degrees(np.diff(np.append(heading, heading[0] + 2 * math.pi))))
+
+
+def has_k4(positions: np.ndarray, d2: float = D2) -> bool:
+    """Whether four robots are mutually linked (no planar placement holds them all at d1)."""
+    a = adjacency(positions, d2)
+    quads = np.array(list(itertools.combinations(range(len(a)), 4)), dtype=np.int64)
+    if len(quads) == 0:
+        return False
+    pairs = list(itertools.combinations(range(4), 2))
+    return bool(np.all([a[quads[:, s], quads[:, t]] for s, t in pairs], axis=0).any())
+
+
+def centroid_drift(result: Rollout) -> float:
+    """Distance (m) between the swarm's centroid at the start and at the end of a run."""
+    centroid = result.positions.mean(axis=1)
+    return float(np.linalg.norm(centroid[-1] - centroid[0]))
+
+
+def _run_facts(result: Rollout) -> dict[str, Any]:
+    """The facts every claim reads off a run: convergence, lost links, barrier extremes."""
+    return {
+        "converged": bool(result.converged),
+        "steps": int(result.n_steps),
+        "links_lost": int(result.final_metrics["links_lost"]),
+        # Extremes of the CONFINED links over the whole run: psi's barrier is (d1-eta, d1+eta).
+        "confined_min": _extreme(result.confined_min, np.min),
+        "confined_max": _extreme(result.confined_max, np.max),
+    }
+
+
+def _extreme(values: np.ndarray, reduce: Callable[[np.ndarray], Any]) -> float:
+    """``reduce`` over the finite entries; nan when no step had a CONFINED link."""
+    finite = values[np.isfinite(values)]
+    return float(reduce(finite)) if finite.size else float("nan")
+
+
+def _barrier_kept(facts: dict[str, Any]) -> bool:
+    return facts["confined_min"] > D1 - ETA and facts["confined_max"] < D1 + ETA
+
+
+def _in_band(lengths: Iterable[float]) -> bool:
+    x = np.asarray(list(lengths), dtype=np.float64)
+    return bool(((x > D1 - ETA) & (x < D1 + ETA)).all())
+
+
+def _in_g(positions: np.ndarray) -> bool:
+    """G(d1, d2): every robot in a Complete Triplet, every link inside psi's band."""
+    return bool(in_complete_triplet(positions).all()) and _in_band(robot_links(positions)[1])
+
+
+def _judge(checks: dict[str, bool]) -> Verdict:
+    if all(checks.values()):
+        return "reproduced"
+    return "partial" if any(checks.values()) else "not reproduced"
+
+
+def _failed(checks: dict[str, bool]) -> str:
+    failed = [name for name, ok in checks.items() if not ok]
+    return "Failed checks: " + "; ".join(failed) + "." if failed else ""
+
+
+def _unexpected(checks: dict[str, bool]) -> str:
+    """The why note of a claim that reproduced when the suite was written."""
+    return (
+        f"{_failed(checks)} This claim reproduced when tests/test_paper_claims.py was written; "
+        "a change in the controllers or the env has broken it."
+    )
+
+
+def _span(values: Iterable[float]) -> str:
+    """``0.745`` when all values round alike, else ``0.745-0.812``."""
+    lo, hi = f"{min(values):.3f}", f"{max(values):.3f}"
+    return lo if lo == hi else f"{lo}-{hi}"
+
+
+def _seeds(seeds: Iterable[int], name: str) -> tuple[int, ...]:
+    out = tuple(int(s) for s in seeds)
+    if not out:
+        raise ValueError(f"{name} must hold at least one seed, got {seeds!r}")
+    return out
+
+
+def format_seeds(seeds: Sequence[int]) -> str:
+    """``seed 3``, ``seeds 0-4`` for a contiguous run, else ``seeds 1, 5``."""
+    if len(seeds) == 1:
+        return f"seed {seeds[0]}"
+    if list(seeds) == list(range(seeds[0], seeds[-1] + 1)):
+        return f"seeds {seeds[0]}-{seeds[-1]}"
+    return "seeds " + ", ".join(map(str, seeds))
+
+
+# ---------------------------------------------------------------------------------------------
+# Figures (matplotlib is imported lazily by swarm_env.render).
+
+
+def _frame(run: Run, positions: np.ndarray, title: str, trails: np.ndarray | None = None) -> Any:
+    from swarm_env.render import frame_from_state
+
+    env = run.env
+    return frame_from_state(
+        positions,
+        env.swarm_state.relay_positions[0],
+        env.relay_ranges,
+        env.relay_names,
+        env.config.d1,
+        env.config.d2,
+        trails=trails,
+        title=title,
+    )
+
+
+def _save(frames: list[Any], path: Path | None, *, ncols: int | None = None) -> Path | None:
+    """Panels in reading order on shared limits, each panel sized to the limits' aspect.
+
+    :func:`swarm_env.render.save_figure` uses square panels, which leaves wide blank bands
+    between rows when the relays stretch the view sideways (Fig. 9); here the row height follows
+    the aspect and only the last panel carries the legend.
+    """
+    if path is None:
+        return None
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
+
+    from swarm_env.render import BACKGROUND_COLOR, draw, fit_limits
+
+    ncols = min(len(frames), FIGURE_MAX_COLUMNS) if ncols is None else ncols
+    nrows = math.ceil(len(frames) / ncols)
+    limits = fit_limits(frames)
+    aspect = (limits[3] - limits[2]) / (limits[1] - limits[0])
+    axes_width = PANEL_WIDTH_IN * PANEL_AXES_FRACTION
+    panel_h = axes_width * min(max(aspect, PANEL_MIN_ASPECT), 1.0) + PANEL_TITLE_IN
+    fig = Figure(figsize=(PANEL_WIDTH_IN * ncols, panel_h * nrows), dpi=FIGURE_DPI)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
+    for k, ax in enumerate(axes):
+        if k >= len(frames):
+            ax.set_axis_off()
+            continue
+        draw(ax, frames[k], limits=limits, show_legend=k == len(frames) - 1)
+        # Tall views leave narrow axes, where matplotlib's default tick density overlaps.
+        ax.xaxis.set_major_locator(MaxNLocator(nbins=PANEL_MAX_TICKS))
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, format="png", facecolor=BACKGROUND_COLOR, bbox_inches="tight")
+    return path
+
+
+# ---------------------------------------------------------------------------------------------
+# Theorem 3.2: dispersion from I(d1).
+
+
+def thm_3_2_case_1(*, runs: Runs | None = None) -> ClaimResult:
+    """Thm 3.2 on Case 1: dispersion keeps every link and ends with every link at d1."""
+    r = _runs(runs).get("paper_case_1", "dispersion").result
+    facts = _run_facts(r)
+    _, lengths = robot_links(r.final_positions)
+    checks = {
+        "converged": facts["converged"],
+        "no link lost": facts["links_lost"] == 0,
+        "confined links stay inside (d1-eta, d1+eta)": _barrier_kept(facts),
+        "every final link inside (d1-eta, d1+eta)": _in_band(lengths),
+    }
+    measured = {
+        **facts,
+        "link_lengths": lengths.tolist(),
+        "max_link_error": float(np.abs(lengths - D1).max()),
+        "checks": checks,
+    }
+    verdict = _judge(checks)
+    return ClaimResult(
+        claim_id="thm-3.2-case-1",
+        claim="Thm 3.2, Case 1: dispersion from I(d1)",
+        paper_statement="Sec. 3.2: u1 (eq. 3.2) loses no link and every link ends in "
+        "(d1 - eta, d1 + eta), at d1 at rest.",
+        measured=measured,
+        summary=f"{len(lengths)} links, max |length - d1| = {measured['max_link_error']:.1e} m; "
+        f"{facts['links_lost']} lost; confined links within "
+        f"[{facts['confined_min']:.3f}, {facts['confined_max']:.3f}] m; "
+        f"converged: {facts['converged']} ({facts['steps']} steps)",
+        verdict=verdict,
+        why="" if verdict == "reproduced" else _unexpected(checks),
+    )
+
+
+def thm_3_2_random_clusters(
+    *,
+    seeds: Iterable[int] = CLUSTER_SEEDS,
+    n_agents: int = CLUSTER_AGENTS,
+    max_steps: int = CLUSTER_BUDGET,
+    runs: Runs | None = None,
+) -> ClaimResult:
+    """Thm 3.2 from random_cluster starts: no link lost, final links in F(d1, eta)?
+
+    A seed that does not end in F (every final link in the band) is explained by one of the two
+    failure modes measured when the suite was written, else counted as unexplained:
+    ``parked`` (every link outside the band appeared during the run and sits in (d1 + eta, d2],
+    where psi^h is flat and nothing pulls it in) or ``has_k4`` (the start holds four mutually
+    linked robots, which no planar configuration keeps all at d1).
+    """
+    seeds = _seeds(seeds, "seeds")
+    memo = _runs(runs)
+    per_seed = []
+    for seed in seeds:
+        r = memo.get(
+            "random_cluster", "dispersion", seed=seed, n_agents=n_agents, max_steps=max_steps
+        ).result
+        facts = _run_facts(r)
+        pairs, lengths = robot_links(r.final_positions)
+        start = {tuple(p) for p in robot_links(r.positions[0])[0].tolist()}
+        outside = ~((lengths > D1 - ETA) & (lengths < D1 + ETA))
+        parked = all(
+            D1 + ETA <= d <= D2 and tuple(p) not in start
+            for p, d in zip(pairs[outside].tolist(), lengths[outside], strict=True)
+        )
+        per_seed.append(
+            {
+                "seed": seed,
+                **facts,
+                "in_f": not outside.any(),
+                "outside": {
+                    f"{a}-{b}": float(d)
+                    for (a, b), d in zip(pairs[outside].tolist(), lengths[outside], strict=True)
+                },
+                "has_k4": has_k4(r.positions[0]),
+                "parked": bool(outside.any() and parked),
+            }
+        )
+    in_f = [s["seed"] for s in per_seed if s["in_f"]]
+    k4 = [s["seed"] for s in per_seed if not s["in_f"] and s["has_k4"]]
+    parked_seeds = [s["seed"] for s in per_seed if not s["in_f"] and s["parked"]]
+    checks = {
+        "no link lost on any seed": all(s["links_lost"] == 0 for s in per_seed),
+        "no confined link leaves its barrier": all(_barrier_kept(s) for s in per_seed),
+        "every seed ends in F(d1, eta)": len(in_f) == len(per_seed),
+        "seeds in F converge": all(s["converged"] for s in per_seed if s["in_f"]),
+    }
+    explained = all(s["in_f"] or s["has_k4"] or s["parked"] for s in per_seed)
+    verdict = _judge(checks)
+    if verdict == "partial" and not explained:
+        verdict = "not reproduced"
+    lost = sum(s["links_lost"] for s in per_seed)
+    measured = {
+        "seeds": list(seeds),
+        "n_agents": n_agents,
+        "per_seed": per_seed,
+        "in_f": len(in_f),
+        "explained": explained,
+        "checks": checks,
+    }
+    why = ""
+    if verdict != "reproduced":
+        notes = [_failed(checks)]
+        for seed in parked_seeds:
+            far = ", ".join(f"{d:.3f} m" for d in per_seed[seeds.index(seed)]["outside"].values())
+            notes.append(
+                f"Seed {seed}: a link that formed during dispersion stays at {far}, in "
+                f"(d1 + eta, d2] = ({D1 + ETA:g}, {D2:g}] m, where psi^h is constant: nothing "
+                "pulls a new link in there (the proof confines the links that come within "
+                "d1 + eta; one that first appears further out is under no potential's slope)."
+            )
+        for seed in k4:
+            off = per_seed[seeds.index(seed)]["outside"].values()
+            notes.append(
+                f"Seed {seed}: the start holds four mutually linked robots (K4), and "
+                f"{len(off)} links end off d1 ({_span(off)} m); no planar "
+                "configuration keeps six links at d1, so the theorem's conclusion is impossible "
+                "(its proof needs every potential's slope to vanish at rest, not only their sum)."
+            )
+        if not explained:
+            notes.append("Some seeds end outside F for a reason not measured before.")
+        why = " ".join(n for n in notes if n)
+    return ClaimResult(
+        claim_id="thm-3.2-random",
+        claim=f"Thm 3.2 on random_cluster, N = {n_agents}, {format_seeds(seeds)} "
+        "(beyond the paper)",
+        paper_statement="Sec. 3.2: from I(d1), dispersion loses no link and ends in F(d1, eta).",
+        measured=measured,
+        summary=f"links lost: {lost} in total; barrier kept on "
+        f"{sum(_barrier_kept(s) for s in per_seed)}/{len(per_seed)}; in F: "
+        f"{len(in_f)}/{len(per_seed)}; parked new link: seeds {parked_seeds or 'none'}; "
+        f"K4 start: seeds {k4 or 'none'}",
+        verdict=verdict,
+        why=why,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Section 4: compactness (Theorems 4.1-4.4) through the sequential controller.
+
+
+def thm_4_3_case_3(*, runs: Runs | None = None, figure: Path | None = None) -> ClaimResult:
+    """Thm 4.3 / Case 3: the three-robot chain ends as an equilateral Complete Triplet (Fig. 10)."""
+    run = _runs(runs).get("paper_case_3", "sequential")
+    r = run.result
+    facts = _run_facts(r)
+    p = r.final_positions
+    _, lengths = robot_links(p)
+    angles = [float(angular_gaps_deg(p, j)[0]) for j in range(len(p))]
+    checks = {
+        "converged": facts["converged"],
+        "no link lost": facts["links_lost"] == 0,
+        "confined links stay inside (d1-eta, d1+eta)": _barrier_kept(facts),
+        "three sides at d1": len(lengths) == 3
+        and bool(np.all(np.abs(lengths - D1) <= TRIANGLE_SIDE_TOL)),
+        "three angles at 60 deg": all(
+            abs(a - EQUILATERAL_DEG) < TRIANGLE_ANGLE_TOL_DEG for a in angles
+        ),
+    }
+    measured = {**facts, "link_lengths": lengths.tolist(), "angles_deg": angles, "checks": checks}
+    path = None
+    if figure is not None:
+        from baselines.cli import frames_of
+
+        path = _save(frames_of(run.env, r, "Case 3 (Fig. 10), sequential"), figure)
+    verdict = _judge(checks)
+    return ClaimResult(
+        claim_id="thm-4.3",
+        claim="Thm 4.3, Case 3: three-robot chain",
+        paper_statement="Sec. 4 / 6.2, Fig. 10: the chain ends as an equilateral Complete "
+        "Triplet, sides d1, angles pi/3.",
+        measured=measured,
+        summary="sides "
+        + ", ".join(f"{x:.4f}" for x in lengths)
+        + " m; angles "
+        + ", ".join(f"{a:.2f}" for a in angles)
+        + f" deg; {facts['links_lost']} links lost",
+        verdict=verdict,
+        figure=path,
+        why="" if verdict == "reproduced" else _unexpected(checks),
+    )
+
+
+def _star_facts(run: Run, centre: int) -> dict[str, Any]:
+    r = run.result
+    p = r.final_positions
+    return {
+        **_run_facts(r),
+        "centre_gaps_deg": angular_gaps_deg(p, centre).tolist(),
+        "any_in_triplet": bool(in_complete_triplet(p).any()),
+    }
+
+
+def _at_star(facts: dict[str, Any]) -> bool:
+    gaps = np.asarray(facts["centre_gaps_deg"])
+    return len(gaps) == 3 and bool(np.all(np.abs(gaps - STAR_DEG) <= STAR_ANGLE_TOL_DEG))
+
+
+CASE_4_CENTRE = 2
+"""Case 4's centre is the paper's agent 3 (robot 2); after dispersion its arms sit at d1."""
+
+
+def thm_4_2_case_4_constant(*, runs: Runs | None = None) -> ClaimResult:
+    """Thm 4.2 / Case 4, constant gain: the star ends at the singular 2 pi/3 equilibrium."""
+    facts = _star_facts(_runs(runs).get("paper_case_4", "sequential"), CASE_4_CENTRE)
+    checks = {
+        "converged": facts["converged"],
+        "no link lost": facts["links_lost"] == 0,
+        "confined links stay inside (d1-eta, d1+eta)": _barrier_kept(facts),
+        "three centre angles at 120 deg": _at_star(facts),
+        "no Complete Triplet": not facts["any_in_triplet"],
+    }
+    verdict = _judge(checks)
+    return ClaimResult(
+        claim_id="thm-4.2",
+        claim="Thm 4.2, Case 4, constant gain (eq. 4.2)",
+        paper_statement="Sec. 4, Fig. 11(b): the four-robot star ends at a singular equilibrium "
+        "with the three angles at 2 pi/3.",
+        measured={**facts, "checks": checks},
+        summary="centre angles "
+        + ", ".join(f"{g:.2f}" for g in facts["centre_gaps_deg"])
+        + f" deg; Complete Triplets: {'some' if facts['any_in_triplet'] else 'none'}; "
+        f"{facts['links_lost']} links lost",
+        verdict=verdict,
+        why="" if verdict == "reproduced" else _unexpected(checks),
+    )
+
+
+def thm_4_4_case_4_variable(*, runs: Runs | None = None, figure: Path | None = None) -> ClaimResult:
+    """Thm 4.4 / Case 4, variable gain: escapes the star to G(d1, d2) (Fig. 11 with Thm 4.2)."""
+    memo = _runs(runs)
+    run = memo.get("paper_case_4", "sequential-variable")
+    r = run.result
+    facts = _run_facts(r)
+    p = r.final_positions
+    in_triplet = in_complete_triplet(p)
+    _, lengths = robot_links(p)
+    checks = {
+        "converged": facts["converged"],
+        "no link lost": facts["links_lost"] == 0,
+        "confined links stay inside (d1-eta, d1+eta)": _barrier_kept(facts),
+        "every robot in a Complete Triplet": bool(in_triplet.all()),
+        "every link inside (d1-eta, d1+eta)": _in_band(lengths),
+    }
+    measured = {
+        **facts,
+        "in_triplet": in_triplet.tolist(),
+        "link_lengths": lengths.tolist(),
+        "complete_triplets": int(r.final_metrics["complete_triplets"]),
+        "checks": checks,
+    }
+    path = None
+    if figure is not None:
+        constant = memo.get("paper_case_4", "sequential").result
+        frames = [
+            _frame(run, r.positions[0], "Case 4 (Fig. 11): initial"),
+            _frame(run, constant.final_positions, "constant gain (4.2): final", constant.positions),
+            _frame(run, p, "variable gain (4.4)-(4.5): final", r.positions),
+        ]
+        path = _save(frames, figure)
+    verdict = _judge(checks)
+    return ClaimResult(
+        claim_id="thm-4.4",
+        claim="Thm 4.4, Case 4, variable gain K(theta) (eqs. 4.4-4.5)",
+        paper_statement="Sec. 4, Fig. 11(c): the variable gain avoids the singular star and "
+        "reaches a compact formation.",
+        measured=measured,
+        summary=f"{measured['complete_triplets']} Complete Triplets, robots in a triangle: "
+        f"{int(in_triplet.sum())}/{len(p)}; links {lengths.min():.3f}-{lengths.max():.3f} m; "
+        f"{facts['links_lost']} links lost",
+        verdict=verdict,
+        figure=path,
+        why="" if verdict == "reproduced" else _unexpected(checks),
+    )
+
+
+def thm_4_1_chain_of_four(*, seeds: Iterable[int] = (0,), runs: Runs | None = None) -> ClaimResult:
+    """Thm 4.1 / 5.1: a four-robot chain from I''(d1, d2) ends in G(d1, d2)."""
+    seeds = _seeds(seeds, "seeds")
+    memo = _runs(runs)
+    per_seed = []
+    for seed in seeds:
+        r = memo.get("chain", "sequential", seed=seed, n_agents=4).result
+        _, lengths = robot_links(r.final_positions)
+        per_seed.append(
+            {
+                "seed": seed,
+                **_run_facts(r),
+                "all_in_triplet": bool(in_complete_triplet(r.final_positions).all()),
+                "link_lengths": lengths.tolist(),
+            }
+        )
+    checks = {
+        "every run converged": all(s["converged"] for s in per_seed),
+        "no link lost": all(s["links_lost"] == 0 for s in per_seed),
+        "confined links stay inside (d1-eta, d1+eta)": all(_barrier_kept(s) for s in per_seed),
+        "every run ends in G(d1, d2)": all(
+            s["all_in_triplet"] and _in_band(s["link_lengths"]) for s in per_seed
+        ),
+    }
+    verdict = _judge(checks)
+    all_lengths = np.concatenate([s["link_lengths"] for s in per_seed])
+    in_g = sum(s["all_in_triplet"] and _in_band(s["link_lengths"]) for s in per_seed)
+    return ClaimResult(
+        claim_id="thm-4.1",
+        claim=f"Thm 4.1 / 5.1: four-robot chain, {format_seeds(seeds)}",
+        paper_statement="Sec. 4-5: from I''(d1, d2) the sequential controller (eq. 5.2) reaches "
+        "G(d1, d2): every robot in a Complete Triplet, links in the band.",
+        measured={"seeds": list(seeds), "per_seed": per_seed, "checks": checks},
+        summary=f"in G: {in_g}/{len(per_seed)}; links {all_lengths.min():.3f}-"
+        f"{all_lengths.max():.3f} m; links lost: {sum(s['links_lost'] for s in per_seed)}",
+        verdict=verdict,
+        why="" if verdict == "reproduced" else _unexpected(checks),
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Table 1 and Fig. 9: Cases 1 and 2 with the base station and the operator.
+
+
+def table_1_row(env: swarm_env.CompactFormationEnv, positions: np.ndarray) -> dict[str, Any]:
+    """Neighbours (robots; robots + relays) and hops from the base, as Table 1 and Fig. 9 count.
+
+    Nodes are robots then relays; hops are -1 where unreachable.
+    """
+    relays = env.swarm_state.relay_positions[0]
+    edges = graph.node_edges(positions, relays, env.relay_ranges, env.config.d2)
+    n = env.n_agents + len(relays)
+    robot_edges = edges[(edges < env.n_agents).all(axis=1)]
+    base = env.n_agents + env.relay_names.index("base")
+    return {
+        "robot_neighbours": np.bincount(robot_edges.ravel(), minlength=env.n_agents).tolist(),
+        "neighbours": np.bincount(edges.ravel(), minlength=n).tolist(),
+        "hops": graph.hops_from(base, n, edges).tolist(),
+    }
+
+
+def _case_number(scenario: str) -> str:
+    return scenario.rsplit("_", 1)[-1]
+
+
+def _hops(h: int) -> str:
+    return "unreachable" if h < 0 else str(h)
+
+
+def _table_1_case(memo: Runs, scenario: str) -> dict[str, Any]:
+    disp_run = memo.get(scenario, "dispersion")
+    seq_run = memo.get(scenario, "sequential")
+    env = disp_run.env
+    disp, seq = disp_run.result, seq_run.result
+    n = env.n_agents
+    operator = n + env.relay_names.index("operator")
+    base = n + env.relay_names.index("base")
+    relays = env.swarm_state.relay_positions[0]
+    op_pos, op_range = relays[operator - n], float(env.relay_ranges[operator - n])
+    start_dist = np.linalg.norm(disp.positions[0] - op_pos, axis=-1)
+    final_dist = np.linalg.norm(seq.final_positions - op_pos, axis=-1)
+    return {
+        "start": table_1_row(env, disp.positions[0]),
+        # After dispersion: the dispersion-only run's end (Fig. 9(c)-(d)); after compaction: the
+        # sequential run's end (Fig. 9(e)-(f)).
+        "after_dispersion": table_1_row(env, disp.final_positions),
+        "after_compaction": table_1_row(env, seq.final_positions),
+        "links": [
+            int(disp.metrics["links"][0]),
+            int(disp.final_metrics["links"]),
+            int(seq.final_metrics["links"]),
+        ],
+        "dispersion_links_lost": int(disp.final_metrics["links_lost"]),
+        "complete_triplets": int(seq.final_metrics["complete_triplets"]),
+        "n_agents": n,
+        "operator": operator,
+        "operator_range": op_range,
+        "operator_start_distances": start_dist.tolist(),
+        "operator_final_distances": final_dist.tolist(),
+        "base_operator_distance": float(np.linalg.norm(relays[base - n] - op_pos)),
+        "base_range": float(env.relay_ranges[base - n]),
+    }
+
+
+def _table_1_checks(scenario: str, m: dict[str, Any]) -> dict[str, bool]:
+    n, op = m["n_agents"], m["operator"]
+    start, disp, after = m["start"], m["after_dispersion"], m["after_compaction"]
+    paper = TABLE_1_PAPER_START[scenario]
+    case = f"Case {_case_number(scenario)}"
+    as_paper = {k: start[k] for k in paper} == paper
+    two_neighbours = min(after["robot_neighbours"]) >= TABLE_1_MIN_NEIGHBOURS
+    agents_near = all(0 < h <= TABLE_1_HOP_LIMIT for h in after["hops"][:n])
+    operator_near = 0 < after["hops"][op] <= TABLE_1_HOP_LIMIT
+    checks = {
+        f"{case}: start neighbours and hops as Table 1 / Fig. 9": as_paper,
+        f"{case}: after compaction every agent has >= 2 robot neighbours": two_neighbours,
+        f"{case}: after compaction the base reaches every agent within 2 hops": agents_near,
+        f"{case}: after compaction the base reaches the operator within 2 hops": operator_near,
+    }
+    if scenario == "paper_case_1":
+        checks[f"{case}: dispersion brings no connectivity gain"] = disp["hops"] == start["hops"]
+    else:
+        checks[f"{case}: the operator stays isolated after dispersion"] = disp["hops"][op] < 0
+        checks[f"{case}: compaction links the operator to the swarm"] = after["neighbours"][op] > 0
+        checks[f"{case}: compaction links the operator to the base"] = after["hops"][op] == 1
+    return checks
+
+
+def _table_1_why(scenario: str, m: dict[str, Any], checks: dict[str, bool]) -> str:
+    failed = [c for c, ok in checks.items() if not ok]
+    if not failed:
+        return ""
+    op = m["operator"]
+    start_links = [
+        k for k, d in enumerate(m["operator_start_distances"]) if d <= m["operator_range"]
+    ]
+    notes = [
+        f"Case {_case_number(scenario)} failed: "
+        + "; ".join(c.split(": ", 1)[1] for c in failed)
+        + "."
+    ]
+    after_hops, disp_hops = m["after_compaction"]["hops"][op], m["after_dispersion"]["hops"][op]
+    if after_hops < 0 or after_hops > TABLE_1_HOP_LIMIT or disp_hops >= 0:
+        names = (
+            ", ".join(
+                f"agent {k + 1} at {m['operator_start_distances'][k]:.2f} m" for k in start_links
+            )
+            or "no robot"
+        )
+        notes.append(
+            f"Relay links are not governed by the control law: the operator (range "
+            f"{m['operator_range']:g} m) starts linked to {names}; after dispersion it is "
+            f"{_hops(disp_hops)} hops from the base, after compaction {_hops(after_hops)} "
+            f"(nearest robot {min(m['operator_final_distances']):.2f} m away)."
+        )
+    if scenario != "paper_case_1" and after_hops != 1:
+        notes.append(
+            f"A base-operator link cannot appear: both are static, "
+            f"{m['base_operator_distance']:.2f} m apart, with ranges {m['base_range']:g} and "
+            f"{m['operator_range']:g} m."
+        )
+    return " ".join(notes)
+
+
+def table_1(
+    *,
+    scenarios: Sequence[str] = ("paper_case_1", "paper_case_2"),
+    runs: Runs | None = None,
+    figure: Path | None = None,
+) -> ClaimResult:
+    """Cases 1 and 2 (Table 1, Fig. 9): links, neighbours and hops at the three stages.
+
+    ``measured[scenario]`` holds the stages' neighbour counts and hops (robots then base, operator),
+    the robot-robot links (start, after dispersion, after compaction) and the operator distances.
+    """
+    scenarios = tuple(scenarios)
+    for s in scenarios:
+        if s not in TABLE_1_PAPER_START:
+            raise ValueError(f"scenarios must be among {tuple(TABLE_1_PAPER_START)}, got {s!r}")
+    memo = _runs(runs)
+    measured: dict[str, Any] = {s: _table_1_case(memo, s) for s in scenarios}
+    per_case = {s: _table_1_checks(s, measured[s]) for s in scenarios}
+    checks = {name: ok for case in per_case.values() for name, ok in case.items()}
+    measured["checks"] = checks
+    verdict = _judge(checks)
+    parts = []
+    for s in scenarios:
+        m = measured[s]
+        op, n = m["operator"], m["n_agents"]
+        stages = (m["start"], m["after_dispersion"], m["after_compaction"])
+        parts.append(
+            f"Case {_case_number(s)}: links "
+            + "→".join(map(str, m["links"]))
+            + "; max hops base→agents "
+            + "→".join(
+                _hops(max(st["hops"][:n])) if min(st["hops"][:n]) >= 0 else "unreachable"
+                for st in stages
+            )
+            + "; base→operator "
+            + "→".join(_hops(st["hops"][op]) for st in stages)
+            + f"; min robot neighbours after compaction {min(stages[2]['robot_neighbours'])}"
+        )
+    path = None
+    if figure is not None:
+        frames = []
+        for stage in ("initial", "after dispersion (u1 only)", "after compaction (sequential)"):
+            for s in scenarios:
+                disp, seq = memo.get(s, "dispersion"), memo.get(s, "sequential")
+                title = f"Case {_case_number(s)}: {stage}"
+                if stage == "initial":
+                    frames.append(_frame(disp, disp.result.positions[0], title))
+                elif stage.startswith("after dispersion"):
+                    frames.append(
+                        _frame(disp, disp.result.final_positions, title, disp.result.positions)
+                    )
+                else:
+                    frames.append(
+                        _frame(seq, seq.result.final_positions, title, seq.result.positions)
+                    )
+        path = _save(frames, figure, ncols=len(scenarios))
+    return ClaimResult(
+        claim_id="table-1",
+        claim="Cases 1 and 2 (Table 1, Fig. 9): links, neighbours, hops",
+        paper_statement="Sec. 6.1: dispersion alone brings no connectivity gain (Case 1: 4 hops "
+        "to the operator; Case 2: operator isolated); after compaction every agent has >= 2 "
+        "neighbours and the base reaches all agents and the operator within 2 hops, Case 2's "
+        "operator linked to the swarm and the base.",
+        measured=measured,
+        summary="; ".join(parts),
+        verdict=verdict,
+        figure=path,
+        why=" ".join(_table_1_why(s, measured[s], per_case[s]) for s in scenarios).strip(),
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Section 6.3 / Fig. 12: Case 5, sequential vs Bishop (2011a).
+
+
+def case_5(*, runs: Runs | None = None, figure: Path | None = None) -> ClaimResult:
+    """Case 5 (Fig. 12): sequential ends equilateral at d1; Bishop's law does not keep d1."""
+    memo = _runs(runs)
+    seq_run, bishop_run = memo.get("paper_case_5", "sequential"), memo.get("paper_case_5", "bishop")
+    seq, bishop = seq_run.result, bishop_run.result
+    seq_facts = _run_facts(seq)
+    _, seq_lengths = robot_links(seq.final_positions)
+    p = bishop.final_positions
+    pairs = np.array(list(itertools.combinations(range(len(p)), 2)))
+    sides = np.linalg.norm(p[pairs[:, 0]] - p[pairs[:, 1]], axis=-1)
+    angles = [float(angular_gaps_deg(p, j)[0]) for j in range(len(p))]
+    measured = {
+        "sequential": {**seq_facts, "link_lengths": seq_lengths.tolist()},
+        "bishop": {
+            "converged": bool(bishop.converged),
+            "steps": int(bishop.n_steps),
+            "angles_deg": angles,
+            "sides": sides.tolist(),
+            "side_over_d2": (sides / D2).tolist(),
+            "start_sides": np.linalg.norm(
+                bishop.positions[0][pairs[:, 0]] - bishop.positions[0][pairs[:, 1]], axis=-1
+            ).tolist(),
+        },
+    }
+    checks = {
+        "sequential converges to an equilateral triangle of side d1": seq_facts["converged"]
+        and seq_facts["links_lost"] == 0
+        and len(seq_lengths) == 3
+        and bool(np.all(np.abs(seq_lengths - D1) <= TRIANGLE_SIDE_TOL)),
+        "Bishop converges with every angle at pi/3": bool(bishop.converged)
+        and all(abs(a - EQUILATERAL_DEG) < BISHOP_ANGLE_TOL_DEG for a in angles),
+        "Bishop does not keep the d1 spacing": not _in_band(sides),
+        "Bishop's triangle grows beyond d2 (paper: about 15 d2)": bool((sides > D2).all()),
+    }
+    measured["checks"] = checks
+    verdict = _judge(checks)
+    why = ""
+    if verdict != "reproduced":
+        why = (
+            f"{_failed(checks)} Our Bishop law (baselines/bishop.py, derived from Section 6.3's "
+            "description; Bishop's paper and its unicycle model are not available to us) is "
+            "scale-free: the triangle's final size is whatever its transient leaves, here "
+            f"{sides.mean():.3f} m = {sides.mean() / D2:.2f} d2 from a start of "
+            f"{min(measured['bishop']['start_sides']):.2f}-"
+            f"{max(measured['bishop']['start_sides']):.2f} m. In this env a law acting on "
+            "observations cannot reach 15 d2 anyway: a robot beyond d2 leaves its neighbours' "
+            "view and they stop. What both share, and what we reproduce, is that nothing fixes "
+            "the scale."
+        )
+    path = None
+    if figure is not None:
+        frames = [
+            _frame(seq_run, seq.positions[0], "Case 5 (Fig. 12): initial"),
+            _frame(seq_run, seq.final_positions, "sequential: final", seq.positions),
+            _frame(bishop_run, p, "Bishop (2011a)-style: final", bishop.positions),
+        ]
+        path = _save(frames, figure)
+    return ClaimResult(
+        claim_id="case-5",
+        claim="Case 5 (Fig. 12): sequential vs Bishop (2011a)",
+        paper_statement="Sec. 6.3: the sequential law ends equilateral with side d1; Bishop's "
+        "bearing-only law reaches pi/3 angles but not the spacing, sides about 15 d2.",
+        measured=measured,
+        summary="sequential sides "
+        + ", ".join(f"{x:.4f}" for x in seq_lengths)
+        + " m; Bishop angles "
+        + ", ".join(f"{a:.2f}" for a in angles)
+        + " deg, sides "
+        + ", ".join(f"{x:.3f}" for x in sides)
+        + f" m = {sides.mean() / D2:.2f} d2 "
+        f"(paper: ~{PAPER_BISHOP_SCALE:g} d2)",
+        verdict=verdict,
+        figure=path,
+        why=why,
+    )
+
+
+# ---------------------------------------------------------------------------------------------
+# Robustness, beyond the paper.
+
+
+def star_robustness(
+    *, seeds: Iterable[int] = ROBUST_SEEDS, runs: Runs | None = None
+) -> ClaimResult:
+    """Random ``star`` starts: constant gain stays at the star, variable gain escapes to G."""
+    seeds = _seeds(seeds, "seeds")
+    memo = _runs(runs)
+    per_seed = []
+    for seed in seeds:
+        constant = _star_facts(memo.get("star", "sequential", seed=seed), centre=0)
+        r = memo.get("star", "sequential-variable", seed=seed).result
+        variable = {
+            **_run_facts(r),
+            "all_in_triplet": bool(in_complete_triplet(r.final_positions).all()),
+            "link_lengths": robot_links(r.final_positions)[1].tolist(),
+        }
+        per_seed.append({"seed": seed, "constant": constant, "variable": variable})
+    checks = {
+        "constant gain: converged, no link lost, barrier kept": all(
+            s["constant"]["converged"]
+            and s["constant"]["links_lost"] == 0
+            and _barrier_kept(s["constant"])
+            for s in per_seed
+        ),
+        "constant gain ends at the 120-degree star": all(_at_star(s["constant"]) for s in per_seed),
+        "variable gain: converged, no link lost": all(
+            s["variable"]["converged"] and s["variable"]["links_lost"] == 0 for s in per_seed
+        ),
+        "variable gain ends in G(d1, d2)": all(
+            s["variable"]["all_in_triplet"] and _in_band(s["variable"]["link_lengths"])
+            for s in per_seed
+        ),
+    }
+    verdict = _judge(checks)
+    flat = np.concatenate([s["constant"]["centre_gaps_deg"] for s in per_seed])
+    escaped = sum(
+        s["variable"]["all_in_triplet"] and _in_band(s["variable"]["link_lengths"])
+        for s in per_seed
+    )
+    return ClaimResult(
+        claim_id="robust-star",
+        claim=f"Thm 4.2 / 4.4 on random stars, {format_seeds(seeds)} (beyond the paper)",
+        paper_statement="Sec. 4: the constant gain keeps the star at 2 pi/3; the variable gain "
+        "escapes it to G(d1, d2).",
+        measured={"seeds": list(seeds), "per_seed": per_seed, "checks": checks},
+        summary=f"constant: centre angles {flat.min():.2f}-{flat.max():.2f} deg; variable: in G "
+        f"{escaped}/{len(per_seed)}",
+        verdict=verdict,
+        why="" if verdict == "reproduced" else _unexpected(checks),
+    )
+
+
+def invariance(
+    *, cases: Sequence[tuple[str, str]] = INVARIANCE_CASES, runs: Runs | None = None
+) -> ClaimResult:
+    """Rotating and translating the start rotates and translates the outcome, step for step."""
+    if not cases:
+        raise ValueError(f"cases must hold at least one (scenario, controller), got {cases!r}")
+    memo = _runs(runs)
+    phi = math.radians(ROTATION_DEG)
+    rot = np.array([[math.cos(phi), -math.sin(phi)], [math.sin(phi), math.cos(phi)]])
+    shift = np.array(TRANSLATION)
+    per_case = []
+    for scenario, name in cases:
+        base = memo.get(scenario, name).result
+        moved_start = base.positions[0] @ rot.T + shift
+        moved = memo.get(None, name, positions=tuple(map(tuple, moved_start.tolist()))).result
+        expected = base.final_positions @ rot.T + shift
+        per_case.append(
+            {
+                "scenario": scenario,
+                "controller": name,
+                "steps": int(base.n_steps),
+                "moved_steps": int(moved.n_steps),
+                "final_positions": moved.final_positions.tolist(),
+                "expected_positions": expected.tolist(),
+                "max_deviation": float(np.abs(moved.final_positions - expected).max()),
+            }
+        )
+    checks = {
+        "same number of steps": all(c["steps"] == c["moved_steps"] for c in per_case),
+        f"final positions agree within {INVARIANCE_TOL:g} m": all(
+            c["max_deviation"] <= INVARIANCE_TOL for c in per_case
+        ),
+    }
+    verdict = _judge(checks)
+    return ClaimResult(
+        claim_id="robust-invariance",
+        claim=f"Invariance under rotation ({ROTATION_DEG:g} deg) and translation "
+        f"{TRANSLATION} m (beyond the paper)",
+        paper_statement="Implicit in Sec. 2-5: the laws use relative positions only, so the "
+        "outcome moves with the start.",
+        measured={"per_case": per_case, "checks": checks},
+        summary="; ".join(
+            f"{c['scenario']}/{c['controller']}: steps {c['steps']} vs {c['moved_steps']}, max "
+            f"deviation {c['max_deviation']:.1e} m"
+            for c in per_case
+        ),
+        verdict=verdict,
+        why="" if verdict == "reproduced" else _unexpected(checks),
+    )
+
+
+def formation_outcome(
+    scenario: str, controller: str, n_agents: int, seed: int, max_steps: int | None = None
+) -> dict[str, Any]:
+    """One run's outcome for the extended-vs-faithful table (a top-level function: picklable).
+
+    Returns fraction of robots in a triangle, mean degree, links lost, centroid drift (m) and
+    time to converge (s; ``None`` when the run did not converge within its budget).
+    """
+    run = Runs().get(scenario, controller, seed=seed, max_steps=max_steps, n_agents=n_agents)
+    r, dt = run.result, run.env.config.dt
+    m = r.final_metrics
+    return {
+        "scenario": scenario,
+        "controller": controller,
+        "n_agents": n_agents,
+        "seed": seed,
+        "steps": int(r.n_steps),
+        "fraction_in_triangle": float(m["fraction_in_triangle"]),
+        "mean_degree": float(m["mean_degree"]),
+        "links_lost": int(m["links_lost"]),
+        "centroid_drift": centroid_drift(r),
+        "converge_time_s": None if r.converged_step is None else r.converged_step * dt,
+    }
+
+
+def extended_no_drift(
+    *, n_agents: int = DRIFT_AGENTS, max_steps: int = DRIFT_BUDGET, runs: Runs | None = None
+) -> ClaimResult:
+    """Beyond the paper: the faithful law drifts on a chain of N = 7; the extended law does not."""
+    memo = _runs(runs)
+    out: dict[str, Any] = {"n_agents": n_agents, "max_steps": max_steps}
+    for name in ("sequential", "extended"):
+        r = memo.get("chain", name, n_agents=n_agents, max_steps=max_steps).result
+        out[name] = {
+            "drift": centroid_drift(r),
+            "converged": bool(r.converged),
+            "fraction_in_triangle": float(r.final_metrics["fraction_in_triangle"]),
+            "steps": int(r.n_steps),
+        }
+    seq, ext = out["sequential"], out["extended"]
+    faithful_drifts = seq["drift"] > FAITHFUL_DRIFT_MIN_M
+    extended_stays = ext["drift"] < EXTENDED_DRIFT_MAX_M
+    checks = {
+        f"faithful law's centroid drifts > {FAITHFUL_DRIFT_MIN_M:g} m": faithful_drifts,
+        "extended law converges": ext["converged"],
+        "extended law: every robot in a triangle": ext["fraction_in_triangle"] == 1.0,
+        f"extended law's centroid drifts < {EXTENDED_DRIFT_MAX_M:g} m": extended_stays,
+    }
+    out["checks"] = checks
+    verdict = _judge(checks)
+    return ClaimResult(
+        claim_id="extended-drift",
+        claim=f"Extended law vs faithful on a chain of N = {n_agents}, {max_steps} steps "
+        "(beyond the paper)",
+        paper_statement="Not in the paper (theory stops at N = 4). Issue: the faithful triplet "
+        "force has a non-zero resultant, so unbalanced formations translate; the extended law "
+        "adds a reaction on the central agent.",
+        measured=out,
+        summary=f"drift: faithful {seq['drift']:.3f} m (converged: {seq['converged']}), extended "
+        f"{ext['drift']:.4f} m (converged: {ext['converged']}, in a triangle "
+        f"{ext['fraction_in_triangle']:.2f})",
+        verdict=verdict,
+        why="" if verdict == "reproduced" else _drift_why(checks, max_steps),
+    )
+
+
+def _drift_why(checks: dict[str, bool], max_steps: int) -> str:
+    if max_steps < DRIFT_BUDGET:
+        return (
+            f"{_failed(checks)} The budget of {max_steps} steps is shorter than the "
+            f"{DRIFT_BUDGET} steps this claim is stated for: the faithful formation has not "
+            "translated far yet and the extended law has not settled."
+        )
+    return _unexpected(checks)

@@ -1,0 +1,480 @@
+"""``swarm-env reproduce``: every claim of the paper measured, judged and written up in one report.
+
+:func:`reproduce` runs every claim of :mod:`baselines.claims` (the single source of the claim
+logic, shared with ``tests/test_paper_claims.py``) with the env's and the controllers' defaults,
+then the extended-vs-faithful comparison beyond the paper, and writes into ``out_dir``:
+
+* ``REPRODUCTION.md``: the claim table (claim, the paper's statement, our measured numbers,
+  verdict), a "why" note for each claim that did not fully reproduce, the extended-vs-faithful
+  table, the parameters, and the figures;
+* ``fig09_cases_1_2.png``, ``fig10_case_3.png``, ``fig11_case_4.png``, ``fig12_case_5.png``:
+  the paper-style figures (Cases 1-2: initial / after dispersion / after compaction with
+  trajectories; Case 3; Case 4 constant vs variable gain; Case 5 sequential vs Bishop);
+* ``claims.json``: every claim's measured values, for scripts.
+
+The full plan takes several minutes on one core (the 60 runs of the extended table dominate;
+``workers`` spreads them over a process pool). ``quick=True`` runs a reduced plan in well under
+a minute, for tests; the report says so in its first lines.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+import swarm_env
+from baselines import claims
+from baselines.protocol import make_controller
+
+REPORT_NAME = "REPRODUCTION.md"
+JSON_NAME = "claims.json"
+FIGURES: dict[str, str] = {
+    "table-1": "fig09_cases_1_2.png",
+    "thm-4.3": "fig10_case_3.png",
+    "thm-4.4": "fig11_case_4.png",
+    "case-5": "fig12_case_5.png",
+}
+"""Claim id -> file name of the figure that claim draws."""
+FIGURE_CAPTIONS: dict[str, str] = {
+    "table-1": "Fig. 9: Cases 1 (left) and 2 (right): initial, after dispersion (u1 alone), after "
+    "compaction (sequential, with trajectories).",
+    "thm-4.3": "Fig. 10: Case 3, the three-robot chain under the sequential controller.",
+    "thm-4.4": "Fig. 11: Case 4, initial; constant gain (eq. 4.2) stuck at the 120-degree star; "
+    "variable gain (eqs. 4.4-4.5) reaching two triangles.",
+    "case-5": "Fig. 12: Case 5, initial; sequential (side d1); Bishop (2011a)-style bearing-only "
+    "law (pi/3 angles at an uncontrolled scale). Same axes in all panels.",
+}
+EXTENDED_CONTROLLERS: tuple[str, str] = ("sequential", "extended")
+"""Faithful eq. (5.2) and the extended law of :mod:`baselines.extended`."""
+REPORTED_CONFIG: tuple[str, ...] = (
+    "d1",
+    "d2",
+    "eta",
+    "switch_tol",
+    "dt",
+    "max_speed",
+    "max_neighbors",
+    "max_steps",
+    "convergence_speed",
+)
+"""EnvConfig fields the report lists (the ones the controllers and the loop depend on)."""
+REPORTED_CONTROLLERS: tuple[str, ...] = (
+    "dispersion",
+    "sequential",
+    "sequential-variable",
+    "extended",
+    "bishop",
+)
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Seeds, sizes and budgets of one report.
+
+    Attributes:
+        label: ``full`` or ``quick``.
+        cluster_seeds: random_cluster seeds of the Thm 3.2 robustness claim.
+        chain_seeds: seeds of the four-robot chain claim (Thm 4.1 / 5.1).
+        star_seeds: seeds of the random star claim.
+        invariance_cases: (scenario, controller) pairs of the invariance claim.
+        drift_steps: step budget of the drift claim.
+        ext_scenarios: scenarios of the extended-vs-faithful table.
+        ext_agents: swarm sizes N of that table.
+        ext_seeds: seeds per cell of that table.
+        ext_max_steps: step budget of each run of that table; ``None``: ``EnvConfig.max_steps``.
+    """
+
+    label: str
+    cluster_seeds: tuple[int, ...]
+    chain_seeds: tuple[int, ...]
+    star_seeds: tuple[int, ...]
+    invariance_cases: tuple[tuple[str, str], ...]
+    drift_steps: int
+    ext_scenarios: tuple[str, ...]
+    ext_agents: tuple[int, ...]
+    ext_seeds: tuple[int, ...]
+    ext_max_steps: int | None
+
+
+FULL_PLAN = Plan(
+    label="full",
+    cluster_seeds=claims.CLUSTER_SEEDS,
+    chain_seeds=tuple(range(5)),
+    star_seeds=tuple(range(5)),
+    invariance_cases=claims.INVARIANCE_CASES,
+    drift_steps=claims.DRIFT_BUDGET,
+    ext_scenarios=("random_cluster", "chain"),
+    ext_agents=(7, 10, 20),
+    ext_seeds=tuple(range(5)),
+    ext_max_steps=None,
+)
+QUICK_PLAN = Plan(
+    label="quick",
+    # Seeds 8 and 9 end outside F for the two documented reasons: the quick report exercises the
+    # "why" notes too.
+    cluster_seeds=(8, 9),
+    chain_seeds=(0,),
+    star_seeds=(1,),
+    invariance_cases=claims.INVARIANCE_CASES[:1],
+    drift_steps=400,
+    ext_scenarios=("random_cluster", "chain"),
+    ext_agents=(5,),
+    ext_seeds=(0,),
+    ext_max_steps=400,
+)
+
+
+def claim_tasks(
+    plan: Plan, out_dir: Path
+) -> list[tuple[str, Callable[..., claims.ClaimResult], dict]]:
+    """(label, claim function, keyword arguments) of every claim, in report order."""
+
+    def fig(claim_id: str) -> Path:
+        return out_dir / FIGURES[claim_id]
+
+    return [
+        ("Thm 3.2, Case 1", claims.thm_3_2_case_1, {}),
+        ("Thm 3.2, random clusters", claims.thm_3_2_random_clusters, {"seeds": plan.cluster_seeds}),
+        ("Thm 4.3, Case 3", claims.thm_4_3_case_3, {"figure": fig("thm-4.3")}),
+        ("Thm 4.2, Case 4 constant gain", claims.thm_4_2_case_4_constant, {}),
+        (
+            "Thm 4.4, Case 4 variable gain",
+            claims.thm_4_4_case_4_variable,
+            {"figure": fig("thm-4.4")},
+        ),
+        (
+            "Thm 4.1 / 5.1, chains of four",
+            claims.thm_4_1_chain_of_four,
+            {"seeds": plan.chain_seeds},
+        ),
+        ("Table 1, Cases 1 and 2", claims.table_1, {"figure": fig("table-1")}),
+        ("Case 5, sequential vs Bishop", claims.case_5, {"figure": fig("case-5")}),
+        ("random stars", claims.star_robustness, {"seeds": plan.star_seeds}),
+        ("invariance", claims.invariance, {"cases": plan.invariance_cases}),
+        ("extended vs faithful drift", claims.extended_no_drift, {"max_steps": plan.drift_steps}),
+    ]
+
+
+def extended_tasks(plan: Plan) -> list[tuple[str, str, int, int, int | None]]:
+    """(scenario, controller, N, seed, budget) of every run of the extended-vs-faithful table."""
+    return [
+        (scenario, name, n, seed, plan.ext_max_steps)
+        for scenario in plan.ext_scenarios
+        for n in plan.ext_agents
+        for name in EXTENDED_CONTROLLERS
+        for seed in plan.ext_seeds
+    ]
+
+
+def _outcome(task: tuple[str, str, int, int, int | None]) -> dict[str, Any]:
+    return claims.formation_outcome(*task)
+
+
+def aggregate(outcomes: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """One row per (scenario, N, controller), in first-seen order: means over the seeds.
+
+    ``converge_time_s`` is the mean over the runs that converged (``None`` when none did).
+    """
+    groups: dict[tuple[str, int, str], list[dict[str, Any]]] = {}
+    for o in outcomes:
+        groups.setdefault((o["scenario"], o["n_agents"], o["controller"]), []).append(o)
+    rows = []
+    for (scenario, n, name), runs in groups.items():
+        times = [o["converge_time_s"] for o in runs if o["converge_time_s"] is not None]
+        rows.append(
+            {
+                "scenario": scenario,
+                "n_agents": n,
+                "controller": name,
+                "seeds": len(runs),
+                "fraction_in_triangle": float(np.mean([o["fraction_in_triangle"] for o in runs])),
+                "mean_degree": float(np.mean([o["mean_degree"] for o in runs])),
+                "links_lost": float(np.mean([o["links_lost"] for o in runs])),
+                "centroid_drift": float(np.mean([o["centroid_drift"] for o in runs])),
+                "converged": len(times),
+                "converge_time_s": float(np.mean(times)) if times else None,
+            }
+        )
+    return rows
+
+
+class Progress:
+    """A tqdm bar when tqdm is importable, else one line per finished task on ``stream``.
+
+    Args:
+        total: tasks to come.
+        enabled: ``False`` prints nothing.
+        stream: where progress goes (stderr by default, keeping stdout for results).
+    """
+
+    def __init__(self, total: int, *, enabled: bool = True, stream: TextIO | None = None) -> None:
+        self.total = total
+        self.done = 0
+        self.enabled = enabled
+        self.stream = sys.stderr if stream is None else stream
+        self._start = time.perf_counter()
+        self._bar: Any = None
+        if enabled:
+            try:
+                from tqdm import tqdm
+            except ImportError:
+                self._bar = None
+            else:
+                self._bar = tqdm(total=total, desc="reproduce", unit="task", file=self.stream)
+
+    def advance(self, label: str) -> None:
+        """Mark one task (``label``) finished."""
+        self.done += 1
+        if not self.enabled:
+            return
+        if self._bar is not None:
+            self._bar.set_postfix_str(label, refresh=False)
+            self._bar.update()
+            return
+        elapsed = time.perf_counter() - self._start
+        print(f"[{self.done}/{self.total}] {label} ({elapsed:.0f} s)", file=self.stream, flush=True)
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+
+
+def _cell(text: Any) -> str:
+    """A markdown table cell: pipes escaped, on one line."""
+    return str(text).replace("|", "\\|").replace("\n", " ")
+
+
+def _fmt(value: float | None, spec: str) -> str:
+    return "—" if value is None else format(value, spec)
+
+
+def claims_table(results: Sequence[claims.ClaimResult]) -> str:
+    """The markdown table claim / paper's statement / measured / verdict."""
+    lines = [
+        "| # | claim | paper's statement | our measured numbers | verdict |",
+        "|---|---|---|---|---|",
+    ]
+    for k, r in enumerate(results, 1):
+        claim = r.claim + (f" ([figure]({r.figure.name}))" if r.figure is not None else "")
+        verdict = r.verdict if r.verdict == "reproduced" else f"**{r.verdict}**"
+        cells = [str(k), claim, r.paper_statement, r.summary, verdict]
+        lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
+    return "\n".join(lines)
+
+
+def why_notes(results: Sequence[claims.ClaimResult]) -> str:
+    """One paragraph per claim that did not fully reproduce (empty when all did)."""
+    notes = []
+    for k, r in enumerate(results, 1):
+        if r.verdict != "reproduced":
+            notes.append(f"**{k}. {r.claim}: {r.verdict}.** {r.why}")
+    return "\n\n".join(notes)
+
+
+def extended_table(rows: Sequence[dict[str, Any]]) -> str:
+    """The markdown table of :func:`aggregate`'s rows."""
+    lines = [
+        "| scenario | N | controller | seeds | in a triangle | mean degree | links lost | "
+        "centroid drift (m) | converged | time to converge (s) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in rows:
+        cells = [
+            r["scenario"],
+            r["n_agents"],
+            "faithful `sequential`" if r["controller"] == "sequential" else f"`{r['controller']}`",
+            r["seeds"],
+            f"{r['fraction_in_triangle']:.2f}",
+            f"{r['mean_degree']:.2f}",
+            f"{r['links_lost']:.1f}",
+            f"{r['centroid_drift']:.3f}",
+            f"{r['converged']}/{r['seeds']}",
+            _fmt(r["converge_time_s"], ".0f"),
+        ]
+        lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
+    return "\n".join(lines)
+
+
+def parameters() -> dict[str, Any]:
+    """The env defaults and every reported controller's parameters, as the runs used them."""
+    env = swarm_env.parallel_env()
+    config = {name: getattr(env.config, name) for name in REPORTED_CONFIG}
+    controllers = {
+        name: {
+            k: repr(v) if not isinstance(v, (int, float)) else v
+            for k, v in make_controller(name, env).params().items()
+        }
+        for name in REPORTED_CONTROLLERS
+    }
+    return {"env": config, "controllers": controllers}
+
+
+def render_report(
+    results: Sequence[claims.ClaimResult],
+    rows: Sequence[dict[str, Any]],
+    *,
+    plan: Plan,
+    elapsed_s: float,
+    params: dict[str, Any],
+    workers: int = 1,
+) -> str:
+    """The text of ``REPRODUCTION.md``."""
+    counts = {v: sum(r.verdict == v for r in results) for v in claims.VERDICTS}
+    command = "swarm-env reproduce --out DIR" + (" --quick" if plan.label == "quick" else "")
+    out = [
+        "# Reproduction of *Distributed control of compact formations for multi-robot swarms*",
+        "",
+    ]
+    if plan.label == "quick":
+        out += [
+            "> **QUICK MODE.** Fewer seeds, shortened budgets and N = "
+            + ", ".join(map(str, plan.ext_agents))
+            + " only in the extended table: a check of the pipeline, not the reported numbers. "
+            "Run without `--quick` for those.",
+            "",
+        ]
+    budget = params["env"]["max_steps"] if plan.ext_max_steps is None else plan.ext_max_steps
+    out += [
+        f"Generated by `{command}` ({plan.label} plan) in {elapsed_s:.0f} s with {workers} "
+        f"worker process{'es' if workers > 1 else ''}. Every number below is "
+        "measured by `baselines/claims.py`, the same code `tests/test_paper_claims.py` asserts "
+        "on, with the env's and the controllers' defaults (listed at the end); nothing is tuned "
+        "per claim. A verdict is `reproduced` when every check of the claim holds, `partial` "
+        "when some do, `not reproduced` when none does.",
+        "",
+        f"**{counts['reproduced']} reproduced, {counts['partial']} partial, "
+        f"{counts['not reproduced']} not reproduced** (of {len(results)} claims).",
+        "",
+        "## Claims",
+        "",
+        claims_table(results),
+        "",
+    ]
+    notes = why_notes(results)
+    if notes:
+        out += ["## Why some claims did not fully reproduce", "", notes, ""]
+    seeds = claims.format_seeds(plan.ext_seeds)
+    out += [
+        "## Beyond the paper: extended vs faithful compactness",
+        "",
+        "The theory stops at N = 4. Faithful `sequential` is eq. (5.2) as the paper states it; "
+        "`extended` (baselines/extended.py, off by default) acts only between angularly adjacent "
+        "neighbours of the central agent and gives the central agent the reaction, so each "
+        "triplet's forces sum to zero. Each row is the mean over "
+        f"{seeds} of one run of at most {budget} steps ({budget * params['env']['dt']:g} s); "
+        "a run stops when every commanded speed stays below "
+        f"{params['env']['convergence_speed']:g} m/s for the loop's window. Links lost counts "
+        "every robot link broken during the run (in a robot's table at one step, beyond d2 at the "
+        "next), cumulative since the reset; centroid drift is the distance "
+        "between the swarm's centroid at the start and at the end; the time to converge "
+        "averages the converged runs only.",
+        "",
+        extended_table(rows),
+        "",
+        "## Figures",
+        "",
+    ]
+    for r in sorted(results, key=lambda r: "" if r.figure is None else r.figure.name):
+        if r.figure is not None:
+            caption = FIGURE_CAPTIONS.get(r.claim_id, r.claim)
+            out += [f"![{caption}]({r.figure.name})", "", f"*{caption}*", ""]
+    out += [
+        "## Parameters",
+        "",
+        "Env (`swarm_env.EnvConfig` defaults): "
+        + ", ".join(f"`{k} = {v!r}`" for k, v in params["env"].items())
+        + ".",
+        "",
+    ]
+    for name, p in params["controllers"].items():
+        listed = ", ".join(f"`{k} = {v}`" for k, v in p.items()) or "none"
+        out.append(f"* `{name}`: {listed}")
+    out.append("")
+    return "\n".join(out)
+
+
+def _json_default(value: Any) -> Any:
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, Path):
+        return value.name
+    raise TypeError(f"not JSON serialisable: {value!r}")
+
+
+def reproduce(
+    out_dir: str | Path, *, quick: bool = False, progress: bool = True, workers: int = 1
+) -> Path:
+    """Run every claim and the extended table; write the report and figures into ``out_dir``.
+
+    Args:
+        out_dir: output folder, created if needed; existing report files are overwritten.
+        quick: run :data:`QUICK_PLAN` (labelled as such in the report) instead of
+            :data:`FULL_PLAN`.
+        progress: show a progress bar (tqdm if importable, else lines on stderr).
+        workers: processes for the extended table's runs, ``>= 1`` (1: in this process).
+
+    Returns:
+        The path of ``REPRODUCTION.md``.
+    """
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an int >= 1, got {workers!r}")
+    start = time.perf_counter()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    plan = QUICK_PLAN if quick else FULL_PLAN
+    tasks = claim_tasks(plan, out)
+    runs_of_table = extended_tasks(plan)
+    bar = Progress(len(tasks) + len(runs_of_table), enabled=progress)
+    try:
+        memo = claims.Runs()
+        results = []
+        for label, fn, kwargs in tasks:
+            results.append(fn(runs=memo, **kwargs))
+            bar.advance(label)
+        del memo  # the claims' rollouts are no longer needed; free them before the pool forks
+        outcomes = []
+        if workers == 1:
+            for task in runs_of_table:
+                outcomes.append(_outcome(task))
+                bar.advance(f"{task[1]} on {task[0]}, N = {task[2]}, seed {task[3]}")
+        else:
+            with multiprocessing.get_context().Pool(workers) as pool:
+                for task, outcome in zip(
+                    runs_of_table, pool.imap(_outcome, runs_of_table), strict=True
+                ):
+                    outcomes.append(outcome)
+                    bar.advance(f"{task[1]} on {task[0]}, N = {task[2]}, seed {task[3]}")
+    finally:
+        bar.close()
+    rows = aggregate(outcomes)
+    params = parameters()
+    text = render_report(
+        results,
+        rows,
+        plan=plan,
+        elapsed_s=time.perf_counter() - start,
+        params=params,
+        workers=workers,
+    )
+    report = out / REPORT_NAME
+    report.write_text(text, encoding="utf-8")
+    payload = {
+        "plan": asdict(plan),
+        "parameters": params,
+        "claims": [asdict(r) for r in results],
+        "extended": {"rows": rows, "runs": outcomes},
+    }
+    (out / JSON_NAME).write_text(
+        json.dumps(payload, indent=1, default=_json_default) + "\n", encoding="utf-8"
+    )
+    return report

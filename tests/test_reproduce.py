@@ -1,0 +1,253 @@
+"""Tests of baselines.reproduce and ``swarm-env reproduce``: one quick end-to-end report, units."""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import re
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from baselines import claims, reproduce
+from baselines.cli import add_reproduce_command
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    tomllib = pytest.importorskip("tomli")
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+MAX_FIGURE_BYTES = 500_000
+"""Figures are committed with the report: each stays under 500 kB."""
+QUICK_WORKERS = 2
+"""The quick run spreads its extended runs over a pool, so the pool path is exercised too."""
+
+
+def parser() -> argparse.ArgumentParser:
+    """A parser with only the reproduce subcommand (independent of installed entry points)."""
+    p = argparse.ArgumentParser(prog="swarm-env")
+    add_reproduce_command(p.add_subparsers(dest="command", required=True))
+    return p
+
+
+@pytest.fixture(scope="module")
+def quick_report(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
+    """The quick report, written once through the CLI handler; (out dir, stdout)."""
+    out = tmp_path_factory.mktemp("reproduction")
+    args = parser().parse_args(
+        [
+            "reproduce",
+            "--out",
+            str(out),
+            "--quick",
+            "--no-progress",
+            "--workers",
+            str(QUICK_WORKERS),
+        ]
+    )
+    stdout = io.StringIO()
+    old, sys.stdout = sys.stdout, stdout
+    try:
+        assert args.func(args) == 0
+    finally:
+        sys.stdout = old
+    return out, stdout.getvalue()
+
+
+def table_rows(text: str, header: str) -> list[list[str]]:
+    """Cells of the markdown table whose header row starts with ``header``."""
+    lines = text.splitlines()
+    start = next(k for k, line in enumerate(lines) if line.startswith(header))
+    rows = []
+    for line in lines[start + 2 :]:
+        if not line.startswith("|"):
+            break
+        rows.append([c.strip() for c in re.split(r"(?<!\\)\|", line)[1:-1]])
+    return rows
+
+
+# ---------------------------------------------------------------------------------------------
+# The quick end-to-end report.
+
+
+def test_quick_report_is_written_and_labelled(quick_report: tuple[Path, str]) -> None:
+    out, stdout = quick_report
+    report = out / reproduce.REPORT_NAME
+    assert stdout.strip() == f"report: {report}"
+    text = report.read_text(encoding="utf-8")
+    assert "QUICK MODE" in text.splitlines()[2]
+    assert "--quick" in text
+
+
+def test_quick_report_has_one_row_per_claim(quick_report: tuple[Path, str]) -> None:
+    out, _ = quick_report
+    text = (out / reproduce.REPORT_NAME).read_text(encoding="utf-8")
+    rows = table_rows(text, "| # | claim |")
+    payload = json.loads((out / reproduce.JSON_NAME).read_text(encoding="utf-8"))
+    n_claims = len(reproduce.claim_tasks(reproduce.QUICK_PLAN, out))
+    assert len(rows) == len(payload["claims"]) == n_claims
+    for row, claim in zip(rows, payload["claims"], strict=True):
+        assert len(row) == 5
+        assert row[4].strip("*") == claim["verdict"] in claims.VERDICTS
+        assert claim["measured"]["checks"], claim["claim_id"]
+
+
+def test_every_partial_claim_has_a_why_note(quick_report: tuple[Path, str]) -> None:
+    out, _ = quick_report
+    text = (out / reproduce.REPORT_NAME).read_text(encoding="utf-8")
+    payload = json.loads((out / reproduce.JSON_NAME).read_text(encoding="utf-8"))
+    not_reproduced = [c for c in payload["claims"] if c["verdict"] != "reproduced"]
+    # The quick plan's cluster seeds 8 and 9 end outside F, and Table 1 never fully reproduces.
+    assert {c["claim_id"] for c in not_reproduced} >= {"thm-3.2-random", "table-1"}
+    for c in not_reproduced:
+        assert c["why"] and c["why"] in text, c["claim_id"]
+
+
+def test_quick_report_figures_exist_and_are_small(quick_report: tuple[Path, str]) -> None:
+    out, _ = quick_report
+    text = (out / reproduce.REPORT_NAME).read_text(encoding="utf-8")
+    for name in reproduce.FIGURES.values():
+        path = out / name
+        data = path.read_bytes()
+        assert data.startswith(PNG_SIGNATURE), name
+        assert len(data) < MAX_FIGURE_BYTES, (name, len(data))
+        assert f"]({name})" in text, name
+
+
+def test_quick_extended_table_has_every_cell(quick_report: tuple[Path, str]) -> None:
+    out, _ = quick_report
+    text = (out / reproduce.REPORT_NAME).read_text(encoding="utf-8")
+    rows = table_rows(text, "| scenario | N |")
+    plan = reproduce.QUICK_PLAN
+    expected = len(plan.ext_scenarios) * len(plan.ext_agents) * len(reproduce.EXTENDED_CONTROLLERS)
+    assert len(rows) == expected
+    assert {r[0] for r in rows} == set(plan.ext_scenarios)
+    for r in rows:
+        assert 0.0 <= float(r[4]) <= 1.0
+        assert r[8] in {f"{k}/{len(plan.ext_seeds)}" for k in range(len(plan.ext_seeds) + 1)}
+
+
+# ---------------------------------------------------------------------------------------------
+# Units.
+
+
+def outcome(controller: str, seed: int, time_s: float | None, **values: float) -> dict[str, Any]:
+    base = {
+        "scenario": "chain",
+        "controller": controller,
+        "n_agents": 7,
+        "seed": seed,
+        "steps": 10,
+        "fraction_in_triangle": 1.0,
+        "mean_degree": 2.0,
+        "links_lost": 0,
+        "centroid_drift": 0.0,
+        "converge_time_s": time_s,
+    }
+    return {**base, **values}
+
+
+def test_aggregate_by_hand() -> None:
+    rows = reproduce.aggregate(
+        [
+            outcome("sequential", 0, None, fraction_in_triangle=0.5, links_lost=2),
+            outcome("sequential", 1, None, fraction_in_triangle=1.0, links_lost=1),
+            outcome("extended", 0, 10.0, centroid_drift=0.2),
+            outcome("extended", 1, None, centroid_drift=0.4),
+            outcome("extended", 2, 30.0, centroid_drift=0.6),
+        ]
+    )
+    assert [r["controller"] for r in rows] == ["sequential", "extended"]
+    seq, ext = rows
+    assert seq["seeds"] == 2 and seq["converged"] == 0 and seq["converge_time_s"] is None
+    assert seq["fraction_in_triangle"] == pytest.approx(0.75)
+    assert seq["links_lost"] == pytest.approx(1.5)
+    assert ext["seeds"] == 3 and ext["converged"] == 2
+    # The time to converge averages the converged runs only.
+    assert ext["converge_time_s"] == pytest.approx(20.0)
+    assert ext["centroid_drift"] == pytest.approx(0.4)
+    table = reproduce.extended_table(rows)
+    assert "| 0/2 | — |" in table and "| 2/3 | 20 |" in table
+
+
+def result(verdict: str, why: str = "", summary: str = "a |b| c") -> claims.ClaimResult:
+    return claims.ClaimResult(
+        claim_id=f"id-{verdict}",
+        claim=f"claim {verdict}",
+        paper_statement="statement",
+        measured={"checks": {}},
+        summary=summary,
+        verdict=verdict,  # type: ignore[arg-type]
+        why=why,
+    )
+
+
+def test_claims_table_escapes_pipes_and_marks_verdicts() -> None:
+    table = reproduce.claims_table([result("reproduced"), result("partial", why="reason")])
+    lines = table.splitlines()
+    assert len(lines) == 4
+    assert "a \\|b\\| c" in lines[2]
+    assert lines[2].endswith("| reproduced |")
+    assert lines[3].endswith("| **partial** |")
+
+
+def test_why_notes_only_for_claims_not_fully_reproduced() -> None:
+    notes = reproduce.why_notes(
+        [result("reproduced"), result("not reproduced", why="no reason to hide")]
+    )
+    assert notes == "**2. claim not reproduced: not reproduced.** no reason to hide"
+    assert reproduce.why_notes([result("reproduced")]) == ""
+
+
+def test_full_report_is_not_labelled_quick() -> None:
+    params = {"env": {"max_steps": 3000, "dt": 0.05, "convergence_speed": 1e-3}, "controllers": {}}
+    text = reproduce.render_report(
+        [result("reproduced")], [], plan=reproduce.FULL_PLAN, elapsed_s=1.0, params=params
+    )
+    assert "QUICK" not in text
+    assert "`swarm-env reproduce --out DIR` (full plan)" in text
+    assert "**1 reproduced, 0 partial, 0 not reproduced**" in text
+
+
+def test_progress_falls_back_to_lines_without_tqdm(monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setitem(sys.modules, "tqdm", None)  # makes `from tqdm import tqdm` fail
+    stream = io.StringIO()
+    bar = reproduce.Progress(2, stream=stream)
+    bar.advance("first")
+    bar.advance("second")
+    bar.close()
+    lines = stream.getvalue().splitlines()
+    assert [line.split(" (")[0] for line in lines] == ["[1/2] first", "[2/2] second"]
+
+
+def test_progress_disabled_prints_nothing() -> None:
+    stream = io.StringIO()
+    bar = reproduce.Progress(1, enabled=False, stream=stream)
+    bar.advance("task")
+    bar.close()
+    assert stream.getvalue() == "" and bar.done == 1
+
+
+@pytest.mark.parametrize("workers", [0, -1, 1.5, True])
+def test_reproduce_rejects_bad_workers(workers: Any, tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="workers must be an int >= 1"):
+        reproduce.reproduce(tmp_path, workers=workers)
+    assert not (tmp_path / reproduce.REPORT_NAME).exists()
+
+
+def test_cli_requires_out() -> None:
+    with pytest.raises(SystemExit):
+        parser().parse_args(["reproduce"])
+    args = parser().parse_args(["reproduce", "--out", "x"])
+    assert args.out == Path("x") and not args.quick and args.workers == 1
+
+
+def test_entry_point_is_declared() -> None:
+    pyproject = tomllib.loads((REPO_ROOT / "pyproject.toml").read_text(encoding="utf-8"))
+    commands = pyproject["project"]["entry-points"]["swarm_env.commands"]
+    assert commands["reproduce"] == "baselines.cli:add_reproduce_command"
