@@ -48,10 +48,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from baselines.protocol import rot_cw
+from swarm_env.geometry import rot_cw
+from swarm_env.metrics import TARGET_ANGLE
 
-TARGET_ANGLE: float = math.pi / 3
-"""Inter-agent angle of an equilateral triangle (rad)."""
 STAR_ANGLE: float = 2.0 * math.pi / 3
 """Inter-agent angle of Theorem 4.2's singular star (rad)."""
 DEFAULT_GAIN: float = 1.0

@@ -28,9 +28,10 @@ from __future__ import annotations
 import numpy as np
 
 from baselines.compactness import ConstantGain, Gain, VariableGain, chi, compactness_velocity
-from baselines.protocol import ObsView, read_view, register, rot_cw
+from baselines.protocol import ObsView, read_view, register
 from baselines.sequential import SequentialController, sequential_gate
 from swarm_env.config import EnvConfig
+from swarm_env.geometry import rot_cw
 from swarm_env.links import CONFINED
 from swarm_env.observations import ObservationLayout
 

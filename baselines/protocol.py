@@ -132,11 +132,6 @@ def read_view(layout: ObservationLayout, obs: np.ndarray) -> ObsView:
     )
 
 
-def rot_cw(v: np.ndarray) -> np.ndarray:
-    """The paper's ``R_ot``, the clockwise quarter turn ``(x, y) -> (y, -x)`` on the last axis."""
-    return np.stack([v[..., 1], -v[..., 0]], axis=-1)
-
-
 class ObservationController(ABC):
     """Base of the scripted controllers: stack, compute velocities, saturate.
 
