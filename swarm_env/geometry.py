@@ -12,12 +12,18 @@ towards ``k`` whenever ``|theta| > pi/3``.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import InitVar, dataclass
+from functools import cached_property, lru_cache
 
 import numpy as np
 
 EMPTY: int = -1
 """Node id stored in an empty neighbour slot."""
+TARGET_ANGLE: float = math.pi / 3
+"""Inter-agent angle of an equilateral triangle (rad), the compactness reference (Section 4)."""
+CONSTANT_CACHE_SIZE: int = 64
+"""Configurations whose constant masks and radii are kept (they cost more to build than to use)."""
 
 
 def pairwise(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -33,6 +39,11 @@ def pairwise(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     q = positions[:, None, :, :] - positions[:, :, None, :]
     beta = np.einsum("...k,...k->...", q, q)
     return q, beta
+
+
+def angle_error(theta: np.ndarray) -> np.ndarray:
+    """| |theta| - pi/3 | (rad), the compactness error of a triplet."""
+    return np.abs(np.abs(theta) - TARGET_ANGLE)
 
 
 def cross2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -71,12 +82,12 @@ class NeighborTable:
     n_in_range: np.ndarray  # (B, N) int64 nodes (robots + relays) in range, before truncation
     nearest: np.ndarray  # (B, N) distance to the closest other robot (m), inf when N == 1
 
-    @property
+    @cached_property
     def robot(self) -> np.ndarray:
         """(B, N, K) bool: slot holds a robot neighbour."""
         return self.valid & ~self.is_relay
 
-    @property
+    @cached_property
     def overflow(self) -> np.ndarray:
         """(B, N) int64 nodes in range left out of the table."""
         return self.n_in_range - self.valid.sum(axis=-1)
@@ -108,31 +119,44 @@ def neighbor_table(
     """
     batch, n, _ = positions.shape
     nodes = node_positions(positions, relay_positions)
+    n_nodes = nodes.shape[1]
     q = nodes[:, None, :, :] - positions[:, :, None, :]  # (B, N, N + R, 2)
     beta = np.einsum("...k,...k->...", q, q)
-    radius_sq = np.concatenate([np.full(n, d2 * d2), np.asarray(relay_ranges, float) ** 2])
-    in_range = beta <= radius_sq
-    self_mask = np.eye(n, nodes.shape[1], dtype=bool)
-    in_range &= ~self_mask
-    robot_beta = np.where(self_mask[:, :n], np.inf, beta[..., :n])
+    not_self = _off_self(n, n_nodes)
+    in_range = beta <= _radius_sq(n, relay_ranges, d2)
+    in_range &= not_self
+    robot_beta = np.where(not_self[:, :n], beta[..., :n], np.inf)
     nearest = np.sqrt(robot_beta.min(axis=-1)) if n > 1 else np.full((batch, n), np.inf)
 
     key = np.where(in_range, beta, np.inf)
-    k = min(max_neighbors, nodes.shape[1])
+    k = min(max_neighbors, n_nodes)
     order = np.argsort(key, axis=-1, kind="stable")[..., :k]
-    valid = np.take_along_axis(in_range, order, axis=-1)
-    ids = np.where(valid, order, EMPTY)
-    table = NeighborTable(
+    # Flat positions of the picked columns: one take per field (take_along_axis builds its index
+    # grid anew on every call).
+    flat = order + (np.arange(batch * n) * n_nodes).reshape(batch, n, 1)
+    valid = in_range.ravel().take(flat)
+    # Tables are built at their full K slots (fewer nodes than K leave the tail empty).
+    shape = (batch, n, max_neighbors)
+    ids = np.full(shape, EMPTY)
+    np.copyto(ids[..., :k], order, where=valid)
+    rel = np.zeros(shape + (2,))
+    np.copyto(rel[..., :k, :], q.reshape(-1, 2).take(flat, axis=0), where=valid[..., None])
+    beta_table = np.zeros(shape)
+    np.copyto(beta_table[..., :k], beta.ravel().take(flat), where=valid)
+    valid_table = np.zeros(shape, bool)
+    valid_table[..., :k] = valid
+    is_relay = np.zeros(shape, bool)
+    is_relay[..., :k] = valid & (order >= n)
+    return NeighborTable(
         ids=ids,
-        rel=np.where(valid[..., None], np.take_along_axis(q, order[..., None], axis=-2), 0.0),
-        beta=np.where(valid, np.take_along_axis(beta, order, axis=-1), 0.0),
-        valid=valid,
-        is_relay=valid & (order >= n),
+        rel=rel,
+        beta=beta_table,
+        valid=valid_table,
+        is_relay=is_relay,
         degree=in_range[..., :n].sum(axis=-1),
         n_in_range=in_range.sum(axis=-1),
         nearest=nearest,
     )
-    return pad_table(table, max_neighbors)
 
 
 def pad_table(table: NeighborTable, max_neighbors: int) -> NeighborTable:
@@ -204,7 +228,23 @@ def adjacent(
 
 def _radius_sq(n: int, relay_ranges: np.ndarray, d2: float) -> np.ndarray:
     """(N + R,) squared link radius of each node: d2^2 for robots, range^2 for relays."""
-    return np.concatenate([np.full(n, d2 * d2), np.asarray(relay_ranges, float) ** 2])
+    return _radius_sq_of(n, tuple(np.asarray(relay_ranges, float).tolist()), d2)
+
+
+@lru_cache(maxsize=CONSTANT_CACHE_SIZE)
+def _radius_sq_of(n: int, relay_ranges: tuple[float, ...], d2: float) -> np.ndarray:
+    """:func:`_radius_sq`, built once per configuration (read-only)."""
+    out = np.concatenate([np.full(n, d2 * d2), np.asarray(relay_ranges, float) ** 2])
+    out.flags.writeable = False
+    return out
+
+
+@lru_cache(maxsize=CONSTANT_CACHE_SIZE)
+def _off_self(n: int, n_nodes: int) -> np.ndarray:
+    """(N, N + R) read-only bool, False where a robot's row meets its own column."""
+    mask = ~np.eye(n, n_nodes, dtype=bool)
+    mask.flags.writeable = False
+    return mask
 
 
 def neighbour_rows(table: NeighborTable) -> np.ndarray:
@@ -231,30 +271,89 @@ def slot_of(
 ) -> np.ndarray:
     """Where node ``nodes`` sits in the table of flat row ``rows``: slot + 1, or 0 if absent.
 
-    ``rows`` (flat rows, ``B * N`` for none) and ``nodes`` (node ids >= 0) broadcast together.
-    Node ids are unique within a table, so the answer is well defined. With few nodes a dense
-    (B * N + 1, N + R) slot map answers by one gather; it is never larger than one
-    (B, N, K, K, K) array (``N + R <= K^3``). Larger swarms compare against each of the K slots
-    in turn, O(N K^3) time but O(N K^2) memory, so nothing is (N, N). ``dense`` forces a path
-    (both give identical answers).
+    ``rows`` (flat rows, ``B * N`` for none) and ``nodes`` (node ids >= 0; an id no table holds
+    reads 0) broadcast together. Node ids are unique within a table, so the answer is well
+    defined. With few nodes a dense (B * N + 1, N + R) slot map answers by one gather; it is never
+    larger than one (B, N, K, K, K) array (``N + R <= K^3``). Larger swarms compare against each of
+    the K slots in turn, O(N K^3) time but O(N K^2) memory, so nothing is (N, N). ``dense`` forces
+    a path (both give identical answers).
     """
     batch, n, k_slots = table.ids.shape
     dtype = np.min_scalar_type(k_slots)
     # The map spans every node id present in the tables or the queries.
     width = max(int(table.ids.max(initial=0)), int(np.max(nodes, initial=0))) + 1
     if dense if dense is not None else width <= k_slots**3:
-        slots = np.zeros((batch * n + 1, width), dtype)
-        valid = table.valid
-        row = np.broadcast_to(np.arange(batch * n).reshape(batch, n, 1), valid.shape)[valid]
-        slot = np.broadcast_to(np.arange(1, k_slots + 1, dtype=dtype), valid.shape)[valid]
-        slots[row, table.ids[valid]] = slot
-        return slots[rows, nodes]
+        # One spare column per row takes the writes of the empty slots, so the map is filled
+        # without a boolean mask; queries (ids < width) never read it. The last row is the
+        # sentinel's, all zeros.
+        stride = width + 1
+        slots = np.zeros((batch * n + 1) * stride, dtype)
+        target = np.where(table.valid, table.ids, width).reshape(batch * n, k_slots)
+        target += (np.arange(batch * n) * stride)[:, None]
+        slots[target] = np.arange(1, k_slots + 1, dtype=dtype)
+        return slots.take(rows * stride + nodes)
     ids = take_rows(table.ids, rows, EMPTY)  # (..., K)
     out = np.zeros(np.broadcast_shapes(rows.shape, nodes.shape), dtype)
     # One (B, N, K, K) pass per slot: a (B, N, K, K, K) match would cost K times the memory.
     for u in range(k_slots):
-        out = np.where(ids[..., u] == nodes, dtype.type(u + 1), out)
+        np.putmask(out, ids[..., u] == nodes, dtype.type(u + 1))
     return out
+
+
+@lru_cache(maxsize=CONSTANT_CACHE_SIZE)
+def _off_diagonal(k_slots: int) -> np.ndarray:
+    """(K, K) read-only bool, True off the diagonal: slot pairs ``s != t``."""
+    mask = ~np.eye(k_slots, dtype=bool)
+    mask.flags.writeable = False
+    return mask
+
+
+def _absent_node(table: NeighborTable) -> int:
+    """A node id that no table holds (queries for it read slot 0)."""
+    return int(table.ids.max(initial=0)) + 1
+
+
+def pair_slots(table: NeighborTable) -> tuple[np.ndarray, np.ndarray]:
+    """The slot lookups that the triplets and the 2-hop view share, by one :func:`slot_of` call.
+
+    Args:
+        table: the neighbour table.
+
+    Returns:
+        ``rows`` (B, N, K), from :func:`neighbour_rows`, and ``slots`` (B, N, K, K + 1) uint8:
+        entry ``[s, t]`` for ``t < K`` is slot + 1 of the node in this robot's slot ``t`` within
+        the table of the robot in its slot ``s``, entry ``[s, K]`` is slot + 1 of this robot
+        itself there; 0 where the node is absent, slot ``s`` holds no robot or slot ``t`` is empty.
+    """
+    batch, n, k_slots = table.ids.shape
+    rows = neighbour_rows(table)
+    nodes = np.empty((batch, n, 1, k_slots + 1), np.int64)
+    nodes[..., 0, :k_slots] = np.where(table.valid, table.ids, _absent_node(table))
+    nodes[..., 0, k_slots] = np.arange(n)
+    return rows, slot_of(table, rows[..., :, None], nodes)
+
+
+def slot_angles(table: NeighborTable) -> np.ndarray:
+    """(B, N, K, K) signed angle at each robot from its slot ``s`` to its slot ``t`` (rad).
+
+    Computed where both slots hold a node, 0 elsewhere: the triplet angles and, read from the
+    centre's row, the 2-hop angles. Equal bit for bit to :func:`signed_angle` of the two slots'
+    vectors; only those entries are evaluated (most tables are partly empty).
+    """
+    batch, n, k_slots = table.ids.shape
+    valid = table.valid.reshape(-1, k_slots)
+    pick = np.flatnonzero(valid[:, :, None] & valid[:, None, :])  # flat (b, i, s, t)
+    x = np.ascontiguousarray(table.rel[..., 0]).ravel()
+    y = np.ascontiguousarray(table.rel[..., 1]).ravel()
+    row = pick // k_slots  # flat (b, i, s)
+    other = pick // (k_slots * k_slots) * k_slots + (pick - row * k_slots)  # flat (b, i, t)
+    xs, ys, xt, yt = x[row], y[row], x[other], y[other]
+    # cross2 and einsum's dot term by term; einsum's sum starts from +0.0, hence its + 0.0.
+    cross = xs * yt - ys * xt + 0.0
+    dot = xs * xt + ys * yt + 0.0
+    out = np.zeros(batch * n * k_slots * k_slots)
+    out[pick] = np.arctan2(cross, dot)
+    return out.reshape(batch, n, k_slots, k_slots)
 
 
 @dataclass(frozen=True)
@@ -269,10 +368,20 @@ class Triplets:
     pair: np.ndarray  # (B, N, K, K) bool, s != t and both slots hold robots
     complete: np.ndarray  # (B, N, K, K) bool, i and k are also neighbours (Definition 2.2)
 
-    @property
+    @cached_property
     def connected(self) -> np.ndarray:
         """(B, N, K, K) bool: Connected Triplet, i and k not neighbours (Definition 2.1)."""
         return self.pair & ~self.complete
+
+    @cached_property
+    def connected_error(self) -> np.ndarray:
+        """(B, N, K, K) :func:`angle_error` of each Connected Triplet (rad), 0 elsewhere."""
+        return np.where(self.connected, angle_error(self.theta), 0.0)
+
+    @cached_property
+    def complete_per_centre(self) -> np.ndarray:
+        """(B, N) int64 ordered slot pairs of each centre that are Complete Triplets."""
+        return self.complete.sum(axis=(-1, -2))
 
 
 def central_triplets(positions: np.ndarray, table: NeighborTable, d2: float) -> Triplets:
@@ -283,22 +392,48 @@ def central_triplets(positions: np.ndarray, table: NeighborTable, d2: float) -> 
         table: the neighbour table.
         d2: sensing radius (m).
     """
+    rows, slots = pair_slots(table)
+    return _triplets(positions, table, d2, rows, slots, slot_angles(table))
+
+
+def _triplets(
+    positions: np.ndarray,
+    table: NeighborTable,
+    d2: float,
+    rows: np.ndarray,
+    slots: np.ndarray,
+    angles: np.ndarray,
+) -> Triplets:
+    """:func:`central_triplets` from the shared lookups of :func:`pair_slots` and the angles."""
     robot = table.robot
     k_slots = robot.shape[-1]
-    pair = robot[..., :, None] & robot[..., None, :] & ~np.eye(k_slots, dtype=bool)
-    theta = signed_angle(table.rel[..., :, None, :], table.rel[..., None, :, :])
-    ids = np.where(robot, table.ids, 0)
-    rows = neighbour_rows(table)
+    pair = robot[..., :, None] & robot[..., None, :] & _off_diagonal(k_slots)
     # k in i's table means linked (the table holds exactly the nodes with beta <= d2^2, by the
     # same formula); k absent is unlinked unless i's table overflowed, where only the distance
     # can tell.
-    complete = pair & (slot_of(table, rows[..., :, None], ids[..., None, :]) > 0)
-    unsure = pair & ~complete & take_rows(table.overflow > 0, rows, False)[..., :, None]
-    if unsure.any():
-        b, c, s, t = np.nonzero(unsure)
-        diff = positions[b, ids[b, c, t]] - positions[b, ids[b, c, s]]
+    complete = pair & (slots[..., :k_slots] > 0)
+    overflowed = table.overflow > 0
+    if overflowed.any():
+        # Only centres with an overflowed robot neighbour can hold such a triplet.
+        near = take_rows(overflowed, rows, False)  # (B, N, K): slot s's robot overflowed
+        b, c = np.nonzero(near.any(axis=-1))
+        f, s, t = np.nonzero(pair[b, c] & ~complete[b, c] & near[b, c][..., :, None])
+        b, c = b[f], c[f]
+        diff = positions[b, table.ids[b, c, t]] - positions[b, table.ids[b, c, s]]
         complete[b, c, s, t] = np.einsum("...k,...k->...", diff, diff) <= d2 * d2
-    return Triplets(theta=np.where(pair, theta, 0.0), pair=pair, complete=complete)
+    return Triplets(theta=np.where(pair, angles, 0.0), pair=pair, complete=complete)
+
+
+def slot_values(values: np.ndarray) -> np.ndarray:
+    """(B * N + 1, K + 1) per-slot ``values`` (B, N, K) indexed by ``[flat row, slot + 1]``.
+
+    Column 0 (absent) and the sentinel row read zeros, so a slot lookup of :func:`slot_of` reads
+    the value of the slot it found, or 0.
+    """
+    batch, n, k_slots = values.shape
+    out = np.zeros((batch * n + 1, k_slots + 1), values.dtype)
+    out[:-1, 1:] = values.reshape(batch * n, k_slots)
+    return out
 
 
 @dataclass(frozen=True)
@@ -308,18 +443,70 @@ class HopTable:
     Entry ``(s, t)`` of robot ``i`` is node ``k`` in slot ``t`` of ``j``'s table. Relays report
     nothing (their rows are empty). ``theta`` is ``theta_ijk`` measured by ``j`` (Section 4.2.1:
     "the central vertex ... can transmit this information to its neighbours").
+
+    The fields are the compact form (flat rows and slot lookups into the neighbour table); the
+    (B, N, K, K) views ``ids``, ``rel``, ``valid``, ``is_self``, ``is_relay``, ``phase``,
+    ``my_phase`` and ``pair_phase`` are read from it on first use.
     """
 
-    ids: np.ndarray  # (B, N, K, K) node ids k, EMPTY where invalid
-    rel: np.ndarray  # (B, N, K, K, 2) q_k - q_j (m), zeros where invalid
-    valid: np.ndarray  # (B, N, K, K) bool
-    is_self: np.ndarray  # (B, N, K, K) bool, k == i
-    is_relay: np.ndarray  # (B, N, K, K) bool, k is a relay
+    rows: np.ndarray  # (B, N, K) int64 flat row b * N + j of the robot in slot s, B * N if none
+    self_slot: np.ndarray  # (B, N, K) uint8 slot + 1 of i in j's table, 0 if absent or no robot
+    my_slot: np.ndarray  # (B, N, K, K) uint8 slot + 1 of k in i's own table, 0 if none or k == i
+    pair_slot: np.ndarray  # (B, N, K, K) uint8 slot + 1 of robot t in robot s's table, else 0
     is_my_neighbor: np.ndarray  # (B, N, K, K) bool, k != i is also linked to i
     theta: np.ndarray  # (B, N, K, K) signed theta_ijk at j (rad), 0 where invalid or k == i
-    phase: np.ndarray  # (B, N, K, K) int8 phase of link j-k (swarm_env.links)
-    my_phase: np.ndarray  # (B, N, K, K) int8 phase of this robot's own link i-k (NONE if none)
-    pair_phase: np.ndarray  # (B, N, K, K) int8 phase of link s-t of i's neighbours, as s has it
+    source: InitVar[NeighborTable]
+    """The neighbour table the hop is read from."""
+    source_phase: InitVar[np.ndarray]
+    """(B, N, K) int8 link phases of the table's slots."""
+
+    def __post_init__(self, source: NeighborTable, source_phase: np.ndarray) -> None:
+        object.__setattr__(self, "_source", source)
+        object.__setattr__(self, "_source_phase", source_phase)
+
+    @cached_property
+    def ids(self) -> np.ndarray:
+        """(B, N, K, K) node ids k, EMPTY where invalid."""
+        return take_rows(self._source.ids, self.rows, EMPTY)
+
+    @cached_property
+    def rel(self) -> np.ndarray:
+        """(B, N, K, K, 2) q_k - q_j (m), zeros where invalid."""
+        return take_rows(self._source.rel, self.rows, 0.0)
+
+    @cached_property
+    def valid(self) -> np.ndarray:
+        """(B, N, K, K) bool: neighbour s reports a node in its slot t."""
+        return take_rows(self._source.valid, self.rows, False)
+
+    @cached_property
+    def is_self(self) -> np.ndarray:
+        """(B, N, K, K) bool: k == i."""
+        k_slots = self.rows.shape[-1]
+        return self.self_slot[..., None] == np.arange(1, k_slots + 1, dtype=self.self_slot.dtype)
+
+    @cached_property
+    def is_relay(self) -> np.ndarray:
+        """(B, N, K, K) bool: k is a relay."""
+        return take_rows(self._source.is_relay, self.rows, False)
+
+    @cached_property
+    def phase(self) -> np.ndarray:
+        """(B, N, K, K) int8 phase of link j-k (swarm_env.links)."""
+        return take_rows(self._source_phase, self.rows, 0).astype(np.int8, copy=False)
+
+    @cached_property
+    def my_phase(self) -> np.ndarray:
+        """(B, N, K, K) int8 phase of this robot's own link i-k (NONE if none)."""
+        batch, n, _ = self.rows.shape
+        own = np.arange(batch * n).reshape(batch, n, 1, 1)
+        return slot_values(self._source_phase)[own, self.my_slot].astype(np.int8, copy=False)
+
+    @cached_property
+    def pair_phase(self) -> np.ndarray:
+        """(B, N, K, K) int8 phase of link s-t of i's neighbours, as s has it."""
+        phase_of = slot_values(self._source_phase)
+        return phase_of[self.rows[..., :, None], self.pair_slot].astype(np.int8, copy=False)
 
 
 def hop_table(
@@ -340,49 +527,88 @@ def hop_table(
         phase: (B, N, K) int8 link phases of the table's slots.
         d2: sensing radius (m).
     """
+    return two_hop(positions, relay_positions, relay_ranges, table, phase, d2)[1]
+
+
+def two_hop(
+    positions: np.ndarray,
+    relay_positions: np.ndarray,
+    relay_ranges: np.ndarray,
+    table: NeighborTable,
+    phase: np.ndarray,
+    d2: float,
+) -> tuple[Triplets, HopTable]:
+    """:func:`central_triplets` and :func:`hop_table` at once, sharing their lookups and angles.
+
+    Args: as :func:`hop_table`.
+    """
+    rows, slots = pair_slots(table)
+    angles = slot_angles(table)
+    triplets = _triplets(positions, table, d2, rows, slots, angles)
+    return triplets, _hop(positions, relay_positions, relay_ranges, table, phase, d2, rows, slots,
+                          angles)
+
+
+def _hop(
+    positions: np.ndarray,
+    relay_positions: np.ndarray,
+    relay_ranges: np.ndarray,
+    table: NeighborTable,
+    phase: np.ndarray,
+    d2: float,
+    rows: np.ndarray,
+    slots: np.ndarray,
+    angles: np.ndarray,
+) -> HopTable:
+    """:func:`hop_table` from the shared lookups of :func:`pair_slots` and the slot angles."""
     robot = table.robot
     batch, n, k_slots = table.ids.shape
-    # Empty slots of a table hold EMPTY ids, zeros and NONE phases, and non-robot slots read the
-    # sentinel row, so every gathered field is already masked.
-    rows = neighbour_rows(table)  # (B, N, K)
-    valid = take_rows(table.valid, rows, False)  # (B, N, K, K)
-    ids = take_rows(table.ids, rows, EMPTY)
-    rel = take_rows(table.rel, rows, 0.0)
-    hop_phase = take_rows(phase, rows, 0).astype(np.int8, copy=False)
-    i = np.arange(n)[None, :, None, None]
-    is_self = valid & (ids == i)
-    others = valid & ~is_self
-    k = np.where(others, ids, 0)  # masked entries point anywhere valid; `others` hides them
-    own = np.arange(batch * n).reshape(batch, n, 1, 1)
-    # phase_of[row, slot + 1] is that slot's phase; column 0 (absent) and the sentinel read NONE.
-    phase_of = np.zeros((batch * n + 1, k_slots + 1), np.int8)
-    phase_of[:-1, 1:] = phase.reshape(batch * n, k_slots)
-    my_slot = slot_of(table, own, k)
-    my_phase = np.where(others, phase_of[own, my_slot], 0).astype(np.int8)
+    self_slot = np.ascontiguousarray(slots[..., k_slots])
+    # Robot i's entry (s, t) is row (j, u) of j's own lookups, u being i's slot in j's table:
+    # slots[j, u, t] is where j's t-th node sits in i's table, and angles[j, u, t] is theta_ijk
+    # as j measures it (q_ji is the same vector as -q_ij, bit for bit, unless a component is 0).
+    # A zero sentinel row answers for slots without a robot.
+    sentinel = batch * n * k_slots
+    pick = np.where(self_slot > 0, rows * k_slots + self_slot - 1, sentinel)
+    by_row = np.zeros((sentinel + 1, k_slots), slots.dtype)
+    by_row[:-1] = slots[..., :k_slots].reshape(-1, k_slots)
+    my_slot = by_row.take(pick, axis=0)
+    by_row = np.zeros((sentinel + 1, k_slots))
+    by_row[:-1] = angles.reshape(-1, k_slots)
+    theta = by_row.take(pick, axis=0)
+    # Where j's table dropped i (it overflowed) or a component of q_ij is exactly 0 (its sign of
+    # zero could differ from q_ji's), look up and measure directly.
+    redo = robot & ((self_slot == 0) | (table.rel[..., 0] == 0.0) | (table.rel[..., 1] == 0.0))
+    if redo.any():
+        b, c, s = np.nonzero(redo)
+        j_rows = rows[b, c, s]
+        ids_j = table.ids.reshape(-1, k_slots)[j_rows]
+        others = table.valid.reshape(-1, k_slots)[j_rows] & (ids_j != c[:, None])
+        nodes = np.where(others, ids_j, _absent_node(table))
+        my_slot[b, c, s] = slot_of(table, (b * n + c)[:, None], nodes)
+        measured = signed_angle(-table.rel[b, c, s][:, None, :],
+                                table.rel.reshape(-1, k_slots, 2)[j_rows])
+        theta[b, c, s] = np.where(others, measured, 0.0)
     # k in i's table is linked; absent, only an overflowed table leaves the distance to decide.
     linked = my_slot > 0
-    unsure = others & ~linked & (table.overflow > 0)[..., None, None]
-    if unsure.any():
-        b, c, s, t = np.nonzero(unsure)
-        nodes = node_positions(positions, relay_positions)
-        kk = k[b, c, s, t]
-        diff = nodes[b, kk] - positions[b, c]
+    overflowed = table.overflow > 0
+    if overflowed.any():
+        b, c = np.nonzero(overflowed)
+        ids = take_rows(table.ids, rows[b, c], EMPTY)  # (F, K, K) the overflowed robots' hops
+        others = take_rows(table.valid, rows[b, c], False) & (ids != c[:, None, None])
+        f, s, t = np.nonzero(others & ~linked[b, c])
+        b, c, kk = b[f], c[f], ids[f, s, t]
+        diff = node_positions(positions, relay_positions)[b, kk] - positions[b, c]
         beta = np.einsum("...k,...k->...", diff, diff)
         linked[b, c, s, t] = beta <= _radius_sq(n, relay_ranges, d2)[kk]
-    theta = signed_angle(-table.rel[..., :, None, :], rel)
-    # Link s-t as neighbour s has it: where i's neighbour t sits in s's table.
-    t_ids = np.where(robot, table.ids, 0)[:, :, None, :]
-    pair_slot = slot_of(table, rows[..., :, None], t_ids)
-    pair_phase = np.where(robot[:, :, None, :], phase_of[rows[..., :, None], pair_slot], 0)
+    pair_slot = slots[..., :k_slots] * robot[:, :, None, :]  # robot t only
     return HopTable(
-        ids=ids,
-        rel=rel,
-        valid=valid,
-        is_self=is_self,
-        is_relay=take_rows(table.is_relay, rows, False),
-        is_my_neighbor=others & linked,
-        theta=np.where(others, theta, 0.0),
-        phase=hop_phase,
-        my_phase=my_phase,
-        pair_phase=pair_phase.astype(np.int8),
+        rows=rows,
+        self_slot=self_slot,
+        my_slot=my_slot,
+        pair_slot=pair_slot,
+        is_my_neighbor=linked,
+        theta=theta,
+        source=table,
+        source_phase=phase,
     )

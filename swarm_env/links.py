@@ -80,10 +80,10 @@ def carry_phase(
         (B, N, K) ``int8`` phases for the current table. Links not in the previous table get
         :func:`initial_phase`; a link that left the table has lost its memory.
     """
-    # (B, N, K_new, K_old): O(N K^2), the same order as the 2-hop observation.
-    match = (ids[..., :, None] == prev_ids[..., None, :]) & (prev_phase[..., None, :] != NONE)
-    seen = match.any(axis=-1) & robot
-    carried = np.where(match, prev_phase[..., None, :], NONE).max(axis=-1)
-    fresh = initial_phase(beta, robot, d1, switch_tol)
-    phase = np.where(seen, advance_phase(carried, beta, d1, switch_tol), fresh)
-    return np.where(robot, phase, NONE).astype(np.int8)
+    # (B, N, K_new, K_old): O(N K^2), the same order as the 2-hop observation. Phases other than
+    # NONE are positive, so the largest matched phase is NONE exactly when no link was carried.
+    match = ids[..., :, None] == prev_ids[..., None, :]
+    carried = (match * prev_phase[..., None, :]).max(axis=-1)
+    seen = (carried != NONE) & robot
+    fresh = initial_phase(beta, robot, d1, switch_tol)  # NONE outside robot slots
+    return np.where(seen, advance_phase(carried, beta, d1, switch_tol), fresh).astype(np.int8)

@@ -7,15 +7,20 @@ superlinear (algebraic connectivity, connectivity, hops, coverage) are computed 
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from swarm_env import graph
-from swarm_env.geometry import NeighborTable, Triplets, gather_rows
 
-TARGET_ANGLE: float = math.pi / 3
-"""Inter-agent angle of an equilateral triangle (rad), the compactness reference (Section 4)."""
+# TARGET_ANGLE and angle_error are triplet geometry (Triplets caches the errors); they stay
+# importable from here.
+from swarm_env.geometry import (  # noqa: F401
+    TARGET_ANGLE,
+    NeighborTable,
+    Triplets,
+    angle_error,
+    gather_rows,
+)
+
 ORDERINGS_PER_TRIANGLE_CENTRE: int = 2
 """A triangle appears at each centre as the ordered slot pairs (s, t) and (t, s)."""
 CENTRES_PER_TRIANGLE: int = 3
@@ -41,14 +46,15 @@ GRAPH_METRICS: tuple[str, ...] = (
 """Metrics computed on demand by :func:`graph_metrics`."""
 
 
-def angle_error(theta: np.ndarray) -> np.ndarray:
-    """| |theta| - pi/3 | (rad), the compactness error of a triplet."""
-    return np.abs(np.abs(theta) - TARGET_ANGLE)
-
-
 def triangles_per_robot(triplets: Triplets) -> np.ndarray:
     """(B, N) number of Complete Triplets (triangles) each robot is a vertex of."""
-    return triplets.complete.sum(axis=(-1, -2)) // ORDERINGS_PER_TRIANGLE_CENTRE
+    return triplets.complete_per_centre // ORDERINGS_PER_TRIANGLE_CENTRE
+
+
+def _mean_last(values: np.ndarray) -> np.ndarray:
+    """``values.mean(axis=-1)`` of integer or bool values by np.mean's own arithmetic (a float64
+    sum divided by the count) without its Python wrapper, a tenth of a small step."""
+    return np.add.reduce(values, axis=-1, dtype=np.float64) / values.shape[-1]
 
 
 def lost_links(
@@ -69,11 +75,16 @@ def lost_links(
     j = np.where(prev_robot, prev_ids, 0)
     diff = gather_rows(positions, j) - positions[:, :, None, :]
     lost = prev_robot & (np.einsum("...k,...k->...", diff, diff) > d2 * d2)
-    n = positions.shape[1]
-    i = np.arange(n)[None, :, None]
-    reverse_known = (gather_rows(prev_ids, j) == i[..., None]).any(axis=-1)
-    counted_here = lost & ((i < j) | ~reverse_known)
-    return lost.sum(axis=-1), counted_here.sum(axis=(-1, -2))
+    batch = positions.shape[0]
+    per_robot = lost.sum(axis=-1)
+    if not per_robot.any():
+        return per_robot, np.zeros(batch, np.int64)
+    # Lost links are rare: look each one up in the other end's previous table.
+    b, i, s = np.nonzero(lost)
+    j = j[b, i, s]
+    reverse_known = (prev_ids[b, j] == i[:, None]).any(axis=-1)
+    counted_here = (i < j) | ~reverse_known
+    return per_robot, np.bincount(b[counted_here], minlength=batch).astype(np.int64, copy=False)
 
 
 def step_metrics(
@@ -96,12 +107,12 @@ def step_metrics(
     """
     degree = table.degree
     per_robot_triangles = triangles_per_robot(triplets)
-    errors = np.where(triplets.connected, angle_error(triplets.theta), 0.0)
+    errors = triplets.connected_error
     return {
         "links": degree.sum(axis=-1) // 2,
-        "mean_degree": degree.mean(axis=-1),
+        "mean_degree": _mean_last(degree),
         "complete_triplets": per_robot_triangles.sum(axis=-1) // CENTRES_PER_TRIANGLE,
-        "fraction_in_triangle": (per_robot_triangles > 0).mean(axis=-1),
+        "fraction_in_triangle": _mean_last(per_robot_triangles > 0),
         "max_angle_error_deg": np.degrees(errors.max(axis=(-1, -2, -3))),
         "links_lost": np.asarray(links_lost_total),
         "min_distance": table.nearest.min(axis=-1),

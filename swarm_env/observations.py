@@ -88,7 +88,7 @@ class ObservationLayout:
         """Shape of each field."""
         return {f.name: f.shape for f in self.fields}
 
-    @property
+    @cached_property
     def size(self) -> int:
         """Length of the flat observation vector."""
         return sum(f.size for f in self.fields)
@@ -123,12 +123,22 @@ def one_hot_phase(phase: np.ndarray) -> np.ndarray:
     return (phase[..., None] == np.asarray(PHASES, dtype=phase.dtype)).astype(np.float32)
 
 
+OBS_BLOCK_ROWS: int = 128
+"""Robots whose observations are assembled at a time (speed only). A block's gathered fields
+(about 5 KiB per robot at K = 8, next to its 4.5 KiB observation row) then stay in the CPU
+cache between their gather and their copy into the observation rows. Measured (2-CPU Xeon,
+K = 8): at B * N = 32 768, 97 ms per call with blocks of 128 (about the same from 64 to 256)
+against 140 ms for whole-array passes; at N = 10 000, 30 ms against 50 ms."""
+
+
 def build_observations(
     layout: ObservationLayout,
     table: NeighborTable,
     phase: np.ndarray,
     triplets: Triplets,
     hop: HopTable,
+    *,
+    out: np.ndarray | None = None,
 ) -> np.ndarray:
     """Every robot's observation.
 
@@ -138,37 +148,67 @@ def build_observations(
         phase: (B, N, K) int8 link phases.
         triplets: triplets centred on each robot (its neighbour pairs).
         hop: the 2-hop table.
+        out: optional C-contiguous (B, N, layout.size) float32 array to write into (every entry
+            is overwritten); a new array when ``None``.
 
     Returns:
-        (B, N, layout.size) float32.
+        (B, N, layout.size) float32: ``out`` when given.
     """
-    batch, n = table.ids.shape[:2]
-    obs = np.empty((batch, n, layout.size), dtype=np.float32)
-    values = {
-        "nbr_rel_pos": table.rel,
-        "nbr_valid": table.valid,
-        "nbr_is_relay": table.is_relay,
-        "nbr_pair_linked": triplets.complete,
-        "hop_rel_pos": hop.rel,
-        "hop_valid": hop.valid,
-        "hop_is_self": hop.is_self,
-        "hop_is_relay": hop.is_relay,
-        "hop_is_my_neighbor": hop.is_my_neighbor,
-        "hop_theta": hop.theta,
+    batch, n, k = table.ids.shape
+    expected = (batch, n, layout.size)
+    if out is not None and (
+        out.shape != expected or out.dtype != np.float32 or not out.flags.c_contiguous
+    ):
+        raise ValueError(
+            f"out must be a C-contiguous float32 array of shape {expected}, got "
+            f"{out.dtype} {out.shape} (contiguous: {out.flags.c_contiguous})"
+        )
+    rows = batch * n
+    n_ph = len(PHASES)
+    # Each robot's own fields as float32 rows plus a zero sentinel row: the nbr_* fields are a
+    # robot's own rows and the hop_* fields its neighbours' rows, gathered whole and already in
+    # float32. One contiguous source per field keeps every copy into obs a long run.
+    source = {}
+    for name, value in (("rel_pos", table.rel), ("valid", table.valid),
+                        ("is_relay", table.is_relay)):
+        value = value.reshape(rows, -1)
+        source[name] = np.zeros((rows + 1, value.shape[1]), np.float32)
+        source[name][:-1] = value
+    # One-hot phases by slot + 1, so a slot lookup (0 = absent) reads zeros or the phase's row.
+    by_slot = np.zeros((rows + 1, k + 1, n_ph), np.float32)
+    for column, value in enumerate(PHASES):
+        by_slot[:-1, 1:, column] = phase.reshape(rows, k) == value
+    source["phase"] = np.ascontiguousarray(by_slot[:, 1:]).reshape(rows + 1, n_ph * k)
+    by_slot = by_slot.reshape(-1, n_ph)
+    eye = np.eye(k + 1, k, -1, dtype=np.float32)  # row slot + 1 is that slot's indicator
+    first = np.arange(rows).reshape(rows, 1, 1) * (k + 1)  # row 0 of each robot's by_slot
+    hop_rows = hop.rows.reshape(rows, k)
+    # name -> (lo, hi) -> that block's (hi - lo, ...) values.
+    fields = {
+        "nbr_rel_pos": lambda lo, hi: source["rel_pos"][lo:hi],
+        "nbr_valid": lambda lo, hi: source["valid"][lo:hi],
+        "nbr_is_relay": lambda lo, hi: source["is_relay"][lo:hi],
+        "nbr_phase": lambda lo, hi: source["phase"][lo:hi],
+        "nbr_pair_linked": lambda lo, hi: triplets.complete.reshape(rows, -1)[lo:hi],
+        "nbr_pair_phase": lambda lo, hi: by_slot.take(
+            hop_rows[lo:hi, :, None] * (k + 1) + hop.pair_slot.reshape(rows, k, k)[lo:hi], axis=0
+        ),
+        "hop_rel_pos": lambda lo, hi: source["rel_pos"].take(hop_rows[lo:hi], axis=0),
+        "hop_valid": lambda lo, hi: source["valid"].take(hop_rows[lo:hi], axis=0),
+        "hop_is_self": lambda lo, hi: eye.take(hop.self_slot.reshape(rows, k)[lo:hi], axis=0),
+        "hop_is_relay": lambda lo, hi: source["is_relay"].take(hop_rows[lo:hi], axis=0),
+        "hop_is_my_neighbor": lambda lo, hi: hop.is_my_neighbor.reshape(rows, -1)[lo:hi],
+        "hop_theta": lambda lo, hi: hop.theta.reshape(rows, -1)[lo:hi],
+        "hop_phase": lambda lo, hi: source["phase"].take(hop_rows[lo:hi], axis=0),
+        "hop_my_phase": lambda lo, hi: by_slot.take(
+            first[lo:hi] + hop.my_slot.reshape(rows, k, k)[lo:hi], axis=0
+        ),
     }
-    phases = {
-        "nbr_phase": phase,
-        "nbr_pair_phase": hop.pair_phase,
-        "hop_phase": hop.phase,
-        "hop_my_phase": hop.my_phase,
-    }
-    for name, sl in layout.slices.items():
-        if name in phases:
-            # One-hot columns written in place: 3x faster than one_hot_phase's (..., 3) compare
-            # and the copy of its result, the same values.
-            view = obs[..., sl].reshape(phases[name].shape + (len(PHASES),))
-            for column, value in enumerate(PHASES):
-                view[..., column] = phases[name] == value
-        else:
-            obs[..., sl] = values[name].reshape(batch, n, -1)
-    return obs
+    if out is None:
+        out = np.empty(expected, dtype=np.float32)
+    obs = out.reshape(rows, layout.size)  # a view: out is C-contiguous
+    for lo in range(0, rows, OBS_BLOCK_ROWS):
+        hi = min(lo + OBS_BLOCK_ROWS, rows)
+        for name, sl in layout.slices.items():
+            obs[lo:hi, sl] = fields[name](lo, hi).reshape(hi - lo, -1)
+    return out

@@ -7,12 +7,17 @@ it with its team mean by ``team_ratio`` and weights it:
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from swarm_env import graph
-from swarm_env.config import EnvConfig
+from swarm_env.config import EnvConfig, RewardConfig
 from swarm_env.geometry import NeighborTable, Triplets
-from swarm_env.metrics import angle_error, triangles_per_robot
+from swarm_env.metrics import triangles_per_robot
+
+CONFIG_CACHE_SIZE: int = 64
+"""Reward configurations whose weight vectors are kept (reading them costs more than a term)."""
 
 
 def links_term(table: NeighborTable) -> np.ndarray:
@@ -52,11 +57,13 @@ def angle_term(table: NeighborTable, triplets: Triplets) -> np.ndarray:
     triplet is charged its error once.
     """
     batch, n, k = table.ids.shape
-    err = np.where(triplets.connected, angle_error(triplets.theta) ** 2, 0.0)
+    err = triplets.connected_error**2
     centre = err.sum(axis=(-1, -2)) / 2.0
-    end_ids = np.broadcast_to(np.where(table.robot, table.ids, 0)[..., :, None], err.shape)
-    flat = (np.arange(batch)[:, None, None, None] * n + end_ids).ravel()
-    ends = np.bincount(flat, weights=err.ravel(), minlength=batch * n).reshape(batch, n)
+    end_rows = np.where(table.robot, table.ids, 0) + (np.arange(batch) * n)[:, None, None]
+    # Only Connected Triplets carry an error: the others would add +0.0 to their end's sum.
+    pick = np.flatnonzero(triplets.connected)
+    flat = end_rows.ravel()[pick // k]  # entry (b, c, s, t) charges the end in slot s
+    ends = np.bincount(flat, weights=err.ravel()[pick], minlength=batch * n).reshape(batch, n)
     return -(centre + ends)
 
 
@@ -84,7 +91,20 @@ def effort_term(actions: np.ndarray) -> np.ndarray:
 
 def blend(values: np.ndarray, team_ratio: float) -> np.ndarray:
     """Blend per-robot values (B, N) with their team mean."""
-    return (1.0 - team_ratio) * values + team_ratio * values.mean(axis=-1, keepdims=True)
+    # np.mean's own arithmetic (sum, then divide by the count) without its Python wrapper.
+    mean = np.add.reduce(values, axis=-1, keepdims=True) / values.shape[-1]
+    return (1.0 - team_ratio) * values + team_ratio * mean
+
+
+@lru_cache(maxsize=CONFIG_CACHE_SIZE)
+def _weights(w: RewardConfig) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
+    """Term names, (T,) weights and the indices of the non-zero ones, once per configuration."""
+    names = w.term_names
+    weights = np.array([getattr(w, name) for name in names], float)
+    weights.flags.writeable = False
+    active = np.flatnonzero(weights)
+    active.flags.writeable = False
+    return names, weights, active
 
 
 def compute_rewards(
@@ -128,9 +148,12 @@ def compute_rewards(
         "effort": lambda: effort_term(actions),
     }
     shape = positions.shape[:2]
-    terms: dict[str, np.ndarray] = {}
-    for name in w.term_names:
-        weight = getattr(w, name)
-        terms[name] = weight * blend(raw[name](), w.team_ratio) if weight else np.zeros(shape)
-    total = np.sum(list(terms.values()), axis=0) if terms else np.zeros(shape)
-    return total, terms
+    names, weights, active = _weights(w)
+    # One stacked blend for every weighted term (the same element-wise operations as blend()
+    # term by term); zero-weight terms stay exact zeros.
+    stacked = np.zeros((len(names), *shape))
+    if active.size:
+        values = np.array([raw[names[t]]() for t in active])
+        stacked[active] = weights[active, None, None] * blend(values, w.team_ratio)
+    total = np.sum(stacked, axis=0)
+    return total, dict(zip(names, stacked, strict=True))

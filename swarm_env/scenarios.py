@@ -259,15 +259,128 @@ def random_cluster(n_agents: int, rng: np.random.Generator, *, d1: float, d2: fl
     _check_n_agents(n_agents)
     _check_radii(d1, d2)
     min_sep = MIN_SEPARATION_FRACTION * d1
-    positions = None
+    positions = _cluster_positions(
+        n_agents, rng, d1=d1, d2=d2, min_sep=min_sep, attempts=CLUSTER_MAX_RESTARTS + 1
+    )
+    return Scenario("random_cluster", positions - positions.mean(axis=0))
+
+
+def _cluster_positions(
+    n_agents: int,
+    rng: np.random.Generator,
+    *,
+    d1: float,
+    d2: float,
+    min_sep: float,
+    attempts: int,
+) -> np.ndarray:
+    """Uncentred :func:`random_cluster` positions: up to ``attempts`` growths, else the lattice."""
     if n_agents <= CLUSTER_GROWTH_MAX_AGENTS:
-        for _ in range(CLUSTER_MAX_RESTARTS + 1):
+        for _ in range(attempts):
             positions = _grown_cluster(n_agents, rng, d1=d1, d2=d2, min_sep=min_sep)
             if positions is not None:
-                break
-    if positions is None:
-        positions = _jittered_lattice(n_agents, rng, d1=d1, d2=d2)
-    return Scenario("random_cluster", positions - positions.mean(axis=0))
+                return positions
+    return _jittered_lattice(n_agents, rng, d1=d1, d2=d2)
+
+
+def random_clusters(
+    n_agents: int, rngs: Sequence[np.random.Generator], *, d1: float, d2: float
+) -> np.ndarray:
+    """:func:`random_cluster` for many generators at once: (B, N, 2) positions.
+
+    Copy b is ``random_cluster(n_agents, rngs[b], d1=d1, d2=d2).positions``, bit for bit, and
+    leaves ``rngs[b]`` in the same state: the first growth of every copy runs in lockstep on
+    arrays (one candidate per copy at a time, with the same draws and the same arithmetic), and
+    only copies that reach a dead end continue one by one. The batch engine draws its starts
+    here; at N = 20 this is about 10x faster than B separate calls.
+
+    Args:
+        n_agents: N >= 1.
+        rngs: one generator per copy.
+        d1: dispersion radius (m), > 0.
+        d2: sensing radius (m), >= d1.
+    """
+    _check_n_agents(n_agents)
+    _check_radii(d1, d2)
+    for b, rng in enumerate(rngs):
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError(f"rngs[{b}] must be a numpy.random.Generator, got {type(rng).__name__}")
+    min_sep = MIN_SEPARATION_FRACTION * d1
+    if n_agents > CLUSTER_GROWTH_MAX_AGENTS:
+        grown = np.stack([_jittered_lattice(n_agents, rng, d1=d1, d2=d2) for rng in rngs])
+    else:
+        grown, alive = _grown_clusters(n_agents, rngs, d1=d1, d2=d2, min_sep=min_sep)
+        for b in np.flatnonzero(~alive):
+            grown[b] = _cluster_positions(
+                n_agents, rngs[b], d1=d1, d2=d2, min_sep=min_sep, attempts=CLUSTER_MAX_RESTARTS
+            )
+    # Centred copy by copy, as random_cluster does (the same reduction over one (N, 2) array).
+    return np.stack([p - p.mean(axis=0) for p in grown]).reshape(len(rngs), n_agents, 2)
+
+
+def _grown_clusters(
+    n_agents: int,
+    rngs: Sequence[np.random.Generator],
+    *,
+    d1: float,
+    d2: float,
+    min_sep: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One :func:`_grown_cluster` per generator, in lockstep.
+
+    Returns:
+        (B, N, 2) positions and (B,) bool, False where that copy reached a dead end (its
+        positions are then meaningless and its generator is where ``_grown_cluster`` would have
+        returned ``None``).
+    """
+    batch = len(rngs)
+    positions = np.zeros((batch, n_agents, 2))
+    cells = np.zeros((batch, n_agents, 2), np.int64)  # cell of each placed robot
+    active = np.zeros((batch, n_agents), np.int64)  # anchors, in the scalar list's order
+    n_active = np.ones(batch, np.int64)
+    failures = np.zeros((batch, n_agents), np.int64)
+    placed = np.ones(batch, np.int64)
+    alive = np.ones(batch, bool)
+    anchor_u = np.zeros((batch, CLUSTER_BATCH))
+    offsets = np.zeros((batch, CLUSTER_BATCH, 2))
+    used = np.full(batch, CLUSTER_BATCH)  # candidates of the current draw consumed
+    robots = np.arange(n_agents)
+    while True:
+        g = np.flatnonzero(alive & (placed < n_agents))
+        if not g.size:
+            return positions, alive
+        for b in g[used[g] == CLUSTER_BATCH]:
+            draw_u, radius, angle = rngs[b].random((3, CLUSTER_BATCH))
+            radius = min_sep + (d1 - min_sep) * radius
+            angle *= _FULL_TURN
+            anchor_u[b] = draw_u
+            offsets[b] = radius[:, None] * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+            used[b] = 0
+        k = used[g]
+        slot = (anchor_u[g, k] * n_active[g]).astype(np.int64)  # int() of a value >= 0
+        anchor = active[g, slot]
+        candidate = positions[g, anchor] + offsets[g, k]
+        cell = np.floor(candidate / d2).astype(np.int64)
+        # Robots in the 3 x 3 cells around the candidate, as the scalar cell lists hold them.
+        near = (robots < placed[g, None]) & (np.abs(cells[g] - cell[:, None, :]) <= 1).all(-1)
+        diff = positions[g] - candidate[:, None, :]
+        dist = np.hypot(diff[..., 0], diff[..., 1])
+        fits = (dist >= min_sep) & ((dist <= d1) | (dist > d2))
+        accept = (fits | ~near).all(axis=1)
+        used[g] += 1
+        a, r = g[accept], g[~accept]
+        positions[a, placed[a]] = candidate[accept]
+        cells[a, placed[a]] = cell[accept]
+        active[a, n_active[a]] = placed[a]
+        n_active[a] += 1
+        placed[a] += 1
+        anchor_r, slot_r = anchor[~accept], slot[~accept]
+        failures[r, anchor_r] += 1
+        retire = failures[r, anchor_r] >= CLUSTER_ATTEMPTS_PER_ANCHOR
+        r, slot_r = r[retire], slot_r[retire]
+        active[r, slot_r] = active[r, n_active[r] - 1]
+        n_active[r] -= 1
+        alive[r[n_active[r] == 0]] = False
 
 
 def _grown_cluster(
@@ -534,3 +647,35 @@ def make_scenario(
         return _paper_case(name, n_agents)
     generator, default_n = _GENERATORS[name]
     return generator(default_n if n_agents is None else n_agents, rng, d1=d1, d2=d2)
+
+
+def make_scenarios(
+    name: str,
+    *,
+    n_agents: int | None,
+    rngs: Sequence[np.random.Generator],
+    d1: float,
+    d2: float,
+) -> tuple[np.ndarray, tuple[Relay, ...]]:
+    """:func:`make_scenario` for many generators: their start positions, stacked.
+
+    Copy b equals ``make_scenario(name, ..., rng=rngs[b])`` and leaves ``rngs[b]`` in the same
+    state; ``random_cluster`` grows every copy at once (:func:`random_clusters`).
+
+    Args:
+        name, n_agents, d1, d2: as :func:`make_scenario`.
+        rngs: one generator per copy (at least one).
+
+    Returns:
+        (B, N, 2) robot positions and the relays, which a named scenario fixes for every copy.
+    """
+    if name != "random_cluster":
+        scenarios = [
+            make_scenario(name, n_agents=n_agents, rng=rng, d1=d1, d2=d2) for rng in rngs
+        ]
+        return np.stack([s.positions for s in scenarios]), scenarios[0].relays
+    if n_agents is not None:
+        _check_n_agents(n_agents)
+    default_n = _GENERATORS[name][1]
+    n = default_n if n_agents is None else int(n_agents)
+    return random_clusters(n, rngs, d1=d1, d2=d2), ()

@@ -17,7 +17,7 @@ import numpy as np
 from swarm_env import core
 from swarm_env.config import EnvConfig, make_config
 from swarm_env.metrics import graph_metrics
-from swarm_env.scenarios import Scenario, custom_scenario, make_scenario
+from swarm_env.scenarios import custom_scenario
 
 FINAL_OBS_KEY = "final_obs"
 """``infos`` key of the last observations of the episodes that ended this step."""
@@ -49,7 +49,11 @@ class BatchEnv:
     ``reset`` -> ``(obs, infos)``; ``step`` -> ``(obs, rewards, terminated, truncated, infos)``
     with ``rewards`` (B, N) float64 and ``terminated`` / ``truncated`` (B,) bool. ``infos`` is a
     dict of arrays with the ParallelEnv's keys: ``"reward/<term>"`` (B, N), ``"metric/<name>"``
-    (B,) for the team metrics and ``"metric/degree"`` (B, N).
+    (B,) for the team metrics and ``"metric/degree"`` (B, N). Each step's ``obs`` is a new array,
+    or the memory of an earlier one that nothing references any more (no variable, view or info
+    of the caller): at B = 8192 that spares the page faults of a fresh array of hundreds of MiB
+    per step (:class:`swarm_env.core.ObservationPool`), and an array the caller holds is never
+    written again.
 
     ## Auto-reset (Gymnasium's "same-step" mode)
     A copy whose episode ends (terminated or truncated) is reset inside the same ``step``: its row
@@ -82,7 +86,7 @@ class BatchEnv:
             self.config = make_config(config, **config_fields)
         else:
             self.config = config
-        probe = self._scenario(np.random.default_rng(0))
+        probe = core.start_scenario(self.config, np.random.default_rng(0))
         self.n_agents = probe.n_agents
         self.relay_names = tuple(r.name for r in probe.relays)
         self.relay_ranges = np.array([r.range for r in probe.relays], dtype=float)
@@ -93,6 +97,7 @@ class BatchEnv:
             np.random.default_rng(s) for s in np.random.SeedSequence().spawn(self.num_envs)
         ]
         self._state: core.SwarmState | None = None
+        self._obs_pool = core.ObservationPool()
 
     # -- episode --------------------------------------------------------------------------------
     def reset(
@@ -126,6 +131,7 @@ class BatchEnv:
         self._state, first = core.reset(
             self.config, self.layout, positions, relay_positions, self.relay_ranges
         )
+        self._obs_pool.keep(first.obs)
         return first.obs, _info_arrays(first)
 
     def step(
@@ -143,9 +149,13 @@ class BatchEnv:
         if self._state is None:
             raise RuntimeError("call reset() before step()")
         action_array = self._check_actions(actions)
+        # An earlier observation array that the caller has let go is written into again.
+        reusable = self._obs_pool.take((self.num_envs, self.n_agents, self.layout.size))
         state, out = core.step(
-            self.config, self.layout, self._state, action_array, self.relay_ranges
+            self.config, self.layout, self._state, action_array, self.relay_ranges,
+            obs_out=reusable,
         )
+        del reusable
         obs, infos = out.obs, _info_arrays(out)
         done = out.terminated | out.truncated
         if done.any():
@@ -169,6 +179,7 @@ class BatchEnv:
             infos[FINAL_INFO_KEY] = final_info
             infos[MASK_PREFIX + FINAL_INFO_KEY] = done
         self._state = state
+        self._obs_pool.keep(obs)
         return obs, out.rewards, out.terminated, out.truncated, infos
 
     def graph_metrics(self, copy: int) -> dict[str, Any]:
@@ -191,35 +202,23 @@ class BatchEnv:
         return self._state
 
     # -- helpers --------------------------------------------------------------------------------
-    def _scenario(self, rng: np.random.Generator) -> Scenario:
-        # The ParallelEnv's start rule (CompactFormationEnv._scenario), so copy b draws what a
-        # ParallelEnv with the same generator would.
-        c = self.config
-        if c.positions is not None:
-            return custom_scenario(c.positions, c.relays or ())
-        return make_scenario(c.scenario, n_agents=c.n_agents, rng=rng, d1=c.d1, d2=c.d2)
-
     def _starts(
         self, copies: np.ndarray, override: np.ndarray | None
     ) -> tuple[np.ndarray, np.ndarray]:
         """(M, N, 2) robot and (M, R, 2) relay start positions of ``copies``, drawn per copy."""
-        n, r = self.n_agents, self.relay_ranges.shape[0]
-        positions = np.empty((copies.shape[0], n, 2))
-        relay_positions = np.empty((copies.shape[0], r, 2))
-        # One draw per copy from its own generator: the scenario generators are per swarm.
-        for m, b in enumerate(copies):
-            scenario = self._scenario(self._rngs[b])
-            ranges = np.array([x.range for x in scenario.relays], dtype=float)
-            if not np.array_equal(ranges, self.relay_ranges):
-                raise ValueError(
-                    f"copy {b}'s scenario has relay ranges {ranges.tolist()}, but every copy must "
-                    f"share the first one's {self.relay_ranges.tolist()}"
-                )
-            positions[m] = scenario.positions
-            if override is not None:
-                positions[m] = custom_scenario(override[b], scenario.relays).positions
-            relay_positions[m] = np.array([x.position for x in scenario.relays]).reshape(r, 2)
-        return positions, relay_positions
+        r = self.relay_ranges.shape[0]
+        # Each copy draws from its own generator, as a ParallelEnv with it would.
+        positions, relays = core.start_batch(self.config, [self._rngs[b] for b in copies])
+        ranges = np.array([x.range for x in relays], dtype=float)
+        if not np.array_equal(ranges, self.relay_ranges):
+            raise ValueError(
+                f"the scenario has relay ranges {ranges.tolist()}, but every copy must share "
+                f"the first one's {self.relay_ranges.tolist()}"
+            )
+        if override is not None:
+            positions = np.stack([custom_scenario(override[b], relays).positions for b in copies])
+        relay_positions = np.array([x.position for x in relays], dtype=float).reshape(1, r, 2)
+        return positions, np.repeat(relay_positions, copies.shape[0], axis=0)
 
     def _copy_seeds(self, seed: ArraySeed) -> list[int | None]:
         if seed is None:
