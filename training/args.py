@@ -1,0 +1,357 @@
+"""Training arguments: a dataclass with a docstring per field, shown by ``swarm-env train --help``.
+
+Nothing here imports torch or Stable-Baselines3, so building the CLI stays cheap.
+"""
+
+from __future__ import annotations
+
+import argparse
+import ast
+import dataclasses
+import inspect
+import json
+import types
+import typing
+from dataclasses import dataclass, field
+from functools import cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from swarm_env.config import EnvConfig, make_config, make_reward_config
+from swarm_env.scenarios import SCENARIO_NAMES, make_scenario
+
+ALGOS: tuple[str, ...] = ("ppo", "sac")
+ACTIVATIONS: tuple[str, ...] = ("relu", "tanh")
+POLICIES: tuple[str, ...] = ("slots", "mlp")
+KEY_VALUE_SEPARATOR = "="
+SEED_STRIDE: int = 1_000_003
+"""Offset (a prime) between the environment seeds of runs with successive ``seed`` values, of
+curriculum stages and of resumed runs, so their start streams never overlap."""
+TRAIN_SEED_BASE: int = 1_000_000_000
+"""Training environments are seeded from here up, far from the evaluation seeds (0 .. M-1 in
+the report, ``eval_seed_offset`` up during training): no training episode starts where an
+evaluation episode does."""
+
+
+@dataclass
+class TrainArgs:
+    """Arguments of :func:`training.train.train`."""
+
+    out_dir: Path = Path("runs/ppo")
+    """Run folder: logs/ (CSV, TensorBoard), checkpoints/, model.zip, args.json, summary.json."""
+    algo: str = "ppo"
+    """Algorithm: ppo (default) or sac."""
+    scenarios: tuple[str, ...] = ("random_cluster",)
+    """Start generators to train on (a mixture: one batch engine per scenario and N). Paper cases
+    fix N, so list them only with their own N."""
+    n_agents: tuple[int, ...] = (4,)
+    """Swarm sizes N to train on (a mixture, as for scenarios)."""
+    curriculum: tuple[int, ...] = ()
+    """Optional curriculum over N: train on each N in turn for an equal share of total_timesteps
+    (replaces n_agents). Every stage steps n_envs * curriculum[0] robots, so each N must divide
+    that."""
+    n_envs: int = 16
+    """Swarm copies per batch engine (SB3 sees n_envs * N robot sub-envs per engine)."""
+    max_steps: int = 500
+    """Training episode horizon (env steps); evaluation uses eval_max_steps."""
+    reward: dict[str, float] = field(default_factory=dict)
+    """Reward weight overrides, KEY=VALUE (fields of swarm_env.RewardConfig)."""
+    env: dict[str, Any] = field(default_factory=dict)
+    """Other environment overrides, KEY=VALUE (fields of swarm_env.EnvConfig, e.g. d2=1.1)."""
+    total_timesteps: int = 1_000_000
+    """Training budget in SB3 timesteps: one per robot per env step."""
+    seed: int = 0
+    """Seed of everything: torch, SB3, the environments, behaviour cloning."""
+    learning_rate: float = 3e-4
+    """Adam learning rate of the RL algorithm."""
+    n_steps: int = 128
+    """PPO: env steps per sub-env per rollout (the buffer holds n_steps * robots samples)."""
+    batch_size: int = 1024
+    """Minibatch size (samples)."""
+    n_epochs: int = 5
+    """PPO: passes over each rollout buffer."""
+    gamma: float = 0.99
+    """Discount factor per env step."""
+    gae_lambda: float = 0.95
+    """PPO: GAE lambda."""
+    clip_range: float = 0.2
+    """PPO: policy ratio clip."""
+    ent_coef: float = 0.0
+    """PPO: entropy bonus."""
+    vf_coef: float = 0.5
+    """PPO: value loss weight."""
+    max_grad_norm: float = 0.5
+    """Gradient norm clip."""
+    target_kl: float | None = None
+    """PPO: stop an update early once the approximate KL exceeds this (None: never)."""
+    policy: str = "slots"
+    """Network: slots (training.policy.NeighbourhoodExtractor: small MLPs shared across the
+    neighbour slots, summed into force-like vectors, then a linear action head) or mlp (SB3's
+    plain MLP on the flat observation)."""
+    slot_hidden: int = 32
+    """slots: hidden width of the pair and slot MLPs."""
+    slot_channels: int = 4
+    """slots: weighted vector sums of each kind (along q_s, across R_ot q_s)."""
+    slot_pooled: int = 16
+    """slots: invariant features summed over slots (mostly for the critic)."""
+    net_arch: tuple[int, ...] = (64, 64)
+    """Hidden layer widths of the value network, and of the policy for policy=mlp (each its own
+    MLP; the slots policy reads its action linearly off the extractor's features)."""
+    activation: str = "relu"
+    """Hidden activation: relu or tanh (relu clones the scripted controllers' kinked, saturating
+    velocity fields far better in our tests)."""
+    log_std_init: float = -1.0
+    """PPO: initial log standard deviation of the Gaussian actions (normalised units)."""
+    buffer_size: int = 50_000
+    """SAC: replay buffer size (samples); each holds two observations."""
+    learning_starts: int = 5_000
+    """SAC: timesteps of random actions before learning."""
+    bc: bool = False
+    """Warm-start the policy by behaviour cloning from bc_expert before RL (training.bc), on the
+    first scenario and N of the first stage."""
+    bc_expert: str = "sequential"
+    """Scripted controller whose actions are cloned (a baselines.make_controller name)."""
+    bc_samples: int = 40_000
+    """Robot observations collected per behaviour-cloning round."""
+    bc_rounds: int = 3
+    """Training data rounds: the first follows the expert, later ones the cloned policy (DAgger),
+    all labelled with the expert's action; one more clone-driven round then measures the clone's
+    error and feeds the critic."""
+    bc_stride: int = 2
+    """Record every bc_stride-th env step (consecutive observations are nearly equal)."""
+    bc_noise: float = 0.1
+    """Std of the Gaussian noise added to the executed actions while collecting (normalised
+    units), so the data covers states off the expert's path."""
+    bc_epochs: int = 15
+    """Passes over the aggregated data per round."""
+    bc_learning_rate: float = 1e-3
+    """Adam learning rate of behaviour cloning."""
+    bc_value: bool = True
+    """Also fit the critic to the discounted returns of the last round (PPO only)."""
+    eval_every: int = 500_000
+    """Evaluate with the shared rollout loop every this many timesteps (0: only at the end)."""
+    eval_seeds: int = 8
+    """Episodes per N of each periodic evaluation."""
+    eval_seed_offset: int = 10_000
+    """First seed of the periodic evaluations, away from the report's seeds 0 .. M-1."""
+    eval_max_steps: int = 1_000
+    """Step budget of each periodic evaluation episode."""
+    eval_n_agents: tuple[int, ...] = ()
+    """N of the periodic evaluations (empty: the training N values)."""
+    checkpoint_every: int = 500_000
+    """Save checkpoints/model_<timesteps>.zip every this many timesteps (0: final model only)."""
+    resume: Path | None = None
+    """Checkpoint .zip to continue from (weights, optimiser and timestep count)."""
+    device: str = "cpu"
+    """torch device."""
+    torch_threads: int = 2
+    """torch.set_num_threads: the laptop-class budget is two cores. Use 1 when other processes
+    share them: busy-waiting torch threads on an oversubscribed CPU slowed our training ~5x."""
+    progress_bar: bool = True
+    """Show a tqdm progress bar."""
+    tensorboard: bool = True
+    """Write TensorBoard logs next to the CSV (needs the tensorboard package)."""
+    verbose: int = 0
+    """SB3 verbosity (1 also prints the logged table every update)."""
+
+    def __post_init__(self) -> None:
+        self.out_dir = Path(self.out_dir)
+        self.resume = None if self.resume in (None, "") else Path(self.resume)
+        for name in ("scenarios", "n_agents", "curriculum", "net_arch", "eval_n_agents"):
+            value = getattr(self, name)
+            if isinstance(value, (str, int)):
+                value = (value,)
+            setattr(self, name, tuple(value))
+        self.reward, self.env = dict(self.reward), dict(self.env)
+        if self.policy not in POLICIES:
+            raise ValueError(f"policy must be one of {POLICIES}, got {self.policy!r}")
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"activation must be one of {ACTIVATIONS}, got {self.activation!r}")
+        if self.algo not in ALGOS:
+            raise ValueError(f"algo must be one of {ALGOS}, got {self.algo!r}")
+        unknown = [s for s in self.scenarios if s not in SCENARIO_NAMES]
+        if not self.scenarios or unknown:
+            raise ValueError(
+                f"scenarios must be names among {', '.join(SCENARIO_NAMES)}, got {self.scenarios}"
+            )
+        for name in ("n_envs", "max_steps", "total_timesteps", "n_steps", "batch_size",
+                     "n_epochs", "buffer_size", "bc_samples", "bc_rounds", "bc_stride",
+                     "bc_epochs", "eval_seeds", "eval_max_steps", "torch_threads", "slot_hidden",
+                     "slot_channels", "slot_pooled"):
+            _check_int(name, getattr(self, name), minimum=1)
+        for name in ("eval_every", "checkpoint_every", "learning_starts", "seed",
+                     "eval_seed_offset", "verbose"):
+            _check_int(name, getattr(self, name), minimum=0)
+        for name in ("n_agents", "curriculum", "net_arch", "eval_n_agents"):
+            for value in getattr(self, name):
+                _check_int(f"{name} entry", value, minimum=1)
+        if not self.n_agents:
+            raise ValueError("n_agents must list at least one N")
+        for name in ("learning_rate", "bc_learning_rate", "clip_range", "max_grad_norm"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
+        for name in ("gamma", "gae_lambda"):
+            if not 0.0 < getattr(self, name) <= 1.0:
+                raise ValueError(f"{name} must lie in (0, 1], got {getattr(self, name)!r}")
+        if self.bc_noise < 0:
+            raise ValueError(f"bc_noise must be >= 0, got {self.bc_noise!r}")
+        if self.curriculum:
+            robots = self.n_envs * self.curriculum[0]
+            bad = [n for n in self.curriculum if robots % n]
+            if bad:
+                raise ValueError(
+                    f"curriculum: every stage steps n_envs * curriculum[0] = {robots} robots, "
+                    f"which N = {bad} do not divide; pick n_envs so that they do"
+                )
+        if self.resume is not None and not self.resume.is_file():
+            raise FileNotFoundError(f"resume checkpoint {str(self.resume)!r} does not exist")
+        for engines, _ in self.stages():  # builds every config: named errors on bad fields
+            for config, _ in engines:
+                # Paper cases fix N: a mismatch surfaces only when a start is drawn.
+                make_scenario(config.scenario, n_agents=config.n_agents,
+                              rng=np.random.default_rng(0), d1=config.d1, d2=config.d2)
+
+    # -- derived --------------------------------------------------------------------------------
+    def env_config(self, scenario: str, n_agents: int | None, **overrides: Any) -> EnvConfig:
+        """The environment configuration of one engine."""
+        reward = make_reward_config(**self.reward)
+        fields = {"max_steps": self.max_steps, **self.env, **overrides}
+        return make_config(scenario=scenario, n_agents=n_agents, reward=reward, **fields)
+
+    def stages(self) -> list[tuple[list[tuple[EnvConfig, int]], int]]:
+        """Training stages: ``[(engines as (config, copies), timesteps), ...]``."""
+        if not self.curriculum:
+            engines = [
+                (self.env_config(s, n), self.n_envs) for s in self.scenarios for n in self.n_agents
+            ]
+            return [(engines, self.total_timesteps)]
+        robots = self.n_envs * self.curriculum[0]
+        share = self.total_timesteps // len(self.curriculum)
+        out = []
+        for k, n in enumerate(self.curriculum):
+            steps = share if k < len(self.curriculum) - 1 else self.total_timesteps - k * share
+            out.append(([(self.env_config(s, n), robots // n) for s in self.scenarios], steps))
+        return out
+
+    def training_n_agents(self) -> tuple[int, ...]:
+        """Every N trained on."""
+        return tuple(dict.fromkeys(self.curriculum or self.n_agents))
+
+    def to_json(self) -> dict[str, Any]:
+        """A JSON-able dict (paths as strings)."""
+        out = dataclasses.asdict(self)
+        for key, value in out.items():
+            if isinstance(value, Path):
+                out[key] = str(value)
+            elif isinstance(value, tuple):
+                out[key] = list(value)
+        return out
+
+    @classmethod
+    def from_json(cls, data: dict[str, Any]) -> TrainArgs:
+        """Inverse of :meth:`to_json`."""
+        return cls(**data)
+
+    def save(self, path: Path) -> None:
+        """Write :meth:`to_json` to ``path``."""
+        path.write_text(json.dumps(self.to_json(), indent=2) + "\n")
+
+
+def _check_int(name: str, value: Any, *, minimum: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise TypeError(f"{name} must be an int, got {value!r}")
+    if value < minimum:
+        raise ValueError(f"{name} must be >= {minimum}, got {value!r}")
+
+
+# -- argparse from the dataclass ------------------------------------------------------------------
+@cache
+def field_docs(cls: type) -> dict[str, str]:
+    """The docstring under each field of a dataclass, read from its source (``{}`` without it)."""
+    try:
+        tree = ast.parse(inspect.getsource(cls))
+    except (OSError, TypeError):
+        return {}
+    body = tree.body[0].body  # type: ignore[attr-defined]
+    docs = {}
+    for stmt, nxt in zip(body, body[1:], strict=False):
+        if (
+            isinstance(stmt, ast.AnnAssign)
+            and isinstance(stmt.target, ast.Name)
+            and isinstance(nxt, ast.Expr)
+            and isinstance(nxt.value, ast.Constant)
+            and isinstance(nxt.value.value, str)
+        ):
+            docs[stmt.target.id] = " ".join(nxt.value.value.split())
+    return docs
+
+
+def parse_key_values(items: list[str], arg: str) -> dict[str, Any]:
+    """``["a=1", "b=x"]`` -> ``{"a": 1, "b": "x"}`` (values read as Python literals if they can)."""
+    out = {}
+    for item in items:
+        key, sep, raw = item.partition(KEY_VALUE_SEPARATOR)
+        if not sep or not key:
+            raise argparse.ArgumentTypeError(f"{arg} expects KEY=VALUE items, got {item!r}")
+        try:
+            out[key.replace("-", "_")] = ast.literal_eval(raw)
+        except (ValueError, SyntaxError):
+            out[key.replace("-", "_")] = raw
+    return out
+
+
+def _strip_optional(hint: Any) -> tuple[Any, bool]:
+    args = typing.get_args(hint)
+    if typing.get_origin(hint) in (typing.Union, types.UnionType) and type(None) in args:
+        rest = [a for a in args if a is not type(None)]
+        return rest[0], True
+    return hint, False
+
+
+def add_dataclass_arguments(parser: argparse.ArgumentParser, cls: type = TrainArgs) -> None:
+    """One ``--field-name`` option per field of ``cls``, its docstring as help."""
+    hints = typing.get_type_hints(cls)
+    docs = field_docs(cls)
+    for f in dataclasses.fields(cls):
+        flag = "--" + f.name.replace("_", "-")
+        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        help_text = f"{docs.get(f.name, '')} (default: {default!r})"
+        hint, optional = _strip_optional(hints[f.name])
+        origin = typing.get_origin(hint)
+        if hint is bool:
+            parser.add_argument(
+                flag, dest=f.name, action=argparse.BooleanOptionalAction, default=default,
+                help=help_text,
+            )
+        elif origin is tuple:
+            item = typing.get_args(hint)[0]
+            parser.add_argument(
+                flag, dest=f.name, nargs="*", type=item, default=default, help=help_text,
+                metavar=item.__name__.upper(),
+            )
+        elif origin is dict:
+            parser.add_argument(
+                flag, dest=f.name, nargs="*", default=[], help=help_text, metavar="KEY=VALUE"
+            )
+        else:
+            kind = hint
+            if optional:
+                def kind(raw: str, base: Any = hint) -> Any:
+                    return None if raw.lower() == "none" else base(raw)
+            parser.add_argument(flag, dest=f.name, type=kind, default=default, help=help_text)
+
+
+def from_namespace(ns: argparse.Namespace, cls: type = TrainArgs) -> Any:
+    """Build ``cls`` from the options added by :func:`add_dataclass_arguments`."""
+    hints = typing.get_type_hints(cls)
+    values = {}
+    for f in dataclasses.fields(cls):
+        value = getattr(ns, f.name)
+        if typing.get_origin(_strip_optional(hints[f.name])[0]) is dict and isinstance(
+            value, list
+        ):
+            value = parse_key_values(value, "--" + f.name.replace("_", "-"))
+        values[f.name] = value
+    return cls(**values)

@@ -1,0 +1,262 @@
+"""Behaviour cloning warm start: regress the policy's mean action on a scripted controller's.
+
+Round 0 drives the batch engine with the expert's own action plus Gaussian noise; every later
+round drives it with the cloned policy plus noise (DAgger), and every visited observation is
+labelled with the action the expert would have taken there. The labels come from the expert's
+public call on the observation dict (``controller({robot: obs})``): the scripted controllers are
+distributed and memoryless, so one call on all the robots of all copies at once gives each robot
+exactly the action it would get on its own swarm's dict. The critic can then be fitted to the
+discounted returns of the last round, so that RL fine-tuning starts with a value function that
+matches the cloned policy instead of one that would scramble it through noisy advantages.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import torch
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.logger import Logger
+
+from baselines import make_controller
+from swarm_env.vector import BatchEnv
+
+BC_BATCH_SIZE: int = 512
+"""Minibatch of the behaviour-cloning regression (samples)."""
+FINAL_LR_FRACTION: float = 0.1
+"""Learning rate at the end of each fit, as a fraction of the initial one."""
+MAX_GRAD_NORM: float = 1.0
+"""Gradient norm clip of the regression: a few labels sit at the barrier's saturation."""
+STORAGE_DTYPE = np.float16
+"""Observations are stored at half precision (relative error 5e-4, under a millimetre on the
+metre-scale positions) to halve the dataset's memory; they are cast back to float32 per batch."""
+ACTION_DIM: int = 2
+
+
+@dataclass
+class Dataset:
+    """Collected robot samples."""
+
+    obs: np.ndarray  # (M, D) STORAGE_DTYPE observations
+    actions: np.ndarray  # (M, 2) float32 expert actions (labels)
+    returns: np.ndarray  # (M,) float32 discounted return from each observation
+
+
+def collect(
+    engine: BatchEnv,
+    expert: Callable[[dict[int, np.ndarray]], dict[int, np.ndarray]],
+    actor: Callable[[np.ndarray], np.ndarray] | None,
+    *,
+    n_samples: int,
+    stride: int,
+    noise: float,
+    gamma: float,
+    rng: np.random.Generator,
+    seed: int,
+) -> Dataset:
+    """Drive ``engine`` and record expert-labelled samples.
+
+    Args:
+        engine: the batch engine (reset here with ``seed``).
+        expert: scripted controller, called on ``{robot index: observation}``.
+        actor: (M, D) -> (M, 2) actions that drive the swarm; ``None`` drives with the expert.
+        n_samples: robot observations to record.
+        stride: record every ``stride``-th env step.
+        noise: std of the Gaussian noise added to the executed actions.
+        gamma: discount of the recorded returns.
+        rng: source of the noise.
+        seed: reset seed of the engine.
+    """
+    robots = engine.num_envs * engine.n_agents
+    steps = -(-n_samples * stride // robots)
+    obs, _ = engine.reset(seed=seed)
+    flat_obs, labels, rewards, dones = [], [], [], []
+    for t in range(steps):
+        flat = obs.reshape(robots, -1)
+        answer = expert(dict(enumerate(flat)))
+        label = np.stack([answer[i] for i in range(robots)]).astype(np.float32)
+        drive = label if actor is None else actor(flat)
+        executed = np.clip(drive + noise * rng.standard_normal(drive.shape), -1.0, 1.0)
+        if t % stride == 0:
+            flat_obs.append(flat.astype(STORAGE_DTYPE))
+            labels.append(label)
+        obs, reward, terminated, truncated, _ = engine.step(
+            executed.reshape(engine.num_envs, engine.n_agents, ACTION_DIM)
+        )
+        rewards.append(reward.reshape(robots))
+        dones.append(np.repeat(terminated | truncated, engine.n_agents))
+    # Discounted returns backwards; the tail is cut at the end of the collection (a warm start
+    # only needs the value's scale and shape, not its exact tail).
+    returns = np.zeros((steps, robots))
+    running = np.zeros(robots)
+    for t in range(steps - 1, -1, -1):
+        running = rewards[t] + gamma * running * ~dones[t]
+        returns[t] = running
+    return Dataset(
+        obs=np.concatenate(flat_obs)[:n_samples],
+        actions=np.concatenate(labels)[:n_samples],
+        returns=returns[::stride].reshape(-1)[:n_samples].astype(np.float32),
+    )
+
+
+def mean_action(policy: Any, obs: torch.Tensor) -> torch.Tensor:
+    """The policy's deterministic action before clipping (PPO: Gaussian mean; SAC: tanh mean)."""
+    if hasattr(policy, "actor"):
+        return policy.actor(obs, deterministic=True)
+    return policy.get_distribution(obs).distribution.mean
+
+
+def _actor_parameters(policy: Any) -> list[torch.nn.Parameter]:
+    if hasattr(policy, "actor"):
+        return list(policy.actor.parameters())
+    modules = [policy.mlp_extractor.policy_net, policy.action_net]
+    if not policy.share_features_extractor:
+        modules.append(policy.pi_features_extractor)
+    return [p for m in modules for p in m.parameters()]
+
+
+def _value_parameters(policy: Any) -> list[torch.nn.Parameter]:
+    modules = [policy.mlp_extractor.value_net, policy.value_net]
+    if not policy.share_features_extractor:
+        modules.append(policy.vf_features_extractor)
+    return [p for m in modules for p in m.parameters()]
+
+
+def fit(
+    parameters: list[torch.nn.Parameter],
+    loss_fn: Callable[[torch.Tensor, torch.Tensor], torch.Tensor],
+    inputs: np.ndarray,
+    targets: np.ndarray,
+    *,
+    epochs: int,
+    learning_rate: float,
+    rng: np.random.Generator,
+) -> float:
+    """Minibatch Adam on ``loss_fn(obs batch, target batch)``; the last epoch's mean loss."""
+    optimiser = torch.optim.Adam(parameters, lr=learning_rate)
+    n = inputs.shape[0]
+    total_batches = epochs * -(-n // BC_BATCH_SIZE)
+    # Linear decay to a tenth: the saturated barrier labels make late full-rate steps noisy.
+    schedule = torch.optim.lr_scheduler.LambdaLR(
+        optimiser, lambda b: 1.0 - (1.0 - FINAL_LR_FRACTION) * min(b / total_batches, 1.0)
+    )
+    last = float("nan")
+    for _ in range(epochs):
+        order = rng.permutation(n)
+        total = 0.0
+        for start in range(0, n, BC_BATCH_SIZE):
+            idx = order[start : start + BC_BATCH_SIZE]
+            x = torch.as_tensor(inputs[idx].astype(np.float32))
+            y = torch.as_tensor(targets[idx])
+            loss = loss_fn(x, y)
+            optimiser.zero_grad()
+            loss.backward()
+            torch.nn.utils.clip_grad_norm_(parameters, MAX_GRAD_NORM)
+            optimiser.step()
+            schedule.step()
+            total += float(loss.detach()) * idx.shape[0]
+        last = total / n
+    return last
+
+
+def warm_start(
+    model: BaseAlgorithm,
+    engine: BatchEnv,
+    *,
+    expert_name: str = "sequential",
+    n_samples: int = 40_000,
+    rounds: int = 3,
+    stride: int = 2,
+    noise: float = 0.1,
+    epochs: int = 15,
+    learning_rate: float = 1e-3,
+    fit_value: bool = True,
+    gamma: float = 0.99,
+    seed: int = 0,
+    logger: Logger | None = None,
+) -> dict[str, float]:
+    """Clone ``expert_name`` into ``model.policy`` in place (see the module docstring).
+
+    Args:
+        model: a freshly built PPO or SAC model.
+        engine: batch engine of the training distribution (reset here).
+        expert_name: scripted controller to clone.
+        n_samples: robot samples per round.
+        rounds: data rounds (1: expert-driven only).
+        stride: record every ``stride``-th env step.
+        noise: std of the exploration noise while collecting.
+        epochs: passes over the aggregated data per round.
+        learning_rate: Adam learning rate.
+        fit_value: fit the critic to the last round's returns (PPO only).
+        gamma: discount of those returns.
+        seed: seed of the engine resets, the noise and the minibatch order.
+        logger: SB3 logger to record ``bc/*`` into.
+
+    Returns:
+        ``bc/action_mse`` (last round, last epoch), ``bc/expert_agreement_mse`` (the policy's
+        squared error to the expert on a fresh policy-driven round), ``bc/value_mse`` if fitted.
+    """
+    rng = np.random.default_rng(seed)
+    expert = make_controller(expert_name, engine)
+    policy = model.policy
+    policy.set_training_mode(True)
+
+    def actor(flat: np.ndarray) -> np.ndarray:
+        with torch.no_grad():
+            out = mean_action(policy, torch.as_tensor(flat, dtype=torch.float32))
+        return np.clip(out.numpy(), -1.0, 1.0)
+
+    def action_loss(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
+        return ((mean_action(policy, x) - y) ** 2).sum(dim=-1).mean()
+
+    data: list[Dataset] = []
+    stats: dict[str, float] = {}
+    for r in range(rounds + 1):
+        last_round = r == rounds
+        part = collect(
+            engine,
+            expert,
+            None if r == 0 else actor,
+            n_samples=n_samples,
+            stride=stride,
+            noise=noise,
+            gamma=gamma,
+            rng=rng,
+            seed=seed + r * engine.num_envs,
+        )
+        if r > 0:
+            with torch.no_grad():
+                x = torch.as_tensor(part.obs.astype(np.float32))
+                err = ((mean_action(policy, x) - torch.as_tensor(part.actions)) ** 2).sum(-1)
+            stats["bc/expert_agreement_mse"] = float(err.mean())
+        if last_round:
+            # The last round only measures the clone and feeds the critic.
+            if fit_value and hasattr(policy, "predict_values"):
+                stats["bc/value_mse"] = fit(
+                    _value_parameters(policy),
+                    lambda x, y: ((policy.predict_values(x).squeeze(-1) - y) ** 2).mean(),
+                    part.obs,
+                    part.returns,
+                    epochs=epochs,
+                    learning_rate=learning_rate,
+                    rng=rng,
+                )
+            break
+        data.append(part)
+        stats["bc/action_mse"] = fit(
+            _actor_parameters(policy),
+            action_loss,
+            np.concatenate([d.obs for d in data]),
+            np.concatenate([d.actions for d in data]),
+            epochs=epochs,
+            learning_rate=learning_rate,
+            rng=rng,
+        )
+    policy.set_training_mode(False)
+    if logger is not None:
+        for key, value in stats.items():
+            logger.record(key, value)
+    return stats

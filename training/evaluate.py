@@ -1,0 +1,408 @@
+"""Score controllers and checkpoints with the shared rollout loop; tables, JSON and plots.
+
+Every controller, scripted or learned, runs through :func:`baselines.rollout` on a fresh
+:class:`swarm_env.CompactFormationEnv` per (N, seed), with the same seeds, the same budget and the
+same convergence rule, so the numbers are comparable row by row. A spec is a baseline name
+(``sequential``, ``dispersion``, ``zero``, ``random``, ...) or ``ALGO:PATH`` for a checkpoint
+(``ppo:training/checkpoints/ppo_bc_n4.zip``).
+
+Per episode (``EPISODE_METRICS``): the final ``links``, ``fraction_in_triangle``,
+``max_angle_error_deg`` and ``min_distance``; ``links_lost`` over the run; ``converged`` (a quiet
+window was found, see :mod:`baselines.rollout`); ``time_to_converge_s`` (only for the episodes
+that converged); ``closest_approach`` (the smallest robot distance over the run). Summaries are
+the mean and the half-width of a two-sided 95 % Student-t confidence interval over episodes.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from scipy import stats
+
+import swarm_env
+from baselines import controller_names, make_controller, rollout
+from baselines.rollout import Rollout
+
+DEFAULT_SCENARIO = "random_cluster"
+DEFAULT_MAX_STEPS: int = 1_500
+"""Evaluation budget (env steps, 75 s at dt = 0.05 s). Fixed before any learned policy was scored:
+the sequential controller's metrics stop changing by about 1000 steps on random clusters of
+N = 4 to 10, and 3000 (the env's horizon) would triple the cost for the same numbers."""
+CONFIDENCE: float = 0.95
+EPISODE_METRICS: tuple[str, ...] = (
+    "links",
+    "fraction_in_triangle",
+    "max_angle_error_deg",
+    "links_lost",
+    "converged",
+    "time_to_converge_s",
+    "min_distance",
+    "closest_approach",
+)
+"""Per-episode metrics, in table order."""
+HIGHER_IS_BETTER: dict[str, bool] = {
+    "links": True,
+    "fraction_in_triangle": True,
+    "max_angle_error_deg": False,
+    "links_lost": False,
+    "converged": True,
+    "time_to_converge_s": False,
+    "min_distance": True,
+    "closest_approach": True,
+}
+"""Direction of improvement of each metric (for the report's reading, not for any tuning)."""
+UNITS: dict[str, str] = {
+    "max_angle_error_deg": "deg",
+    "time_to_converge_s": "s",
+    "min_distance": "m",
+    "closest_approach": "m",
+}
+SPEC_SEPARATOR = ":"
+PLOT_COLUMNS: int = 4
+PLOT_PANEL_SIZE: tuple[float, float] = (3.6, 2.8)
+"""Inches per plot panel."""
+PLOT_DPI: int = 120
+
+
+@dataclass
+class EvalReport:
+    """What :func:`evaluate` measured."""
+
+    controllers: list[str]
+    n_agents: list[int]
+    seeds: list[int]
+    max_steps: int
+    scenario: str
+    episodes: dict[str, dict[int, list[dict[str, float]]]]  # spec -> N -> per-seed metrics
+    summary: dict[str, dict[int, dict[str, dict[str, float]]]] = field(default_factory=dict)
+    # spec -> N -> metric -> {"mean", "ci", "n"}
+
+    def to_json(self) -> dict[str, Any]:
+        """JSON-able dict (NaN as null)."""
+        return _nan_to_none(
+            {
+                "controllers": self.controllers,
+                "n_agents": self.n_agents,
+                "seeds": self.seeds,
+                "max_steps": self.max_steps,
+                "scenario": self.scenario,
+                "confidence": CONFIDENCE,
+                "summary": {c: {str(n): v for n, v in s.items()} for c, s in self.summary.items()},
+                "episodes": {
+                    c: {str(n): v for n, v in e.items()} for c, e in self.episodes.items()
+                },
+            }
+        )
+
+
+def mean_ci(values: Sequence[float], confidence: float = CONFIDENCE) -> dict[str, float]:
+    """Mean and half-width of the two-sided Student-t interval of the finite ``values``.
+
+    The half-width is NaN with fewer than two values, the mean NaN with none.
+    """
+    x = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
+    if x.size == 0:
+        return {"mean": math.nan, "ci": math.nan, "n": 0}
+    if x.size == 1:
+        return {"mean": float(x[0]), "ci": math.nan, "n": 1}
+    t = stats.t.ppf(0.5 + confidence / 2.0, df=x.size - 1)
+    half = float(t * x.std(ddof=1) / math.sqrt(x.size))
+    return {"mean": float(x.mean()), "ci": half, "n": int(x.size)}
+
+
+def episode_metrics(run: Rollout, dt: float) -> dict[str, float]:
+    """The :data:`EPISODE_METRICS` of one rollout (``dt`` in s converts steps to seconds)."""
+    m = run.metrics
+    converged = run.converged_step is not None
+    return {
+        "links": float(m["links"][-1]),
+        "fraction_in_triangle": float(m["fraction_in_triangle"][-1]),
+        "max_angle_error_deg": float(m["max_angle_error_deg"][-1]),
+        "links_lost": float(m["links_lost"][-1]),
+        "converged": float(converged),
+        "time_to_converge_s": float(run.converged_step * dt) if converged else math.nan,
+        "min_distance": float(m["min_distance"][-1]),
+        "closest_approach": float(np.min(m["min_distance"])),
+    }
+
+
+ControllerFactory = Callable[[swarm_env.CompactFormationEnv], Any]
+
+
+def controller_factory(spec: str) -> ControllerFactory:
+    """``env -> controller`` for a baseline name or ``ALGO:PATH`` (a checkpoint, loaded once)."""
+    algo, sep, path = spec.partition(SPEC_SEPARATOR)
+    if sep:
+        from training.policy import ALGORITHMS, PolicyController
+
+        if algo not in ALGORITHMS:
+            raise ValueError(
+                f"controller {spec!r}: a checkpoint spec is ALGO:PATH with ALGO in "
+                f"{sorted(ALGORITHMS)}, got ALGO={algo!r}"
+            )
+        policy = PolicyController.load(path, algo=algo, name=spec)
+        return lambda env: policy
+    if spec not in controller_names():
+        raise ValueError(
+            f"unknown controller {spec!r}; use one of {', '.join(controller_names())} or "
+            "ALGO:PATH for a checkpoint"
+        )
+    return lambda env: make_controller(spec, env)
+
+
+def score(
+    factory: ControllerFactory,
+    n_agents: int,
+    seeds: Sequence[int],
+    *,
+    scenario: str = DEFAULT_SCENARIO,
+    max_steps: int = DEFAULT_MAX_STEPS,
+    env_overrides: Mapping[str, Any] | None = None,
+) -> list[dict[str, float]]:
+    """Per-seed :data:`EPISODE_METRICS` of one controller at one N, through the shared loop."""
+    config = {"max_steps": max_steps, **(env_overrides or {})}
+    env = swarm_env.parallel_env(scenario=scenario, n_agents=n_agents, **config)
+    controller = factory(env)
+    out = []
+    for seed in seeds:
+        run = rollout(env, controller, seed=int(seed), max_steps=max_steps)
+        out.append(episode_metrics(run, env.config.dt))
+    return out
+
+
+def summarise(episodes: Sequence[Mapping[str, float]]) -> dict[str, dict[str, float]]:
+    """Mean and CI of each metric over episodes."""
+    return {k: mean_ci([e[k] for e in episodes]) for k in EPISODE_METRICS}
+
+
+def evaluate(
+    controllers: Sequence[str],
+    n_agents: Sequence[int] = (4, 7, 10),
+    seeds: int | Sequence[int] = 10,
+    *,
+    scenario: str = DEFAULT_SCENARIO,
+    max_steps: int = DEFAULT_MAX_STEPS,
+    env_overrides: Mapping[str, Any] | None = None,
+    out_dir: str | Path | None = None,
+    plot: bool = True,
+    progress: Callable[[str], None] | None = None,
+) -> EvalReport:
+    """Score every controller at every N over the same seeds.
+
+    Args:
+        controllers: specs (baseline names or ``ALGO:PATH``).
+        n_agents: swarm sizes.
+        seeds: M (seeds ``0 .. M-1``) or the seeds themselves.
+        scenario: start generator (a generated one, so that N varies).
+        max_steps: step budget per episode (also the env's horizon).
+        env_overrides: other :class:`swarm_env.EnvConfig` fields (the physics the policy knows).
+        out_dir: write ``eval.json``, ``eval.md`` and ``eval.png`` there.
+        plot: write the plot (needs matplotlib).
+        progress: called with a line per (controller, N) finished.
+    """
+    if isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool):
+        if seeds < 1:
+            raise ValueError(f"seeds must be >= 1 (a count) or a list of seeds, got {seeds}")
+        seed_list = list(range(int(seeds)))
+    else:
+        seed_list = [int(s) for s in seeds]
+    if not controllers:
+        raise ValueError("controllers must name at least one controller")
+    factories = {spec: controller_factory(spec) for spec in controllers}
+    report = EvalReport(
+        controllers=list(controllers),
+        n_agents=[int(n) for n in n_agents],
+        seeds=seed_list,
+        max_steps=int(max_steps),
+        scenario=scenario,
+        episodes={},
+    )
+    for spec, factory in factories.items():
+        report.episodes[spec], report.summary[spec] = {}, {}
+        for n in report.n_agents:
+            eps = score(
+                factory, n, seed_list, scenario=scenario, max_steps=max_steps,
+                env_overrides=env_overrides,
+            )
+            report.episodes[spec][n] = eps
+            report.summary[spec][n] = summarise(eps)
+            if progress is not None:
+                progress(f"{spec} N={n}: {_row_text(report.summary[spec][n])}")
+    if out_dir is not None:
+        write_report(report, Path(out_dir), plot=plot)
+    return report
+
+
+def _fmt(cell: Mapping[str, float]) -> str:
+    mean, ci = cell["mean"], cell["ci"]
+    if not math.isfinite(mean):
+        return "–"
+    digits = 3 if abs(mean) < 10 else 1
+    return f"{mean:.{digits}f}" if not math.isfinite(ci) else f"{mean:.{digits}f} ± {ci:.{digits}f}"
+
+
+def _row_text(summary: Mapping[str, Mapping[str, float]]) -> str:
+    return ", ".join(f"{k} {_fmt(summary[k])}" for k in EPISODE_METRICS)
+
+
+def _header(metric: str) -> str:
+    unit = UNITS.get(metric)
+    return f"{metric} ({unit})" if unit else metric
+
+
+def format_table(report: EvalReport) -> str:
+    """A markdown table: one row per (N, controller), mean ± 95 % CI per metric.
+
+    ``time_to_converge_s`` averages the converged episodes only; ``converged`` says how many.
+    """
+    cols = ["N", "controller", *(_header(m) for m in EPISODE_METRICS)]
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    for n in report.n_agents:
+        for spec in report.controllers:
+            s = report.summary[spec][n]
+            cells = [_fmt(s[m]) for m in EPISODE_METRICS]
+            lines.append("| " + " | ".join([str(n), f"`{spec}`", *cells]) + " |")
+    return "\n".join(lines)
+
+
+def write_report(report: EvalReport, out_dir: Path, *, plot: bool = True) -> dict[str, Path]:
+    """``eval.json`` (summary + every episode), ``eval.md`` (the table) and ``eval.png``."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = {"json": out_dir / "eval.json", "markdown": out_dir / "eval.md"}
+    paths["json"].write_text(json.dumps(report.to_json(), indent=2) + "\n")
+    note = (
+        f"Scenario `{report.scenario}`, seeds {report.seeds[0]}..{report.seeds[-1]} "
+        f"({len(report.seeds)} per cell), {report.max_steps} steps per episode; mean ± "
+        f"{CONFIDENCE:.0%} CI (Student t). `time_to_converge_s` averages the converged episodes "
+        "only (`converged` is their fraction).\n\n"
+    )
+    paths["markdown"].write_text(note + format_table(report) + "\n")
+    if plot:
+        png = plot_report(report, out_dir / "eval.png")
+        if png is not None:
+            paths["plot"] = png
+    return paths
+
+
+def _pyplot() -> Any:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        warnings.warn(
+            "matplotlib is missing, so no plot was written; install it with "
+            "`pip install -e \".[render]\"`",
+            stacklevel=3,
+        )
+        return None
+    return plt
+
+
+def plot_report(report: EvalReport, path: Path) -> Path | None:
+    """Bar charts per metric: groups by N, one bar per controller, 95 % CI error bars."""
+    plt = _pyplot()
+    if plt is None:
+        return None
+    rows = math.ceil(len(EPISODE_METRICS) / PLOT_COLUMNS)
+    fig, axes = plt.subplots(
+        rows, PLOT_COLUMNS,
+        figsize=(PLOT_PANEL_SIZE[0] * PLOT_COLUMNS, PLOT_PANEL_SIZE[1] * rows),
+        squeeze=False,
+    )
+    x = np.arange(len(report.n_agents))
+    width = 0.8 / len(report.controllers)
+    for ax, metric in zip(axes.flat, EPISODE_METRICS, strict=False):
+        for c, spec in enumerate(report.controllers):
+            cells = [report.summary[spec][n][metric] for n in report.n_agents]
+            means = [cell["mean"] for cell in cells]
+            errs = [0.0 if not math.isfinite(cell["ci"]) else cell["ci"] for cell in cells]
+            ax.bar(x + (c - (len(report.controllers) - 1) / 2) * width, means, width,
+                   yerr=errs, capsize=2, label=spec)
+        arrow = "higher is better" if HIGHER_IS_BETTER[metric] else "lower is better"
+        ax.set_title(f"{_header(metric)}\n({arrow})", fontsize=9)
+        ax.set_xticks(x, [f"N={n}" for n in report.n_agents])
+    for ax in list(axes.flat)[len(EPISODE_METRICS):]:
+        ax.axis("off")
+    axes.flat[0].legend(fontsize=7)
+    fig.suptitle(
+        f"{report.scenario}, {len(report.seeds)} seeds, {report.max_steps} steps "
+        f"(mean ± {CONFIDENCE:.0%} CI)", fontsize=10,
+    )
+    fig.tight_layout()
+    fig.savefig(path, dpi=PLOT_DPI)
+    plt.close(fig)
+    return path
+
+
+LEARNING_CURVE_COLUMNS: tuple[str, ...] = (
+    "rollout/ep_rew_mean",
+    "episode_end/metric/fraction_in_triangle",
+    "episode_end/metric/max_angle_error_deg",
+    "episode_end/metric/links_lost",
+    "episode_end/metric/min_distance",
+)
+"""progress.csv columns drawn by :func:`plot_learning_curves`, against time/total_timesteps."""
+TIMESTEPS_COLUMN = "time/total_timesteps"
+
+
+def read_progress(run_dir: str | Path) -> dict[str, np.ndarray]:
+    """The columns of ``<run>/logs/progress.csv`` as float arrays (missing cells NaN)."""
+    import csv
+
+    path = Path(run_dir) / "logs" / "progress.csv"
+    if not path.is_file():
+        raise FileNotFoundError(f"no training log at {str(path)!r}")
+    with path.open(newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    keys = rows[0].keys() if rows else []
+    return {
+        k: np.array([float(r[k]) if r.get(k) not in (None, "") else math.nan for r in rows])
+        for k in keys
+    }
+
+
+def plot_learning_curves(
+    runs: Mapping[str, str | Path],
+    path: str | Path,
+    columns: Sequence[str] = LEARNING_CURVE_COLUMNS,
+) -> Path | None:
+    """One panel per column, one line per run (label -> run folder), against timesteps."""
+    plt = _pyplot()
+    if plt is None:
+        return None
+    data = {label: read_progress(run) for label, run in runs.items()}
+    fig, axes = plt.subplots(1, len(columns), figsize=(PLOT_PANEL_SIZE[0] * len(columns), 3.0),
+                             squeeze=False)
+    for ax, column in zip(axes.flat, columns, strict=True):
+        for label, cols in data.items():
+            if column in cols and TIMESTEPS_COLUMN in cols:
+                keep = np.isfinite(cols[column])
+                ax.plot(cols[TIMESTEPS_COLUMN][keep], cols[column][keep], label=label)
+        ax.set_title(column, fontsize=9)
+        ax.set_xlabel("timesteps (robot steps)", fontsize=8)
+    axes.flat[0].legend(fontsize=7)
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=PLOT_DPI)
+    plt.close(fig)
+    return path
+
+
+def _nan_to_none(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _nan_to_none(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_nan_to_none(v) for v in value]
+    return value

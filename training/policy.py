@@ -1,0 +1,238 @@
+"""A trained SB3 policy as a baselines-style controller, and the neighbourhood feature network.
+
+:class:`PolicyController` is callable on the ParallelEnv's observation dict, exactly like the
+scripted controllers of :mod:`baselines`, so :func:`baselines.rollout` scores learned and scripted
+controllers with the same code. Every robot runs the same network on its own observation
+(parameter sharing), so a policy trained at one N runs unchanged at any other.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import gymnasium
+import numpy as np
+import torch
+from stable_baselines3 import PPO, SAC
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+
+from swarm_env.observations import ObservationLayout
+
+ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
+"""SB3 algorithms a checkpoint may come from, by the name used in ``--controller ALGO:PATH``."""
+ACTION_DIM: int = 2
+
+
+class PolicyController:
+    """Deterministic actions of an SB3 policy, one robot at a time in one batch.
+
+    Args:
+        policy: a trained algorithm (its ``.policy`` is used) or an SB3 policy.
+        deterministic: use the mean action (the default) rather than a sample.
+        name: label for reports.
+    """
+
+    def __init__(
+        self,
+        policy: BaseAlgorithm | BasePolicy,
+        *,
+        deterministic: bool = True,
+        name: str = "policy",
+    ) -> None:
+        if isinstance(policy, BaseAlgorithm):
+            policy = policy.policy
+        if not isinstance(policy, BasePolicy):
+            raise TypeError(
+                f"policy must be an SB3 algorithm or policy, got {type(policy).__name__}"
+            )
+        self.policy = policy
+        self.deterministic = bool(deterministic)
+        self.name = name
+        self.obs_dim = int(np.prod(policy.observation_space.shape))
+
+    @classmethod
+    def load(cls, path: str | Path, algo: str = "ppo", **kwargs: Any) -> PolicyController:
+        """Load a checkpoint saved by :func:`training.train.train` (or any SB3 ``.zip``).
+
+        Args:
+            path: the ``.zip`` file.
+            algo: ``"ppo"`` or ``"sac"``.
+            **kwargs: passed to the constructor.
+        """
+        if algo not in ALGORITHMS:
+            raise ValueError(f"algo must be one of {sorted(ALGORITHMS)}, got {algo!r}")
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"no checkpoint at {str(path)!r}")
+        model = ALGORITHMS[algo].load(path, device="cpu")
+        kwargs.setdefault("name", f"{algo}:{path.name}")
+        return cls(model, **kwargs)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """(M, 2) float32 actions in [-1, 1] for stacked observations (M, D)."""
+        obs = np.asarray(obs, dtype=np.float32)
+        if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
+            raise ValueError(
+                f"observations must have shape (M, {self.obs_dim}) for this policy, got "
+                f"{obs.shape}; was it trained with another max_neighbors?"
+            )
+        if obs.shape[0] == 0:
+            return np.zeros((0, ACTION_DIM), np.float32)
+        actions, _ = self.policy.predict(obs, deterministic=self.deterministic)
+        return np.clip(np.asarray(actions, dtype=np.float32), -1.0, 1.0)
+
+    def __call__(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """One action per agent of the observation dict."""
+        if not isinstance(observations, Mapping):
+            raise TypeError(
+                f"observations must be a mapping agent -> observation, got "
+                f"{type(observations).__name__}"
+            )
+        agents = list(observations)
+        if not agents:
+            return {}
+        actions = self.act(np.stack([np.asarray(observations[a]) for a in agents]))
+        return dict(zip(agents, actions, strict=True))
+
+    def reset(self, seed: int | None = None) -> None:
+        """The policy is memoryless and deterministic: nothing to reset."""
+
+    def __repr__(self) -> str:
+        return f"PolicyController({self.name!r}, deterministic={self.deterministic})"
+
+
+class NeighbourhoodExtractor(BaseFeaturesExtractor):
+    """Features of one robot's observation built like the scripted laws: sums over its slots.
+
+    The paper's controller is a sum of per-link forces along ``q_ij`` (dispersion, eq. 3.2) and
+    per-triplet forces along ``R_ot q_ji`` (compactness, eq. 4.2), each scaled by a function of
+    rotation-invariant quantities (link length, phase, angle). This extractor gives a network the
+    same form without fixing any function. A pair MLP reads the invariants of each hop entry
+    ``(s, t)`` (neighbour ``s``'s t-th neighbour); a slot MLP reads those of each neighbour slot
+    ``s`` together with the sum over ``t`` of the pair outputs. They produce ``channels`` scalar
+    weights per slot, and the features are the weighted sums ``sum_s a_s q_s`` and
+    ``sum_s b_s R_ot q_s`` (``channels`` 2-D vectors each), plus ``pooled`` invariant sums for
+    the critic. Empty slots and entries are masked out, so the features do not depend on the
+    slot order or on how many slots are filled: the same weights serve any N. The MLPs are shared
+    across slots (deep sets), hence small.
+
+    Args:
+        observation_space: the env's observation space (its size fixes ``max_neighbors``).
+        hidden: width of the two hidden layers of each MLP.
+        channels: weighted vector sums of each kind.
+        pooled: invariant features summed over slots.
+    """
+
+    def __init__(
+        self,
+        observation_space: gymnasium.spaces.Box,
+        hidden: int = 64,
+        channels: int = 8,
+        pooled: int = 32,
+    ) -> None:
+        self.layout = _layout_for(int(observation_space.shape[0]))
+        super().__init__(observation_space, features_dim=4 * channels + pooled)
+        self.channels, self.pooled = channels, pooled
+        self.pair_net = _mlp(PAIR_INPUTS, hidden, channels + pooled)
+        self.slot_net = _mlp(SLOT_INPUTS + pooled, hidden, 2 * channels + pooled)
+
+    def _field(self, obs: torch.Tensor, name: str, slots: int, hops: int) -> torch.Tensor:
+        sl = self.layout.slices[name]
+        x = obs[:, sl].reshape(obs.shape[0], *self.layout.shapes[name])
+        return x[:, :slots, :hops] if name.startswith("hop") else x[:, :slots]
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        c = self.channels
+        # Empty entries add nothing, so trailing slots and hop columns empty in the whole batch
+        # are cut before the MLPs run: with few neighbours most of the K x K table is empty.
+        slots = _used_prefix(obs[:, self.layout.slices["nbr_valid"]])
+        hop_valid = obs[:, self.layout.slices["hop_valid"]].reshape(
+            obs.shape[0], *self.layout.shapes["hop_valid"]
+        )
+        hops = _used_prefix(hop_valid.amax(dim=1))
+
+        def get(o: torch.Tensor, name: str) -> torch.Tensor:
+            return self._field(o, name, slots, hops)
+
+        rel = get(obs, "nbr_rel_pos")  # (M, S, 2)
+        slot_mask = get(obs, "nbr_valid")[..., None]  # (M, S, 1)
+        dist = torch.linalg.vector_norm(rel, dim=-1, keepdim=True)
+        slot_inv = torch.cat(
+            [dist, slot_mask, get(obs, "nbr_is_relay")[..., None], get(obs, "nbr_phase")], dim=-1
+        )  # (M, S, SLOT_INPUTS)
+        hop_rel = get(obs, "hop_rel_pos")  # (M, S, T, 2)
+        pair_mask = get(obs, "hop_valid")[..., None]  # (M, S, T, 1)
+        theta = get(obs, "hop_theta")[..., None]
+        pair_inv = torch.cat(
+            [
+                slot_inv[:, :, None, :].expand(-1, -1, hops, -1),
+                torch.linalg.vector_norm(hop_rel, dim=-1, keepdim=True),
+                pair_mask,
+                get(obs, "hop_is_self")[..., None],
+                get(obs, "hop_is_relay")[..., None],
+                get(obs, "hop_is_my_neighbor")[..., None],
+                theta,
+                theta.abs(),
+                get(obs, "hop_phase"),
+                get(obs, "hop_my_phase"),
+            ],
+            dim=-1,
+        )  # (M, S, T, PAIR_INPUTS)
+        pair_out = (self.pair_net(pair_inv) * pair_mask).sum(dim=2)  # (M, S, c + p)
+        slot_out = self.slot_net(torch.cat([slot_inv, pair_out[..., c:]], dim=-1)) * slot_mask
+        along = slot_out[..., :c]  # (M, S, c) weights of q_s
+        across = slot_out[..., c : 2 * c] + pair_out[..., :c]  # (M, S, c) weights of R_ot q_s
+        rot = torch.stack([rel[..., 1], -rel[..., 0]], dim=-1)  # R_ot q_s
+        v_along = torch.einsum("mkc,mkd->mcd", along, rel).reshape(obs.shape[0], 2 * c)
+        v_across = torch.einsum("mkc,mkd->mcd", across, rot).reshape(obs.shape[0], 2 * c)
+        invariant = slot_out[..., 2 * c :].sum(dim=1)  # (M, p)
+        return torch.cat([v_along, v_across, invariant], dim=-1)
+
+
+def _used_prefix(valid: torch.Tensor) -> int:
+    """1 + the last column of (M, K) flags that is set in some row (at least 1)."""
+    used = torch.nonzero(valid.amax(dim=0) > VALID_THRESHOLD)
+    return max(int(used[-1, 0]) + 1 if used.numel() else 1, 1)
+
+
+VALID_THRESHOLD: float = 0.5
+"""Flags in the observation are 0 or 1."""
+SLOT_INPUTS: int = 6
+"""Per slot: distance, valid, relay, one-hot phase (3)."""
+PAIR_INPUTS: int = SLOT_INPUTS + 13
+"""Per hop entry ``(s, t)``: its slot's inputs, hop distance, valid, self, relay, my-neighbour,
+theta, |theta|, hop phase (3), my phase to k (3). The ``nbr_pair_*`` fields are left out: they
+are indexed by two of this robot's own slots, not by a hop entry, and ``hop_is_my_neighbor`` with
+``hop_my_phase`` already say which of a neighbour's neighbours this robot is linked to."""
+
+
+def _mlp(inputs: int, hidden: int, outputs: int) -> torch.nn.Sequential:
+    return torch.nn.Sequential(
+        torch.nn.Linear(inputs, hidden),
+        torch.nn.ReLU(),
+        torch.nn.Linear(hidden, hidden),
+        torch.nn.ReLU(),
+        torch.nn.Linear(hidden, outputs),
+    )
+
+
+def _layout_for(size: int) -> ObservationLayout:
+    """The layout whose vector has ``size`` entries (the position bound does not move slices)."""
+    for k in range(1, MAX_SLOTS_SEARCHED + 1):
+        layout = ObservationLayout(max_neighbors=k, position_bound=1.0)
+        if layout.size == size:
+            return layout
+        if layout.size > size:
+            break
+    raise ValueError(
+        f"observation size {size} matches no swarm_env ObservationLayout (max_neighbors 1 .. "
+        f"{MAX_SLOTS_SEARCHED})"
+    )
+
+
+MAX_SLOTS_SEARCHED: int = 64
+"""Largest max_neighbors :func:`_layout_for` tries."""

@@ -1,0 +1,369 @@
+"""``train(args) -> Path``: shared-parameter PPO (or SAC) over the batch engine.
+
+One policy drives every robot (parameter sharing through :class:`training.vec_env.SwarmVecEnv`).
+The run folder gets ``logs/progress.csv`` and TensorBoard events with SB3's own keys plus every
+``reward/*``, ``metric/*`` and ``episode_end/metric/*`` term of the adapter, ``eval/N<n>/*``
+from periodic evaluations with the shared rollout loop (:mod:`training.evaluate`),
+``checkpoints/``, the final ``model.zip`` (and ``bc_model.zip``, the clone before RL, with
+``bc``), ``args.json``, ``summary.json`` (wall time, timesteps)
+and ``learning_curve.png``.
+
+Seeding: ``args.seed`` seeds torch, SB3 and the behaviour-cloning noise; the environments are
+seeded from :data:`training.args.TRAIN_SEED_BASE` up, away from every evaluation seed. Two runs
+with the same arguments on the same machine and thread count give the same curves. A resumed run
+continues the checkpoint's weights, optimiser and timestep count with environments reseeded from
+that count: deterministic given the checkpoint, though not bit-identical to an uninterrupted run
+(the episodes in flight are restarted).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import torch
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback, CallbackList
+from stable_baselines3.common.logger import configure
+from stable_baselines3.common.utils import set_random_seed
+from stable_baselines3.common.vec_env import VecEnv, VecMonitor
+
+from swarm_env.vector import BatchEnv
+from training.args import SEED_STRIDE, TRAIN_SEED_BASE, TrainArgs
+from training.evaluate import (
+    EPISODE_METRICS,
+    plot_learning_curves,
+    score,
+    summarise,
+)
+from training.policy import ALGORITHMS, NeighbourhoodExtractor, PolicyController
+from training.vec_env import SwarmVecEnv
+
+MODEL_FILE = "model.zip"
+BC_MODEL_FILE = "bc_model.zip"
+"""The behaviour-cloned policy before any RL update (with ``bc``), to score what RL adds."""
+BC_SEED_OFFSET: int = 7_919
+"""Offset of the behaviour-cloning seeds from the training environments' (a prime)."""
+
+
+def _env_seed(args: TrainArgs, stage: int, timesteps: int) -> int:
+    return TRAIN_SEED_BASE + SEED_STRIDE * (args.seed + stage) + timesteps
+
+
+def make_vec_env(args: TrainArgs, stage: int = 0) -> VecEnv:
+    """The monitored adapter over the engines of one training stage."""
+    engines, _ = args.stages()[stage]
+    return VecMonitor(SwarmVecEnv([BatchEnv(copies, config) for config, copies in engines]))
+
+
+def policy_kwargs(args: TrainArgs) -> dict[str, Any]:
+    """SB3 ``policy_kwargs`` of the configured network."""
+    activation = {"relu": torch.nn.ReLU, "tanh": torch.nn.Tanh}[args.activation]
+    net_arch = list(args.net_arch)
+    out: dict[str, Any] = {"activation_fn": activation}
+    if args.policy == "slots":
+        out["features_extractor_class"] = NeighbourhoodExtractor
+        out["features_extractor_kwargs"] = {
+            "hidden": args.slot_hidden,
+            "channels": args.slot_channels,
+            "pooled": args.slot_pooled,
+        }
+        # Separate extractors: value gradients must not reshape the cloned policy's features.
+        out["share_features_extractor"] = False
+        critic = "vf" if args.algo == "ppo" else "qf"
+        out["net_arch"] = {"pi": [], critic: net_arch}
+    elif args.algo == "ppo":
+        out["net_arch"] = {"pi": net_arch, "vf": net_arch}
+    else:
+        out["net_arch"] = net_arch
+    if args.algo == "ppo":
+        out["log_std_init"] = args.log_std_init
+    return out
+
+
+def build_model(args: TrainArgs, venv: VecEnv) -> BaseAlgorithm:
+    """A fresh PPO or SAC model with the arguments' hyper-parameters."""
+    common: dict[str, Any] = {
+        "learning_rate": args.learning_rate,
+        "batch_size": args.batch_size,
+        "gamma": args.gamma,
+        "seed": args.seed,
+        "device": args.device,
+        "verbose": args.verbose,
+        "policy_kwargs": policy_kwargs(args),
+    }
+    if args.algo == "ppo":
+        return ALGORITHMS["ppo"](
+            "MlpPolicy",
+            venv,
+            n_steps=args.n_steps,
+            n_epochs=args.n_epochs,
+            gae_lambda=args.gae_lambda,
+            clip_range=args.clip_range,
+            ent_coef=args.ent_coef,
+            vf_coef=args.vf_coef,
+            max_grad_norm=args.max_grad_norm,
+            target_kl=args.target_kl,
+            **common,
+        )
+    return ALGORITHMS["sac"](
+        "MlpPolicy",
+        venv,
+        buffer_size=args.buffer_size,
+        learning_starts=args.learning_starts,
+        **common,
+    )
+
+
+class _ProgressBar(BaseCallback):
+    """A tqdm bar over the run's timesteps."""
+
+    def __init__(self, total: int) -> None:
+        super().__init__()
+        self.total = total
+        self.bar: Any = None
+
+    def _on_training_start(self) -> None:
+        if self.bar is None:
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(
+                total=self.total, initial=self.num_timesteps, unit="step", dynamic_ncols=True
+            )
+
+    def _on_step(self) -> bool:
+        self.bar.update(self.training_env.num_envs)
+        return True
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+
+
+class _TermLogger(BaseCallback):
+    """Records the adapter's ``reward/*`` / ``metric/*`` means once per ``every`` timesteps."""
+
+    def __init__(self, every: int) -> None:
+        super().__init__()
+        self.every = every
+        self.last = 0
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        if self.num_timesteps - self.last < self.every:
+            return
+        self.last = self.num_timesteps
+        adapter = self.training_env.unwrapped
+        for key, value in adapter.pop_log_terms().items():
+            self.logger.record(key, value)
+
+
+class _PeriodicEval(BaseCallback):
+    """Every ``every`` timesteps, score the deterministic policy with the shared rollout loop."""
+
+    def __init__(self, args: TrainArgs, out_dir: Path) -> None:
+        super().__init__()
+        self.args = args
+        self.path = out_dir / "eval_during_training.jsonl"
+        self.next: int | None = None
+
+    def _on_training_start(self) -> None:
+        self.next = _next_multiple(self.num_timesteps, self.args.eval_every)
+
+    def _on_step(self) -> bool:
+        if self.next is not None and self.num_timesteps >= self.next:
+            self.run()
+            while self.next <= self.num_timesteps:
+                self.next += self.args.eval_every
+        return True
+
+    def run(self) -> dict[int, dict[str, dict[str, float]]]:
+        a = self.args
+        policy = PolicyController(self.model, name="training")
+        seeds = range(a.eval_seed_offset, a.eval_seed_offset + a.eval_seeds)
+        out = {}
+        for n in a.eval_n_agents or a.training_n_agents():
+            summary = summarise(
+                score(
+                    lambda env: policy, n, seeds, scenario=a.scenarios[0],
+                    max_steps=a.eval_max_steps, env_overrides=a.env,
+                )
+            )
+            out[n] = summary
+            for metric in EPISODE_METRICS:
+                self.logger.record(f"eval/N{n}/{metric}", summary[metric]["mean"])
+        with self.path.open("a") as fh:
+            fh.write(json.dumps({"timesteps": self.num_timesteps, "summary": out},
+                                default=str) + "\n")
+        return out
+
+
+class _Checkpoints(BaseCallback):
+    """Saves ``checkpoints/model_<timesteps>.zip`` every ``every`` timesteps."""
+
+    def __init__(self, every: int, folder: Path) -> None:
+        super().__init__()
+        self.every = every
+        self.folder = folder
+        self.next: int | None = None
+
+    def _on_training_start(self) -> None:
+        self.next = _next_multiple(self.num_timesteps, self.every)
+
+    def _on_step(self) -> bool:
+        if self.next is not None and self.num_timesteps >= self.next:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            self.model.save(self.folder / f"model_{self.num_timesteps}.zip")
+            while self.next <= self.num_timesteps:
+                self.next += self.every
+        return True
+
+
+def _logger(args: TrainArgs, out_dir: Path, resumed_at: int | None) -> Any:
+    formats = ["csv"]
+    if args.verbose:
+        formats.append("stdout")
+    if args.tensorboard:
+        try:
+            import tensorboard  # noqa: F401
+
+            formats.append("tensorboard")
+        except ImportError:
+            import warnings
+
+            warnings.warn("tensorboard is missing: CSV logs only (pip install tensorboard)",
+                          stacklevel=3)
+    folder = out_dir / ("logs" if resumed_at is None else f"logs_resumed_{resumed_at}")
+    return configure(str(folder), formats)
+
+
+def train(args: TrainArgs) -> Path:
+    """Train a shared policy; returns the path of the final ``model.zip``.
+
+    Args:
+        args: every setting (see :class:`training.args.TrainArgs`).
+    """
+    torch.set_num_threads(args.torch_threads)
+    out_dir = args.out_dir
+    out_dir.mkdir(parents=True, exist_ok=True)
+    args.save(out_dir / ("args.json" if args.resume is None else "args_resumed.json"))
+    started = time.perf_counter()
+    stages = args.stages()
+    algo = ALGORITHMS[args.algo]
+
+    venv = make_vec_env(args, 0)
+    bc_stats: dict[str, float] = {}
+    if args.resume is None:
+        model = build_model(args, venv)
+        resumed_at = None
+    else:
+        model = algo.load(args.resume, env=venv, device=args.device)
+        resumed_at = int(model.num_timesteps)
+        set_random_seed(args.seed + resumed_at)
+    model.set_logger(_logger(args, out_dir, resumed_at))
+    done = int(model.num_timesteps)
+    stage, stage_start = _stage_at(stages, done)
+    if stage != 0:
+        venv = make_vec_env(args, stage)
+        model.set_env(venv)
+    venv.seed(_env_seed(args, stage, done))
+
+    if args.bc and args.resume is None:
+        from training.bc import warm_start
+
+        engine_config, copies = stages[0][0][0]
+        bc_started = time.perf_counter()
+        bc_stats = warm_start(
+            model,
+            BatchEnv(copies, engine_config),
+            expert_name=args.bc_expert,
+            n_samples=args.bc_samples,
+            rounds=args.bc_rounds,
+            stride=args.bc_stride,
+            noise=args.bc_noise,
+            epochs=args.bc_epochs,
+            learning_rate=args.bc_learning_rate,
+            fit_value=args.bc_value and args.algo == "ppo",
+            gamma=args.gamma,
+            seed=_env_seed(args, 0, 0) + BC_SEED_OFFSET,
+            logger=model.logger,
+        )
+        bc_stats["bc/wall_s"] = time.perf_counter() - bc_started
+        if args.algo == "ppo":
+            # Cloning fitted the mean; exploration restarts from the configured spread.
+            with torch.no_grad():
+                model.policy.log_std.fill_(args.log_std_init)
+        model.save(out_dir / BC_MODEL_FILE)
+
+    progress = _ProgressBar(args.total_timesteps) if args.progress_bar else None
+    evaluator = _PeriodicEval(args, out_dir)
+    callbacks: list[BaseCallback] = [
+        _TermLogger(args.n_steps * venv.num_envs if args.algo == "ppo" else venv.num_envs * 100),
+        evaluator,
+        _Checkpoints(args.checkpoint_every, out_dir / "checkpoints"),
+    ]
+    if progress is not None:
+        callbacks.append(progress)
+    callback = CallbackList(callbacks)
+    try:
+        for k in range(stage, len(stages)):
+            if k != stage:
+                venv = make_vec_env(args, k)
+                venv.seed(_env_seed(args, k, int(model.num_timesteps)))
+                model.set_env(venv)
+            stage_end = stage_start + stages[k][1]
+            remaining = stage_end - int(model.num_timesteps)
+            if remaining > 0:
+                model.learn(
+                    remaining,
+                    callback=callback,
+                    reset_num_timesteps=False,
+                    log_interval=1,
+                    progress_bar=False,
+                )
+            stage_start = stage_end
+    finally:
+        if progress is not None:
+            progress.close()
+    path = out_dir / MODEL_FILE
+    model.save(path)
+    final_eval = evaluator.run()
+    model.logger.dump(int(model.num_timesteps))
+    wall = time.perf_counter() - started
+    summary = {
+        "model": str(path),
+        "timesteps": int(model.num_timesteps),
+        "env_steps": int(model.num_timesteps) // venv.num_envs,
+        "wall_s": wall,
+        "resumed_at": resumed_at,
+        "bc": bc_stats,
+        "final_eval": final_eval,
+        "torch_threads": torch.get_num_threads(),
+        "checkpoint_bytes": path.stat().st_size,
+    }
+    (out_dir / ("summary.json" if resumed_at is None else "summary_resumed.json")).write_text(
+        json.dumps(summary, indent=2, default=str) + "\n"
+    )
+    if resumed_at is None and (out_dir / "logs" / "progress.csv").is_file():
+        plot_learning_curves({out_dir.name: out_dir}, out_dir / "learning_curve.png")
+    return path
+
+
+def _next_multiple(timesteps: int, every: int) -> int | None:
+    """The first multiple of ``every`` after ``timesteps`` (None when ``every`` is 0: never)."""
+    return (timesteps // every + 1) * every if every else None
+
+
+def _stage_at(stages: list[tuple[Any, int]], timesteps: int) -> tuple[int, int]:
+    """(stage index, its first timestep) for a run that has done ``timesteps``."""
+    start = 0
+    for k, (_, steps) in enumerate(stages):
+        if timesteps < start + steps or k == len(stages) - 1:
+            return k, start
+        start += steps
+    return len(stages) - 1, start
+
