@@ -308,19 +308,9 @@ def format_seeds(seeds: Sequence[int]) -> str:
 
 
 def _frame(run: Run, positions: np.ndarray, title: str, trails: np.ndarray | None = None) -> Any:
-    from swarm_env.render import frame_from_state
+    from swarm_env.render import frame_from_env
 
-    env = run.env
-    return frame_from_state(
-        positions,
-        env.swarm_state.relay_positions[0],
-        env.relay_ranges,
-        env.relay_names,
-        env.config.d1,
-        env.config.d2,
-        trails=trails,
-        title=title,
-    )
+    return frame_from_env(run.env, positions, title=title, trails=trails)
 
 
 def _save(frames: list[Any], path: Path | None, *, ncols: int | None = None) -> Path | None:

@@ -87,29 +87,20 @@ def format_table(rows: list[tuple[str, int, dict[str, Any]]], relay_names: tuple
 
 def frames_of(env: Any, result: Rollout, title: str) -> list[Any]:
     """Fig. 9-style panels: initial, after dispersion (when reached) and final with trajectories."""
-    from swarm_env.render import frame_from_state
+    from swarm_env.render import frame_from_env
 
-    state = env.swarm_state
-    relays = state.relay_positions[0]
-
-    def frame(positions: np.ndarray, label: str, trails: np.ndarray | None = None) -> Any:
-        return frame_from_state(
-            positions,
-            relays,
-            env.relay_ranges,
-            env.relay_names,
-            env.config.d1,
-            env.config.d2,
-            trails=trails,
-            title=f"{title}: {label}",
-        )
-
-    panels = [frame(result.positions[0], "initial")]
+    panels = [frame_from_env(env, result.positions[0], title=f"{title}: initial")]
     if result.dispersion_positions is not None and result.dispersion_step:
-        panels.append(
-            frame(result.dispersion_positions, f"after dispersion (step {result.dispersion_step})")
+        label = f"after dispersion (step {result.dispersion_step})"
+        panels.append(frame_from_env(env, result.dispersion_positions, title=f"{title}: {label}"))
+    panels.append(
+        frame_from_env(
+            env,
+            result.final_positions,
+            title=f"{title}: final (step {result.n_steps})",
+            trails=result.positions,
         )
-    panels.append(frame(result.final_positions, f"final (step {result.n_steps})", result.positions))
+    )
     return panels
 
 
@@ -143,7 +134,7 @@ def run_command(args: argparse.Namespace) -> int:
         )
         print(format_table(rows, env.relay_names))
     if args.figure != "none":
-        from swarm_env.render import save_figure, save_gif
+        from swarm_env.render import frame_from_env, save_figure, save_gif
 
         title = f"{args.scenario} / {args.controller}"
         panels = frames_of(env, result, title)
@@ -157,27 +148,15 @@ def run_command(args: argparse.Namespace) -> int:
             gif.parent.mkdir(parents=True, exist_ok=True)
             stride = max(1, len(result.positions) // args.gif_frames)
             frames = [
-                _frame_at(env, result.positions[t], f"{title}: step {int(result.steps[t])}")
+                frame_from_env(
+                    env, result.positions[t], title=f"{title}: step {int(result.steps[t])}"
+                )
                 for t in range(0, len(result.positions), stride)
             ]
             save_gif(frames, gif)
             if not args.json:
                 print(f"gif: {gif}")
     return 0
-
-
-def _frame_at(env: Any, positions: np.ndarray, title: str) -> Any:
-    from swarm_env.render import frame_from_state
-
-    return frame_from_state(
-        positions,
-        env.swarm_state.relay_positions[0],
-        env.relay_ranges,
-        env.relay_names,
-        env.config.d1,
-        env.config.d2,
-        title=title,
-    )
 
 
 def _json_default(value: Any) -> Any:

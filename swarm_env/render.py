@@ -795,3 +795,26 @@ def close(figure: Any) -> None:
     import matplotlib.pyplot as plt
 
     plt.close(figure)
+
+
+def frame_from_env(
+    env: Any, positions: np.ndarray, *, title: str = "", trails: np.ndarray | None = None
+) -> Frame:
+    """A :class:`Frame` of ``env``'s relays and radii with the robots at ``positions``.
+
+    Args:
+        env: a :class:`swarm_env.CompactFormationEnv` after ``reset``.
+        positions: (N, 2) robot positions (m), e.g. a recorded step of a rollout.
+        title: panel title.
+        trails: optional (T_steps, N, 2) past positions.
+    """
+    return frame_from_state(
+        positions,
+        env.swarm_state.relay_positions[0],
+        env.relay_ranges,
+        env.relay_names,
+        env.config.d1,
+        env.config.d2,
+        trails=trails,
+        title=title,
+    )
