@@ -30,6 +30,9 @@ from training.policy import NeighbourhoodExtractor, PolicyController  # noqa: E4
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 SUBPROCESS_TIMEOUT_S = 60
+SHIPPED = REPO_ROOT / "training" / "checkpoints"
+SHIPPED_BUDGET_BYTES = 5 * 2**20
+"""The issue's size cap on everything shipped under training/checkpoints/."""
 
 
 def _tiny_args(out_dir: Path, **overrides: object) -> TrainArgs:
@@ -68,8 +71,10 @@ def test_train_with_bc_then_evaluate_the_checkpoint(tmp_path: Path) -> None:
     path = train(args)
     assert path == tmp_path / "run" / "model.zip" and path.is_file()
     assert (tmp_path / "run" / "bc_model.zip").is_file()
+    assert (tmp_path / "run" / "best_model.zip").is_file()
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["timesteps"] >= args.total_timesteps
+    assert summary["best"]["timesteps"] in {128, 256, 384}
     assert {"bc/action_mse", "bc/value_mse", "bc/expert_agreement_mse"} <= set(summary["bc"])
     assert list((tmp_path / "run" / "checkpoints").glob("model_*.zip"))
     with (tmp_path / "run" / "logs" / "progress.csv").open() as fh:
@@ -118,6 +123,21 @@ def test_training_is_seeded_and_resumable(tmp_path: Path) -> None:
 
 
 @pytest.mark.smoke
+def test_curriculum_trains_every_stage_on_its_n(tmp_path: Path) -> None:
+    from training.train import train
+
+    args = _tiny_args(tmp_path, curriculum=(2, 4), n_envs=2, total_timesteps=256,
+                      n_steps=8, batch_size=16, eval_every=0)
+    train(args)
+    with (tmp_path / "eval_during_training.jsonl").open() as fh:
+        final = json.loads(fh.readlines()[-1])
+    # The end-of-run evaluation covers every N trained on.
+    assert set(final["summary"]) == {"2", "4"}
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["timesteps"] >= 256
+
+
+@pytest.mark.smoke
 def test_sac_trains_and_loads_as_a_controller(tmp_path: Path) -> None:
     from training.train import train
 
@@ -150,6 +170,20 @@ def test_cli_train_and_evaluate(tmp_path: Path, capsys: pytest.CaptureFixture[st
     ])
     assert code == 0
     assert "| 3 | `random` |" in capsys.readouterr().out
+
+
+def test_shipped_checkpoint_is_small_loads_and_acts_at_any_n() -> None:
+    total = sum(f.stat().st_size for f in SHIPPED.rglob("*") if f.is_file())
+    assert total < SHIPPED_BUDGET_BYTES
+    card = json.loads((SHIPPED / "ppo_bc_n4.json").read_text())
+    assert card["command"].startswith("swarm-env train ")
+    controller = PolicyController.load(SHIPPED / "ppo_bc_n4.zip")
+    for n in (4, 10):
+        env = swarm_env.parallel_env(scenario="random_cluster", n_agents=n)
+        obs, _ = env.reset(seed=0)
+        actions = controller(obs)
+        assert set(actions) == set(env.possible_agents)
+        assert all(np.isfinite(a).all() and np.abs(a).max() <= 1.0 for a in actions.values())
 
 
 # -- arguments and CLI -----------------------------------------------------------------------------
@@ -223,6 +257,19 @@ def test_mean_ci_matches_a_hand_computed_student_t_interval() -> None:
     assert mean_ci([5.0, float("nan")]) == {"mean": 5.0, "ci": pytest.approx(math.nan,
                                                                              nan_ok=True), "n": 1}
     assert mean_ci([])["n"] == 0
+
+
+def test_validation_score_puts_a_lost_link_above_any_triangle() -> None:
+    from training.train import validation_score
+
+    def cell(mean: float) -> dict[str, float]:
+        return {"mean": mean, "ci": 0.0, "n": 2}
+
+    summary = {
+        4: {"fraction_in_triangle": cell(0.5), "links_lost": cell(1.0)},
+        7: {"fraction_in_triangle": cell(1.0), "links_lost": cell(0.0)},
+    }
+    assert validation_score(summary) == pytest.approx(((0.5 - 1.0) + (1.0 - 0.0)) / 2)
 
 
 def test_evaluate_rejects_unknown_controllers() -> None:

@@ -131,7 +131,8 @@ class TrainArgs:
     bc_value: bool = True
     """Also fit the critic to the discounted returns of the last round (PPO only)."""
     eval_every: int = 500_000
-    """Evaluate with the shared rollout loop every this many timesteps (0: only at the end)."""
+    """Evaluate with the shared rollout loop every this many timesteps (0: only at the end), on
+    validation seeds; the best-scoring weights are kept as best_model.zip."""
     eval_seeds: int = 8
     """Episodes per N of each periodic evaluation."""
     eval_seed_offset: int = 10_000
@@ -146,9 +147,11 @@ class TrainArgs:
     """Checkpoint .zip to continue from (weights, optimiser and timestep count)."""
     device: str = "cpu"
     """torch device."""
-    torch_threads: int = 2
-    """torch.set_num_threads: the laptop-class budget is two cores. Use 1 when other processes
-    share them: busy-waiting torch threads on an oversubscribed CPU slowed our training ~5x."""
+    torch_threads: int = 1
+    """torch.set_num_threads. One, although the budget is two cores: the networks are small, so a
+    second thread bought nothing on an idle 2-core machine (0.07 vs 0.08 s per 8 minibatches of
+    1024), while with another busy process on the cores its busy-waiting made updates 30x slower
+    and a whole run 5x slower."""
     progress_bar: bool = True
     """Show a tqdm progress bar."""
     tensorboard: bool = True

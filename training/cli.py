@@ -104,7 +104,7 @@ def add_evaluate_command(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument("--no-plot", action="store_true", help="skip eval.png")
     parser.add_argument("--learning-curves", nargs="*", default=[], metavar="LABEL=RUN_DIR",
                         help="also plot these training runs' curves into learning_curves.png")
-    parser.add_argument("--threads", type=int, default=2,
+    parser.add_argument("--threads", type=int, default=1,
                         help="torch threads for checkpoints (default: %(default)s)")
     parser.add_argument("--verbose", action="store_true", help="print each cell as it finishes")
     parser.set_defaults(func=_evaluate)

@@ -69,6 +69,8 @@ PLOT_COLUMNS: int = 4
 PLOT_PANEL_SIZE: tuple[float, float] = (3.6, 2.8)
 """Inches per plot panel."""
 PLOT_DPI: int = 120
+LEGEND_ROW_FRACTION: float = 0.035
+"""Figure height reserved per row of the legend under the panels (fraction of the figure)."""
 
 
 @dataclass
@@ -83,6 +85,23 @@ class EvalReport:
     episodes: dict[str, dict[int, list[dict[str, float]]]]  # spec -> N -> per-seed metrics
     summary: dict[str, dict[int, dict[str, dict[str, float]]]] = field(default_factory=dict)
     # spec -> N -> metric -> {"mean", "ci", "n"}
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> EvalReport:
+        """Inverse of :meth:`to_json` (null back to NaN)."""
+
+        def cells(d: Mapping[str, Any]) -> dict[int, Any]:
+            return {int(n): v for n, v in d.items()}
+
+        return cls(
+            controllers=list(data["controllers"]),
+            n_agents=[int(n) for n in data["n_agents"]],
+            seeds=[int(s) for s in data["seeds"]],
+            max_steps=int(data["max_steps"]),
+            scenario=data["scenario"],
+            episodes={c: cells(e) for c, e in _none_to_nan(data["episodes"]).items()},
+            summary={c: cells(s) for c, s in _none_to_nan(data["summary"]).items()},
+        )
 
     def to_json(self) -> dict[str, Any]:
         """JSON-able dict (NaN as null)."""
@@ -332,12 +351,15 @@ def plot_report(report: EvalReport, path: Path) -> Path | None:
         ax.set_xticks(x, [f"N={n}" for n in report.n_agents])
     for ax in list(axes.flat)[len(EPISODE_METRICS):]:
         ax.axis("off")
-    axes.flat[0].legend(fontsize=7)
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), PLOT_COLUMNS),
+               fontsize=8, frameon=False)
     fig.suptitle(
         f"{report.scenario}, {len(report.seeds)} seeds, {report.max_steps} steps "
         f"(mean ± {CONFIDENCE:.0%} CI)", fontsize=10,
     )
-    fig.tight_layout()
+    legend_rows = math.ceil(len(labels) / PLOT_COLUMNS)
+    fig.tight_layout(rect=(0.0, LEGEND_ROW_FRACTION * legend_rows, 1.0, 1.0))
     fig.savefig(path, dpi=PLOT_DPI)
     plt.close(fig)
     return path
@@ -396,6 +418,16 @@ def plot_learning_curves(
     fig.savefig(path, dpi=PLOT_DPI)
     plt.close(fig)
     return path
+
+
+def _none_to_nan(value: Any) -> Any:
+    if value is None:
+        return math.nan
+    if isinstance(value, dict):
+        return {k: _none_to_nan(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_none_to_nan(v) for v in value]
+    return value
 
 
 def _nan_to_none(value: Any) -> Any:

@@ -4,7 +4,8 @@ One policy drives every robot (parameter sharing through :class:`training.vec_en
 The run folder gets ``logs/progress.csv`` and TensorBoard events with SB3's own keys plus every
 ``reward/*``, ``metric/*`` and ``episode_end/metric/*`` term of the adapter, ``eval/N<n>/*``
 from periodic evaluations with the shared rollout loop (:mod:`training.evaluate`),
-``checkpoints/``, the final ``model.zip`` (and ``bc_model.zip``, the clone before RL, with
+``checkpoints/``, the final ``model.zip``, ``best_model.zip`` (the best periodic evaluation on
+the validation seeds, by :func:`validation_score`), ``bc_model.zip`` (the clone before RL, with
 ``bc``), ``args.json``, ``summary.json`` (wall time, timesteps)
 and ``learning_curve.png``.
 
@@ -42,6 +43,8 @@ from training.policy import ALGORITHMS, NeighbourhoodExtractor, PolicyController
 from training.vec_env import SwarmVecEnv
 
 MODEL_FILE = "model.zip"
+BEST_MODEL_FILE = "best_model.zip"
+"""The weights with the best :func:`validation_score` among the periodic evaluations."""
 BC_MODEL_FILE = "bc_model.zip"
 """The behaviour-cloned policy before any RL update (with ``bc``), to score what RL adds."""
 BC_SEED_OFFSET: int = 7_919
@@ -162,14 +165,27 @@ class _TermLogger(BaseCallback):
             self.logger.record(key, value)
 
 
+def validation_score(summary: dict[int, dict[str, dict[str, float]]]) -> float:
+    """Mean over the validation N of ``fraction_in_triangle - links_lost`` (episode means).
+
+    One lost link outweighs any gain in triangles, so the best model first keeps its links (the
+    target that no link be lost), then forms the most triangles.
+    """
+    values = [s["fraction_in_triangle"]["mean"] - s["links_lost"]["mean"] for s in summary.values()]
+    return float(sum(values) / len(values))
+
+
 class _PeriodicEval(BaseCallback):
-    """Every ``every`` timesteps, score the deterministic policy with the shared rollout loop."""
+    """Every ``every`` timesteps, score the deterministic policy with the shared rollout loop on
+    the validation seeds; keep the best-scoring weights as ``best_model.zip``."""
 
     def __init__(self, args: TrainArgs, out_dir: Path) -> None:
         super().__init__()
         self.args = args
         self.path = out_dir / "eval_during_training.jsonl"
+        self.best_path = out_dir / BEST_MODEL_FILE
         self.next: int | None = None
+        self.best: dict[str, float] | None = None
 
     def _on_training_start(self) -> None:
         self.next = _next_multiple(self.num_timesteps, self.args.eval_every)
@@ -196,9 +212,15 @@ class _PeriodicEval(BaseCallback):
             out[n] = summary
             for metric in EPISODE_METRICS:
                 self.logger.record(f"eval/N{n}/{metric}", summary[metric]["mean"])
+        value = validation_score(out)
+        self.logger.record("eval/score", value)
+        # Strictly better only: on a tie the earlier (closer to the warm start) weights stay.
+        if self.best is None or value > self.best["score"]:
+            self.best = {"score": value, "timesteps": self.num_timesteps}
+            self.model.save(self.best_path)
         with self.path.open("a") as fh:
-            fh.write(json.dumps({"timesteps": self.num_timesteps, "summary": out},
-                                default=str) + "\n")
+            record = {"timesteps": self.num_timesteps, "score": value, "summary": out}
+            fh.write(json.dumps(record, default=str) + "\n")
         return out
 
 
@@ -342,6 +364,7 @@ def train(args: TrainArgs) -> Path:
         "resumed_at": resumed_at,
         "bc": bc_stats,
         "final_eval": final_eval,
+        "best": evaluator.best,
         "torch_threads": torch.get_num_threads(),
         "checkpoint_bytes": path.stat().st_size,
     }
