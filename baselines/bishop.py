@@ -35,7 +35,7 @@ import math
 import numpy as np
 
 from baselines.dispersion import _positive
-from baselines.protocol import ObservationController, read_view, register
+from baselines.protocol import ObservationController, read_neighbours, register
 from swarm_env.config import EnvConfig
 from swarm_env.observations import ObservationLayout
 
@@ -73,7 +73,7 @@ class BishopController(ObservationController):
             raise ValueError(f"target must lie in (0, pi) rad, got {target!r}")
 
     def velocities(self, obs: np.ndarray) -> np.ndarray:
-        view = read_view(self.layout, obs)
+        view = read_neighbours(self.layout, obs)
         robot = view.nbr_robot
         # Stable sort of "not a robot" keeps the robot slots first, closest first.
         first = np.argsort(~robot, axis=1, kind="stable")[:, :BEARINGS_USED]

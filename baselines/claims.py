@@ -13,6 +13,13 @@ stayed below ``convergence_speed`` (1e-3 m/s) for a window, and the gains turn t
 bound on the residual error (see each constant). Every verdict other than ``reproduced`` carries
 a ``why`` note built from the measured numbers.
 
+The measures are the env's (:mod:`swarm_env.metrics`): G(d1, d2) membership is its ``in_G``
+(every robot a vertex of a triangle whose three sides lie in psi's band (d1 - eta, d1 + eta)),
+"no link lost" (Theorem 3.2) is its protected ``links_lost`` (links held since reset or that
+reached CONFINED), and the NEW links that appear and break again are reported beside it as
+``new_links_dropped``. "Every final link inside the band" (F(d1, eta)) is stricter than G and
+stays a separate check.
+
 Claim functions take keyword arguments only: the seeds or budgets they sweep, ``runs`` (a
 :class:`Runs` memo shared by the claims of one report, so a rollout used by two claims runs once)
 and ``figure`` (a PNG path for the claim's paper-style figure; ``None`` draws nothing).
@@ -32,7 +39,9 @@ import numpy as np
 import swarm_env
 from baselines.protocol import make_controller
 from baselines.rollout import Rollout, rollout
-from swarm_env import graph
+from swarm_env import graph, links
+from swarm_env.geometry import neighbor_table
+from swarm_env.metrics import band_of, in_band
 
 Verdict = Literal["reproduced", "partial", "not reproduced"]
 VERDICTS: tuple[str, ...] = ("reproduced", "partial", "not reproduced")
@@ -100,6 +109,14 @@ INVARIANCE_CASES: tuple[tuple[str, str], ...] = (
     ("paper_case_4", "sequential-variable"),
 )
 
+TABLE_1_WATCHED_LINKS: dict[str, tuple[tuple[int, int], ...]] = {
+    # Case 2's A2-A3 link (robots 1 and 2) is 1.044 m at the start: outside I(d1) (d1 = 1 m),
+    # so the env starts it NEW, under psi^h, which is flat beyond d1 + eta. The report says
+    # whether the run kept it, confined it or dropped it.
+    "paper_case_2": ((1, 2),),
+}
+"""Robot pairs (0-based) whose history the Table 1 claim reports, per scenario."""
+
 TABLE_1_PAPER_START: dict[str, dict[str, list[int]]] = {
     # Table 1: neighbours including the base (BS) and the operator (HO) of agents 1-4, BS, HO,
     # e.g. Case 1: (1+1) (2) (2+1) (1), BS, HO. Hops from the base: Case 1's are stated in
@@ -157,7 +174,9 @@ class Run:
 class Runs:
     """Memo of rollouts, keyed by scenario, controller, seed, budget and config overrides.
 
-    Runs are deterministic, so sharing one between the claims of a report only saves time.
+    Runs are deterministic, so sharing one between the claims of a report only saves time. Each
+    records its link memory (``Rollout.link_phases``: the claims' swarms are small), so a claim
+    can say what happened to one named link.
     """
 
     cache: dict[tuple[Any, ...], Run] = field(default_factory=dict)
@@ -176,7 +195,13 @@ class Runs:
         if key not in self.cache:
             kwargs = dict(config) if scenario is None else {"scenario": scenario, **config}
             env = swarm_env.parallel_env(**kwargs)
-            result = rollout(env, make_controller(controller, env), seed=seed, max_steps=max_steps)
+            result = rollout(
+                env,
+                make_controller(controller, env),
+                seed=seed,
+                max_steps=max_steps,
+                record_links=True,
+            )
             self.cache[key] = Run(env, result)
         return self.cache[key]
 
@@ -185,25 +210,49 @@ def _runs(runs: Runs | None) -> Runs:
     return Runs() if runs is None else runs
 
 
-def adjacency(positions: np.ndarray, d2: float = D2) -> np.ndarray:
-    """(N, N) bool robot-robot links (``beta_ij <= d2**2``), no self-links."""
-    p = np.asarray(positions, dtype=np.float64)
-    beta = ((p[:, None, :] - p[None, :, :]) ** 2).sum(axis=-1)
-    return (beta <= d2**2) & ~np.eye(len(p), dtype=bool)
+NO_RELAYS = np.zeros((0, 2))
+NO_RANGES = np.zeros(0)
+"""The claims' geometric helpers look at the robots alone."""
 
 
 def robot_links(positions: np.ndarray, d2: float = D2) -> tuple[np.ndarray, np.ndarray]:
-    """Robot-robot links ``(E, 2)`` (i < j, row-major order) and their lengths ``(E,)`` (m)."""
+    """Robot-robot links ``(E, 2)`` of the d2-graph (i < j, sorted) and their lengths ``(E,)`` (m).
+
+    The links are :func:`swarm_env.graph.node_edges`'s, the env's own rule (``beta_ij <= d2**2``).
+    """
     p = np.asarray(positions, dtype=np.float64)
-    i, j = np.nonzero(np.triu(adjacency(p, d2)))
-    return np.stack([i, j], axis=1), np.linalg.norm(p[i] - p[j], axis=-1)
+    edges = graph.node_edges(p, NO_RELAYS, NO_RANGES, d2)
+    return edges, np.linalg.norm(p[edges[:, 0]] - p[edges[:, 1]], axis=-1)
 
 
-def in_complete_triplet(positions: np.ndarray, d2: float = D2) -> np.ndarray:
-    """(N,) bool: robot is a vertex of a Complete Triplet (a triangle of links)."""
-    a = adjacency(positions, d2).astype(np.int64)
-    # (A^2)_ij counts common neighbours; a linked pair with one closes a triangle.
-    return ((a @ a) * a).sum(axis=1) > 0
+def adjacency(positions: np.ndarray, d2: float = D2) -> np.ndarray:
+    """(N, N) bool robot-robot links of :func:`robot_links`, symmetric, no self-links."""
+    n = len(positions)
+    edges, _ = robot_links(positions, d2)
+    a = np.zeros((n, n), dtype=bool)
+    a[edges[:, 0], edges[:, 1]] = a[edges[:, 1], edges[:, 0]] = True
+    return a
+
+
+def lengths_in_band(lengths: Iterable[float]) -> np.ndarray:
+    """(E,) bool: each link length inside psi's band (d1 - eta, d1 + eta).
+
+    The env's own test, :func:`swarm_env.metrics.in_band`, on the squared lengths.
+    """
+    x = np.asarray(list(lengths), dtype=np.float64)
+    return in_band(x * x, np.ones(x.shape, dtype=bool), D1, ETA)
+
+
+def in_band_triangle(positions: np.ndarray) -> np.ndarray:
+    """(N,) bool: robot is a vertex of an in-band triangle (all three sides in the band).
+
+    The env's own test (:func:`swarm_env.metrics.band_of` on a table wide enough to hold every
+    neighbour); every robot True is the env's ``in_G`` metric, G(d1, d2) of Section 4.1.
+    """
+    p = np.asarray(positions, dtype=np.float64)
+    n = len(p)
+    table = neighbor_table(p[None], NO_RELAYS[None], NO_RANGES, D2, max(n - 1, 1))
+    return band_of(table, D1, ETA).triangles_per_robot[0] > 0
 
 
 def angular_gaps_deg(positions: np.ndarray, j: int, d2: float = D2) -> np.ndarray:
@@ -231,11 +280,19 @@ def centroid_drift(result: Rollout) -> float:
 
 
 def _run_facts(result: Rollout) -> dict[str, Any]:
-    """The facts every claim reads off a run: convergence, lost links, barrier extremes."""
+    """The facts every claim reads off a run: convergence, links, G(d1, d2), barrier extremes.
+
+    ``links_lost`` is the env's protected count (links held since reset or CONFINED: Theorem
+    3.2's claim); ``new_links_dropped`` the NEW links that appeared and broke again.
+    """
+    m = result.final_metrics
     return {
         "converged": bool(result.converged),
         "steps": int(result.n_steps),
-        "links_lost": int(result.final_metrics["links_lost"]),
+        "links_lost": int(m["links_lost"]),
+        "new_links_dropped": int(m["new_links_dropped"]),
+        "in_G": bool(m["in_G"]),
+        "compactness": float(m["compactness"]),
         # Extremes of the CONFINED links over the whole run: psi's barrier is (d1-eta, d1+eta).
         "confined_min": _extreme(result.confined_min, np.min),
         "confined_max": _extreme(result.confined_max, np.max),
@@ -253,13 +310,17 @@ def _barrier_kept(facts: dict[str, Any]) -> bool:
 
 
 def _in_band(lengths: Iterable[float]) -> bool:
-    x = np.asarray(list(lengths), dtype=np.float64)
-    return bool(((x > D1 - ETA) & (x < D1 + ETA)).all())
+    """Every link length inside psi's band: F(d1, eta), stricter than G(d1, d2)."""
+    return bool(lengths_in_band(lengths).all())
 
 
-def _in_g(positions: np.ndarray) -> bool:
-    """G(d1, d2): every robot in a Complete Triplet, every link inside psi's band."""
-    return bool(in_complete_triplet(positions).all()) and _in_band(robot_links(positions)[1])
+def _links(facts: dict[str, Any]) -> str:
+    """``0 protected links lost, 1 new link dropped``."""
+    lost, dropped = facts["links_lost"], facts["new_links_dropped"]
+    return (
+        f"{lost} protected link{'' if lost == 1 else 's'} lost, "
+        f"{dropped} new link{'' if dropped == 1 else 's'} dropped"
+    )
 
 
 def _judge(checks: dict[str, bool]) -> Verdict:
@@ -361,7 +422,7 @@ def thm_3_2_case_1(*, runs: Runs | None = None) -> ClaimResult:
     _, lengths = robot_links(r.final_positions)
     checks = {
         "converged": facts["converged"],
-        "no link lost": facts["links_lost"] == 0,
+        "no protected link lost": facts["links_lost"] == 0,
         "confined links stay inside (d1-eta, d1+eta)": _barrier_kept(facts),
         "every final link inside (d1-eta, d1+eta)": _in_band(lengths),
     }
@@ -379,7 +440,7 @@ def thm_3_2_case_1(*, runs: Runs | None = None) -> ClaimResult:
         "(d1 - eta, d1 + eta), at d1 at rest.",
         measured=measured,
         summary=f"{len(lengths)} links, max |length - d1| = {measured['max_link_error']:.1e} m; "
-        f"{facts['links_lost']} lost; confined links within "
+        f"{_links(facts)}; confined links within "
         f"[{facts['confined_min']:.3f}, {facts['confined_max']:.3f}] m; "
         f"converged: {facts['converged']} ({facts['steps']} steps)",
         verdict=verdict,
@@ -400,7 +461,9 @@ def thm_3_2_random_clusters(
     failure modes measured when the suite was written, else counted as unexplained:
     ``parked`` (every link outside the band appeared during the run and sits in (d1 + eta, d2],
     where psi^h is flat and nothing pulls it in) or ``has_k4`` (the start holds four mutually
-    linked robots, which no planar configuration keeps all at d1).
+    linked robots, which no planar configuration keeps all at d1). "No link lost" is held on the
+    env's protected count (links held since reset or CONFINED); NEW links that appear and break
+    again are reported beside it (``new_links_dropped``).
     """
     seeds = _seeds(seeds, "seeds")
     memo = _runs(runs)
@@ -412,7 +475,7 @@ def thm_3_2_random_clusters(
         facts = _run_facts(r)
         pairs, lengths = robot_links(r.final_positions)
         start = {tuple(p) for p in robot_links(r.positions[0])[0].tolist()}
-        outside = ~((lengths > D1 - ETA) & (lengths < D1 + ETA))
+        outside = ~lengths_in_band(lengths)
         parked = all(
             D1 + ETA <= d <= D2 and tuple(p) not in start
             for p, d in zip(pairs[outside].tolist(), lengths[outside], strict=True)
@@ -434,7 +497,7 @@ def thm_3_2_random_clusters(
     k4 = [s["seed"] for s in per_seed if not s["in_f"] and s["has_k4"]]
     parked_seeds = [s["seed"] for s in per_seed if not s["in_f"] and s["parked"]]
     checks = {
-        "no link lost on any seed": all(s["links_lost"] == 0 for s in per_seed),
+        "no protected link lost on any seed": all(s["links_lost"] == 0 for s in per_seed),
         "no confined link leaves its barrier": all(_barrier_kept(s) for s in per_seed),
         "every seed ends in F(d1, eta)": len(in_f) == len(per_seed),
         "seeds in F converge": all(s["converged"] for s in per_seed if s["in_f"]),
@@ -444,6 +507,7 @@ def thm_3_2_random_clusters(
     if verdict == "partial" and not explained:
         verdict = "not reproduced"
     lost = sum(s["links_lost"] for s in per_seed)
+    dropped = sum(s["new_links_dropped"] for s in per_seed)
     measured = {
         "seeds": list(seeds),
         "n_agents": n_agents,
@@ -480,7 +544,8 @@ def thm_3_2_random_clusters(
         "(beyond the paper)",
         paper_statement="Sec. 3.2: from I(d1), dispersion loses no link and ends in F(d1, eta).",
         measured=measured,
-        summary=f"links lost: {lost} in total; barrier kept on "
+        summary=f"protected links lost: {lost} in total; new links dropped: {dropped} in total; "
+        "barrier kept on "
         f"{sum(_barrier_kept(s) for s in per_seed)}/{len(per_seed)}; in F: "
         f"{len(in_f)}/{len(per_seed)}; parked new link: seeds {parked_seeds or 'none'}; "
         f"K4 start: seeds {k4 or 'none'}",
@@ -503,7 +568,7 @@ def thm_4_3_case_3(*, runs: Runs | None = None, figure: Path | None = None) -> C
     angles = [float(angular_gaps_deg(p, j)[0]) for j in range(len(p))]
     checks = {
         "converged": facts["converged"],
-        "no link lost": facts["links_lost"] == 0,
+        "no protected link lost": facts["links_lost"] == 0,
         "confined links stay inside (d1-eta, d1+eta)": _barrier_kept(facts),
         "three sides at d1": len(lengths) == 3
         and bool(np.all(np.abs(lengths - D1) <= TRIANGLE_SIDE_TOL)),
@@ -528,7 +593,7 @@ def thm_4_3_case_3(*, runs: Runs | None = None, figure: Path | None = None) -> C
         + ", ".join(f"{x:.4f}" for x in lengths)
         + " m; angles "
         + ", ".join(f"{a:.2f}" for a in angles)
-        + f" deg; {facts['links_lost']} links lost",
+        + f" deg; in G: {facts['in_G']}; {_links(facts)}",
         verdict=verdict,
         figure=path,
         why="" if verdict == "reproduced" else _unexpected(checks),
@@ -541,7 +606,8 @@ def _star_facts(run: Run, centre: int) -> dict[str, Any]:
     return {
         **_run_facts(r),
         "centre_gaps_deg": angular_gaps_deg(p, centre).tolist(),
-        "any_in_triplet": bool(in_complete_triplet(p).any()),
+        # Any triangle of the d2-graph, whatever its sides (the env's complete_triplets).
+        "complete_triplets": int(r.final_metrics["complete_triplets"]),
     }
 
 
@@ -559,10 +625,10 @@ def thm_4_2_case_4_constant(*, runs: Runs | None = None) -> ClaimResult:
     facts = _star_facts(_runs(runs).get("paper_case_4", "sequential"), CASE_4_CENTRE)
     checks = {
         "converged": facts["converged"],
-        "no link lost": facts["links_lost"] == 0,
+        "no protected link lost": facts["links_lost"] == 0,
         "confined links stay inside (d1-eta, d1+eta)": _barrier_kept(facts),
         "three centre angles at 120 deg": _at_star(facts),
-        "no Complete Triplet": not facts["any_in_triplet"],
+        "no Complete Triplet": facts["complete_triplets"] == 0,
     }
     verdict = _judge(checks)
     return ClaimResult(
@@ -573,8 +639,7 @@ def thm_4_2_case_4_constant(*, runs: Runs | None = None) -> ClaimResult:
         measured={**facts, "checks": checks},
         summary="centre angles "
         + ", ".join(f"{g:.2f}" for g in facts["centre_gaps_deg"])
-        + f" deg; Complete Triplets: {'some' if facts['any_in_triplet'] else 'none'}; "
-        f"{facts['links_lost']} links lost",
+        + f" deg; Complete Triplets: {facts['complete_triplets']}; {_links(facts)}",
         verdict=verdict,
         why="" if verdict == "reproduced" else _unexpected(checks),
     )
@@ -587,20 +652,22 @@ def thm_4_4_case_4_variable(*, runs: Runs | None = None, figure: Path | None = N
     r = run.result
     facts = _run_facts(r)
     p = r.final_positions
-    in_triplet = in_complete_triplet(p)
+    in_triangle = in_band_triangle(p)
     _, lengths = robot_links(p)
     checks = {
         "converged": facts["converged"],
-        "no link lost": facts["links_lost"] == 0,
+        "no protected link lost": facts["links_lost"] == 0,
         "confined links stay inside (d1-eta, d1+eta)": _barrier_kept(facts),
-        "every robot in a Complete Triplet": bool(in_triplet.all()),
-        "every link inside (d1-eta, d1+eta)": _in_band(lengths),
+        "in G(d1, d2): every robot in an in-band triangle": facts["in_G"],
+        "every final link inside (d1-eta, d1+eta)": _in_band(lengths),
     }
     measured = {
         **facts,
-        "in_triplet": in_triplet.tolist(),
+        "in_band_triangle": in_triangle.tolist(),
         "link_lengths": lengths.tolist(),
+        "band_triangles": int(r.final_metrics["band_triangles"]),
         "complete_triplets": int(r.final_metrics["complete_triplets"]),
+        "triangle_angle_error_deg": float(r.final_metrics["triangle_angle_error_deg"]),
         "checks": checks,
     }
     path = None
@@ -619,9 +686,10 @@ def thm_4_4_case_4_variable(*, runs: Runs | None = None, figure: Path | None = N
         paper_statement="Sec. 4, Fig. 11(c): the variable gain avoids the singular star and "
         "reaches a compact formation.",
         measured=measured,
-        summary=f"{measured['complete_triplets']} Complete Triplets, robots in a triangle: "
-        f"{int(in_triplet.sum())}/{len(p)}; links {lengths.min():.3f}-{lengths.max():.3f} m; "
-        f"{facts['links_lost']} links lost",
+        summary=f"{measured['band_triangles']} in-band triangles, robots in one: "
+        f"{int(in_triangle.sum())}/{len(p)} (in G: {facts['in_G']}), compactness "
+        f"{facts['compactness']:.2f}; links {lengths.min():.3f}-{lengths.max():.3f} m; "
+        f"{_links(facts)}",
         verdict=verdict,
         figure=path,
         why="" if verdict == "reproduced" else _unexpected(checks),
@@ -636,33 +704,29 @@ def thm_4_1_chain_of_four(*, seeds: Iterable[int] = (0,), runs: Runs | None = No
     for seed in seeds:
         r = memo.get("chain", "sequential", seed=seed, n_agents=4).result
         _, lengths = robot_links(r.final_positions)
-        per_seed.append(
-            {
-                "seed": seed,
-                **_run_facts(r),
-                "all_in_triplet": bool(in_complete_triplet(r.final_positions).all()),
-                "link_lengths": lengths.tolist(),
-            }
-        )
+        per_seed.append({"seed": seed, **_run_facts(r), "link_lengths": lengths.tolist()})
     checks = {
         "every run converged": all(s["converged"] for s in per_seed),
-        "no link lost": all(s["links_lost"] == 0 for s in per_seed),
+        "no protected link lost": all(s["links_lost"] == 0 for s in per_seed),
         "confined links stay inside (d1-eta, d1+eta)": all(_barrier_kept(s) for s in per_seed),
-        "every run ends in G(d1, d2)": all(
-            s["all_in_triplet"] and _in_band(s["link_lengths"]) for s in per_seed
+        "every run ends in G(d1, d2)": all(s["in_G"] for s in per_seed),
+        "every final link inside (d1-eta, d1+eta)": all(
+            _in_band(s["link_lengths"]) for s in per_seed
         ),
     }
     verdict = _judge(checks)
     all_lengths = np.concatenate([s["link_lengths"] for s in per_seed])
-    in_g = sum(s["all_in_triplet"] and _in_band(s["link_lengths"]) for s in per_seed)
+    in_g = sum(s["in_G"] for s in per_seed)
     return ClaimResult(
         claim_id="thm-4.1",
         claim=f"Thm 4.1 / 5.1: four-robot chain, {format_seeds(seeds)}",
         paper_statement="Sec. 4-5: from I''(d1, d2) the sequential controller (eq. 5.2) reaches "
-        "G(d1, d2): every robot in a Complete Triplet, links in the band.",
+        "G(d1, d2): every robot a vertex of a Complete Triplet with sides d1 (here: in the band).",
         measured={"seeds": list(seeds), "per_seed": per_seed, "checks": checks},
         summary=f"in G: {in_g}/{len(per_seed)}; links {all_lengths.min():.3f}-"
-        f"{all_lengths.max():.3f} m; links lost: {sum(s['links_lost'] for s in per_seed)}",
+        f"{all_lengths.max():.3f} m; protected links lost: "
+        f"{sum(s['links_lost'] for s in per_seed)}; new links dropped: "
+        f"{sum(s['new_links_dropped'] for s in per_seed)}",
         verdict=verdict,
         why="" if verdict == "reproduced" else _unexpected(checks),
     )
@@ -697,6 +761,95 @@ def _hops(h: int) -> str:
     return "unreachable" if h < 0 else str(h)
 
 
+PHASE_NAMES: dict[int, str] = {
+    links.NONE: "none",
+    links.DISPERSING: "DISPERSING",
+    links.CONFINED: "CONFINED",
+    links.NEW: "NEW",
+}
+
+
+def _held(result: Rollout) -> np.ndarray:
+    """(T, N, N) bool: link i-j in either end's table at each recorded step."""
+    if result.link_phases is None:
+        raise ValueError("the run did not record its links: pass record_links=True to rollout")
+    present = result.link_phases != links.NONE
+    return present | present.transpose(0, 2, 1)
+
+
+def link_history(result: Rollout, i: int, j: int) -> dict[str, Any]:
+    """What became of the robot link i-j during a run (a run with ``record_links``).
+
+    Returns the lengths (m) and phases at the start and the end, whether the link was held at
+    reset (then the env protects it), the first step at which it was CONFINED (``None``: never),
+    the steps at which it left both tables (beyond d2), and ``fate``: ``dropped`` when it ever
+    left, else ``confined`` when it reached CONFINED, else ``kept``.
+    """
+    held = _held(result)[:, i, j]
+    mine, theirs = result.link_phases[:, i, j], result.link_phases[:, j, i]
+    phase = np.where(mine != links.NONE, mine, theirs)
+    length = np.linalg.norm(result.positions[:, i] - result.positions[:, j], axis=-1)
+    confined = np.flatnonzero(phase == links.CONFINED)
+    left = np.flatnonzero(held[:-1] & ~held[1:]) + 1
+    fate = "dropped" if left.size else ("confined" if confined.size else "kept")
+    return {
+        "pair": [i, j],
+        "start_length": float(length[0]),
+        "start_phase": PHASE_NAMES[int(phase[0])],
+        "held_at_reset": bool(held[0]),
+        "confined_step": int(result.steps[confined[0]]) if confined.size else None,
+        "confined_length": float(length[confined[0]]) if confined.size else None,
+        "dropped_steps": result.steps[left].tolist(),
+        "min_length": float(length.min()),
+        "max_length": float(length.max()),
+        "final_length": float(length[-1]),
+        "final_phase": PHASE_NAMES[int(phase[-1])],
+        "fate": fate,
+    }
+
+
+def dropped_links(result: Rollout) -> list[dict[str, Any]]:
+    """Every robot link that left both tables during a run (a run with ``record_links``).
+
+    Returns one entry per departure: the pair (0-based), the step it was gone, its length then
+    (m) and its phase the step before (as the end that held it had it).
+    """
+    held = _held(result)
+    t, i, j = np.nonzero(held[:-1] & ~held[1:])
+    keep = i < j
+    out = []
+    for k, a, b in zip(t[keep], i[keep], j[keep], strict=True):
+        before = max(int(result.link_phases[k, a, b]), int(result.link_phases[k, b, a]))
+        gap = result.positions[k + 1, a] - result.positions[k + 1, b]
+        out.append(
+            {
+                "pair": [int(a), int(b)],
+                "step": int(result.steps[k + 1]),
+                "length": float(np.linalg.norm(gap)),
+                "phase": PHASE_NAMES[before],
+            }
+        )
+    return out
+
+
+def _agents(pair: Sequence[int]) -> str:
+    """``A2-A3``: the paper's 1-based agent names of a robot pair."""
+    return "–".join(f"A{k + 1}" for k in pair)
+
+
+def _link_story(stage: str, h: dict[str, Any]) -> str:
+    """One clause on a watched link's fate in one run."""
+    if h["fate"] == "dropped":
+        steps = ", ".join(map(str, h["dropped_steps"]))
+        return f"{stage}: dropped (beyond d2) at step {steps}, ends {h['final_length']:.3f} m"
+    if h["fate"] == "confined":
+        return (
+            f"{stage}: CONFINED at step {h['confined_step']} ({h['confined_length']:.3f} m), kept, "
+            f"ends {h['final_length']:.3f} m"
+        )
+    return f"{stage}: kept {h['final_phase']} (never confined), ends {h['final_length']:.3f} m"
+
+
 def _table_1_case(memo: Runs, scenario: str) -> dict[str, Any]:
     disp_run = memo.get(scenario, "dispersion")
     seq_run = memo.get(scenario, "sequential")
@@ -721,7 +874,20 @@ def _table_1_case(memo: Runs, scenario: str) -> dict[str, Any]:
             int(seq.final_metrics["links"]),
         ],
         "dispersion_links_lost": int(disp.final_metrics["links_lost"]),
+        "compaction_links_lost": int(seq.final_metrics["links_lost"]),
+        "new_links_dropped": [
+            int(disp.final_metrics["new_links_dropped"]),
+            int(seq.final_metrics["new_links_dropped"]),
+        ],
+        "dropped_links": {"dispersion": dropped_links(disp), "compaction": dropped_links(seq)},
+        "watched_links": [
+            {"dispersion": link_history(disp, i, j), "compaction": link_history(seq, i, j)}
+            for i, j in TABLE_1_WATCHED_LINKS.get(scenario, ())
+        ],
         "complete_triplets": int(seq.final_metrics["complete_triplets"]),
+        "band_triangles": int(seq.final_metrics["band_triangles"]),
+        "compactness": float(seq.final_metrics["compactness"]),
+        "in_G": bool(seq.final_metrics["in_G"]),
         "n_agents": n,
         "operator": operator,
         "operator_range": op_range,
@@ -730,6 +896,43 @@ def _table_1_case(memo: Runs, scenario: str) -> dict[str, Any]:
         "base_operator_distance": float(np.linalg.norm(relays[base - n] - op_pos)),
         "base_range": float(env.relay_ranges[base - n]),
     }
+
+
+def _table_1_links_text(m: dict[str, Any]) -> str:
+    """The links part of a Table 1 case's summary: G, lost and dropped links, watched links."""
+    lost = m["dispersion_links_lost"] + m["compaction_links_lost"]
+    text = (
+        f"; after compaction in G: {m['in_G']} (compactness {m['compactness']:.2f}); protected "
+        f"links lost {lost}; new links dropped (dispersion, compaction) "
+        + ", ".join(map(str, m["new_links_dropped"]))
+    )
+    dropped: dict[tuple[int, int], tuple[set[str], set[int]]] = {}
+    for run in ("dispersion", "compaction"):
+        for d in m["dropped_links"][run]:
+            phases, steps = dropped.setdefault(tuple(d["pair"]), (set(), set()))
+            phases.add(d["phase"])
+            steps.add(d["step"])
+    if dropped:
+        text += (
+            " ("
+            + "; ".join(
+                f"{'/'.join(sorted(phases))} link {_agents(pair)} left d2 at "
+                f"step{'s' if len(steps) > 1 else ''} "
+                + ", ".join(map(str, sorted(steps)))
+                + (", counted once" if len(steps) > 1 else "")
+                for pair, (phases, steps) in dropped.items()
+            )
+            + ")"
+        )
+    for w in m["watched_links"]:
+        first = w["dispersion"]
+        protected = "held at reset, so protected" if first["held_at_reset"] else "not protected"
+        text += (
+            f"; the {_agents(first['pair'])} link starts at {first['start_length']:.3f} m, "
+            f"outside I(d1), {first['start_phase']} ({protected}): "
+            + "; ".join(_link_story(run, w[run]) for run in ("dispersion", "compaction"))
+        )
+    return text
 
 
 def _table_1_checks(scenario: str, m: dict[str, Any]) -> dict[str, bool]:
@@ -829,6 +1032,7 @@ def table_1(
             + "; base→operator "
             + "→".join(_hops(st["hops"][op]) for st in stages)
             + f"; min robot neighbours after compaction {min(stages[2]['robot_neighbours'])}"
+            + _table_1_links_text(m)
         )
     path = None
     if figure is not None:
@@ -958,34 +1162,29 @@ def star_robustness(
     for seed in seeds:
         constant = _star_facts(memo.get("star", "sequential", seed=seed), centre=0)
         r = memo.get("star", "sequential-variable", seed=seed).result
-        variable = {
-            **_run_facts(r),
-            "all_in_triplet": bool(in_complete_triplet(r.final_positions).all()),
-            "link_lengths": robot_links(r.final_positions)[1].tolist(),
-        }
+        variable = {**_run_facts(r), "link_lengths": robot_links(r.final_positions)[1].tolist()}
         per_seed.append({"seed": seed, "constant": constant, "variable": variable})
     checks = {
-        "constant gain: converged, no link lost, barrier kept": all(
+        "constant gain: converged, no protected link lost, barrier kept": all(
             s["constant"]["converged"]
             and s["constant"]["links_lost"] == 0
             and _barrier_kept(s["constant"])
             for s in per_seed
         ),
         "constant gain ends at the 120-degree star": all(_at_star(s["constant"]) for s in per_seed),
-        "variable gain: converged, no link lost": all(
+        "variable gain: converged, no protected link lost": all(
             s["variable"]["converged"] and s["variable"]["links_lost"] == 0 for s in per_seed
         ),
-        "variable gain ends in G(d1, d2)": all(
-            s["variable"]["all_in_triplet"] and _in_band(s["variable"]["link_lengths"])
-            for s in per_seed
+        "variable gain ends in G(d1, d2)": all(s["variable"]["in_G"] for s in per_seed),
+        "variable gain: every final link inside (d1-eta, d1+eta)": all(
+            _in_band(s["variable"]["link_lengths"]) for s in per_seed
         ),
     }
     verdict = _judge(checks)
     flat = np.concatenate([s["constant"]["centre_gaps_deg"] for s in per_seed])
-    escaped = sum(
-        s["variable"]["all_in_triplet"] and _in_band(s["variable"]["link_lengths"])
-        for s in per_seed
-    )
+    escaped = sum(s["variable"]["in_G"] for s in per_seed)
+    both = [s[gain] for s in per_seed for gain in ("constant", "variable")]
+    lost, dropped = (sum(f[key] for f in both) for key in ("links_lost", "new_links_dropped"))
     return ClaimResult(
         claim_id="robust-star",
         claim=f"Thm 4.2 / 4.4 on random stars, {format_seeds(seeds)} (beyond the paper)",
@@ -993,7 +1192,7 @@ def star_robustness(
         "escapes it to G(d1, d2).",
         measured={"seeds": list(seeds), "per_seed": per_seed, "checks": checks},
         summary=f"constant: centre angles {flat.min():.2f}-{flat.max():.2f} deg; variable: in G "
-        f"{escaped}/{len(per_seed)}",
+        f"{escaped}/{len(per_seed)}; protected links lost: {lost}, new links dropped: {dropped}",
         verdict=verdict,
         why="" if verdict == "reproduced" else _unexpected(checks),
     )
@@ -1055,8 +1254,10 @@ def formation_outcome(
 ) -> dict[str, Any]:
     """One run's outcome for the extended-vs-faithful table (a top-level function: picklable).
 
-    Returns fraction of robots in a triangle, mean degree, links lost, centroid drift (m) and
-    time to converge (s; ``None`` when the run did not converge within its budget).
+    Returns the final compactness, ``in_G`` (every robot in an in-band triangle), the fraction
+    of robots in an in-band triangle, the largest angle error inside in-band triangles (deg), mean
+    degree, protected links lost, new links dropped, centroid drift (m) and time to converge (s;
+    ``None`` when the run did not converge within its budget).
     """
     run = Runs().get(scenario, controller, seed=seed, max_steps=max_steps, n_agents=n_agents)
     r, dt = run.result, run.env.config.dt
@@ -1067,9 +1268,13 @@ def formation_outcome(
         "n_agents": n_agents,
         "seed": seed,
         "steps": int(r.n_steps),
-        "fraction_in_triangle": float(m["fraction_in_triangle"]),
+        "compactness": float(m["compactness"]),
+        "in_G": float(m["in_G"]),
+        "fraction_in_band_triangle": float(m["fraction_in_band_triangle"]),
+        "triangle_angle_error_deg": float(m["triangle_angle_error_deg"]),
         "mean_degree": float(m["mean_degree"]),
         "links_lost": int(m["links_lost"]),
+        "new_links_dropped": int(m["new_links_dropped"]),
         "centroid_drift": centroid_drift(r),
         "converge_time_s": None if r.converged_step is None else r.converged_step * dt,
     }
@@ -1084,10 +1289,9 @@ def extended_no_drift(
     for name in ("sequential", "extended"):
         r = memo.get("chain", name, n_agents=n_agents, max_steps=max_steps).result
         out[name] = {
+            **_run_facts(r),
             "drift": centroid_drift(r),
-            "converged": bool(r.converged),
-            "fraction_in_triangle": float(r.final_metrics["fraction_in_triangle"]),
-            "steps": int(r.n_steps),
+            "fraction_in_band_triangle": float(r.final_metrics["fraction_in_band_triangle"]),
         }
     seq, ext = out["sequential"], out["extended"]
     faithful_drifts = seq["drift"] > FAITHFUL_DRIFT_MIN_M
@@ -1095,7 +1299,7 @@ def extended_no_drift(
     checks = {
         f"faithful law's centroid drifts > {FAITHFUL_DRIFT_MIN_M:g} m": faithful_drifts,
         "extended law converges": ext["converged"],
-        "extended law: every robot in a triangle": ext["fraction_in_triangle"] == 1.0,
+        "extended law ends in G(d1, d2): every robot in an in-band triangle": ext["in_G"],
         f"extended law's centroid drifts < {EXTENDED_DRIFT_MAX_M:g} m": extended_stays,
     }
     out["checks"] = checks
@@ -1109,8 +1313,9 @@ def extended_no_drift(
         "adds a reaction on the central agent.",
         measured=out,
         summary=f"drift: faithful {seq['drift']:.3f} m (converged: {seq['converged']}), extended "
-        f"{ext['drift']:.4f} m (converged: {ext['converged']}, in a triangle "
-        f"{ext['fraction_in_triangle']:.2f})",
+        f"{ext['drift']:.4f} m (converged: {ext['converged']}, in G: {ext['in_G']}, in an "
+        f"in-band triangle {ext['fraction_in_band_triangle']:.2f}, compactness "
+        f"{ext['compactness']:.2f}, {_links(ext)})",
         verdict=verdict,
         why="" if verdict == "reproduced" else _drift_why(checks, max_steps),
     )

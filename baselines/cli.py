@@ -20,15 +20,21 @@ from swarm_env.cli import add_config_arguments, config_overrides
 TABLE_METRICS: tuple[tuple[str, str], ...] = (
     ("links", "links"),
     ("mean_degree", "mean deg"),
-    ("complete_triplets", "triangles"),
-    ("fraction_in_triangle", "in triangle"),
-    ("max_angle_error_deg", "max |θ|-60° (deg)"),
+    ("compactness", "compactness"),
+    ("in_G", "in G"),
+    ("fraction_in_band_triangle", "in band triangle"),
+    ("triangle_angle_error_deg", "triangle angle error (deg)"),
     ("algebraic_connectivity", "λ2"),
     ("min_distance", "min dist (m)"),
     ("coverage", "hull area (m²)"),
-    ("links_lost", "links lost"),
+    ("links_lost", "links lost (protected)"),
+    ("new_links_dropped", "new links dropped"),
 )
-"""Columns of the printed table: metric key and header."""
+"""Columns of the printed table: metric key and header. ``in G``: every robot a vertex of an
+in-band triangle (G(d1, d2)); ``links lost`` counts protected links (held since reset or
+CONFINED), ``new links dropped`` the NEW links that appeared and broke again."""
+RUN_COUNTERS: tuple[str, ...] = ("links_lost", "new_links_dropped")
+"""Metrics counted since the reset: the stage table reads them from the run, not a snapshot."""
 
 
 def snapshot_metrics(env: Any, positions: np.ndarray) -> dict[str, Any]:
@@ -51,7 +57,8 @@ def stage_table(env: Any, result: Rollout) -> list[tuple[str, int, dict[str, Any
     for name, step, positions in stages:
         metrics = snapshot_metrics(env, positions)
         record = np.searchsorted(result.steps, step)
-        metrics["links_lost"] = int(result.metrics["links_lost"][record])
+        for key in RUN_COUNTERS:
+            metrics[key] = int(result.metrics[key][record])
         rows.append((name, step, metrics))
     return rows
 

@@ -39,7 +39,7 @@ from __future__ import annotations
 import numpy as np
 
 from baselines.potentials import pair_force_coefficient
-from baselines.protocol import ObservationController, ObsView, read_view, register
+from baselines.protocol import NeighbourView, ObservationController, read_neighbours, register
 from swarm_env.config import EnvConfig
 from swarm_env.observations import ObservationLayout
 
@@ -55,12 +55,12 @@ floor keeps gamma's slope finite so the force there is exactly zero instead of N
 
 
 def dispersion_velocity(
-    view: ObsView, d1: float, eta: float, gamma_scale: float, psi_scale: float
+    view: NeighbourView, d1: float, eta: float, gamma_scale: float, psi_scale: float
 ) -> np.ndarray:
     """u_i1 of eq. (3.2) for every robot.
 
     Args:
-        view: decoded observations (:func:`baselines.protocol.read_view`).
+        view: decoded observations (:func:`baselines.protocol.read_neighbours`; any kind).
         d1: dispersion radius (m).
         eta: confinement half-width (m).
         gamma_scale: gain of gamma (m^2/s).
@@ -100,13 +100,13 @@ class DispersionController(ObservationController):
         self.gamma_scale = _positive("gamma_scale", gamma_scale)
         self.psi_scale = _positive("psi_scale", psi_scale)
 
-    def u1(self, view: ObsView) -> np.ndarray:
+    def u1(self, view: NeighbourView) -> np.ndarray:
         """``u1`` (m/s) without the weight alpha."""
         c = self.config
         return dispersion_velocity(view, c.d1, c.eta, self.gamma_scale, self.psi_scale)
 
     def velocities(self, obs: np.ndarray) -> np.ndarray:
-        return self.alpha * self.u1(read_view(self.layout, obs))
+        return self.alpha * self.u1(read_neighbours(self.layout, obs))
 
     def params(self) -> dict[str, float]:
         return {"alpha": self.alpha, "gamma_scale": self.gamma_scale, "psi_scale": self.psi_scale}

@@ -6,6 +6,10 @@ observation dict (agent -> flat float32 vector), returning an action in ``[-1, 1
 ones here. Scripted controllers act on observations only: they are built from the env's public
 ``env.layout`` (where each field sits) and ``env.config`` (radii and ``max_speed``), never from its
 state, and they read fields by name through :class:`swarm_env.observations.ObservationLayout`.
+The compactness laws (``sequential``, ``sequential-variable``, ``extended``) read the two-hop
+fields and refuse, at construction, a layout of another kind (``observation="local"``);
+``dispersion``, ``bishop``, ``zero`` and ``random`` read the neighbour slots only and work on
+every kind.
 
 Inside, every scripted controller stacks the agents' observations to ``(N, D)``, computes one
 velocity per robot in m/s fully vectorised over robots, slots and triplets, and converts it to an
@@ -89,9 +93,13 @@ def decode_phase(one_hot: np.ndarray) -> np.ndarray:
     return np.where(hot.any(axis=-1), codes[np.argmax(hot, axis=-1)], links.NONE).astype(np.int8)
 
 
+TWO_HOP_KIND: str = "two_hop"
+"""The observation kind that carries the two-hop fields (``nbr_pair_*``, ``hop_*``)."""
+
+
 @dataclass(frozen=True)
-class ObsView:
-    """The observation fields the scripted controllers use, for N robots and K slots.
+class NeighbourView:
+    """The neighbour-slot fields every observation kind carries, for N robots and K slots.
 
     Relative positions are float64 copies of the float32 observation (m); flags are bools; phases
     are int8 codes (``NONE`` wherever the slot is empty or a relay).
@@ -100,6 +108,12 @@ class ObsView:
     nbr_rel: np.ndarray  # (N, K, 2) q_j - q_i of neighbour slot s (m)
     nbr_robot: np.ndarray  # (N, K) bool, slot holds a robot (relay links are not controlled)
     nbr_phase: np.ndarray  # (N, K) int8 phase of link i-j
+
+
+@dataclass(frozen=True)
+class ObsView(NeighbourView):
+    """:class:`NeighbourView` plus the two-hop fields the compactness laws read."""
+
     pair_phase: np.ndarray  # (N, K, K) int8 phase of link s-t as neighbour s has it
     hop_rel: np.ndarray  # (N, K, K, 2) q_k - q_j, k the t-th neighbour of neighbour s (m)
     hop_robot: np.ndarray  # (N, K, K) bool, k is a robot other than this one, j a robot
@@ -108,21 +122,43 @@ class ObsView:
     hop_my_phase: np.ndarray  # (N, K, K) int8 phase of this robot's link i-k (NONE if none)
 
 
-def read_view(layout: ObservationLayout, obs: np.ndarray) -> ObsView:
-    """Decode stacked observations (N, layout.size) into an :class:`ObsView`."""
+def _robot_slots(layout: ObservationLayout, obs: np.ndarray) -> np.ndarray:
     get = layout.get
-    nbr_robot = (get(obs, "nbr_valid") > 0.5) & ~(get(obs, "nbr_is_relay") > 0.5)
+    return (get(obs, "nbr_valid") > 0.5) & ~(get(obs, "nbr_is_relay") > 0.5)
+
+
+def read_neighbours(layout: ObservationLayout, obs: np.ndarray) -> NeighbourView:
+    """Decode stacked observations (N, layout.size) of any kind into a :class:`NeighbourView`."""
+    nbr_robot = _robot_slots(layout, obs)
+    return NeighbourView(
+        nbr_rel=layout.get(obs, "nbr_rel_pos").astype(np.float64),
+        nbr_robot=nbr_robot,
+        nbr_phase=np.where(
+            nbr_robot, decode_phase(layout.get(obs, "nbr_phase")), np.int8(links.NONE)
+        ),
+    )
+
+
+def read_view(layout: ObservationLayout, obs: np.ndarray) -> ObsView:
+    """Decode stacked two-hop observations (N, layout.size) into an :class:`ObsView`.
+
+    Raises:
+        ValueError: when the layout is not of the ``two_hop`` kind (it has no ``hop_*`` fields).
+    """
+    check_two_hop(layout, "read_view")
+    get = layout.get
+    near = read_neighbours(layout, obs)
     hop_robot = (
-        nbr_robot[..., :, None]
+        near.nbr_robot[..., :, None]
         & (get(obs, "hop_valid") > 0.5)
         & ~(get(obs, "hop_is_self") > 0.5)
         & ~(get(obs, "hop_is_relay") > 0.5)
     )
     none = np.int8(links.NONE)
     return ObsView(
-        nbr_rel=get(obs, "nbr_rel_pos").astype(np.float64),
-        nbr_robot=nbr_robot,
-        nbr_phase=np.where(nbr_robot, decode_phase(get(obs, "nbr_phase")), none),
+        nbr_rel=near.nbr_rel,
+        nbr_robot=near.nbr_robot,
+        nbr_phase=near.nbr_phase,
         pair_phase=decode_phase(get(obs, "nbr_pair_phase")),
         hop_rel=get(obs, "hop_rel_pos").astype(np.float64),
         hop_robot=hop_robot,
@@ -132,6 +168,16 @@ def read_view(layout: ObservationLayout, obs: np.ndarray) -> ObsView:
     )
 
 
+def check_two_hop(layout: ObservationLayout, who: str) -> None:
+    """Raise a ValueError naming ``who`` unless ``layout`` carries the two-hop fields."""
+    if layout.kind != TWO_HOP_KIND:
+        raise ValueError(
+            f"{who} reads the two-hop observation fields (nbr_pair_*, hop_*), which the "
+            f"{layout.kind!r} observation layout does not have; build the env with "
+            f'observation="{TWO_HOP_KIND}" (the default)'
+        )
+
+
 class ObservationController(ABC):
     """Base of the scripted controllers: stack, compute velocities, saturate.
 
@@ -139,15 +185,24 @@ class ObservationController(ABC):
         layout: the env's observation layout (``env.layout``).
         config: the env's configuration (``env.config``); only radii, gains and ``max_speed``
             are read.
+
+    Raises:
+        ValueError: when the controller reads the two-hop fields (:attr:`needs_two_hop`) and
+            ``layout`` is of another kind.
     """
 
     name: str = ""
+    needs_two_hop: bool = False
+    """Whether the controller reads the two-hop fields (``nbr_pair_*``, ``hop_*``); those that do
+    not work on every observation kind."""
 
     def __init__(self, layout: ObservationLayout, config: EnvConfig) -> None:
         if not isinstance(layout, ObservationLayout):
             raise TypeError(f"layout must be an ObservationLayout, got {type(layout).__name__}")
         if not isinstance(config, EnvConfig):
             raise TypeError(f"config must be an EnvConfig, got {type(config).__name__}")
+        if self.needs_two_hop:
+            check_two_hop(layout, f"controller {self.name or type(self).__name__!r}")
         self.layout = layout
         self.config = config
 

@@ -54,6 +54,18 @@ FIGURE_CAPTIONS: dict[str, str] = {
 }
 EXTENDED_CONTROLLERS: tuple[str, str] = ("sequential", "extended")
 """Faithful eq. (5.2) and the extended law of :mod:`baselines.extended`."""
+EXTENDED_COLUMNS: tuple[tuple[str, str, str], ...] = (
+    ("compactness", "compactness", ".2f"),
+    ("in_G", "in G", ".2f"),
+    ("fraction_in_band_triangle", "in band triangle", ".2f"),
+    ("triangle_angle_error_deg", "triangle angle error (deg)", ".1f"),
+    ("mean_degree", "mean degree", ".2f"),
+    ("links_lost", "links lost (protected)", ".1f"),
+    ("new_links_dropped", "new links dropped", ".1f"),
+    ("centroid_drift", "centroid drift (m)", ".3f"),
+)
+"""Per-run outcomes the extended table averages over the seeds: key, header, format."""
+MEAN_COLUMNS: tuple[str, ...] = tuple(key for key, _, _ in EXTENDED_COLUMNS)
 REPORTED_CONFIG: tuple[str, ...] = (
     "d1",
     "d2",
@@ -181,7 +193,8 @@ def _outcome(task: tuple[str, str, int, int, int | None]) -> dict[str, Any]:
 def aggregate(outcomes: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     """One row per (scenario, N, controller), in first-seen order: means over the seeds.
 
-    ``converge_time_s`` is the mean over the runs that converged (``None`` when none did).
+    ``in_G`` is the share of runs that end in G(d1, d2); ``converge_time_s`` is the mean over the
+    runs that converged (``None`` when none did).
     """
     groups: dict[tuple[str, int, str], list[dict[str, Any]]] = {}
     for o in outcomes:
@@ -195,10 +208,7 @@ def aggregate(outcomes: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                 "n_agents": n,
                 "controller": name,
                 "seeds": len(runs),
-                "fraction_in_triangle": float(np.mean([o["fraction_in_triangle"] for o in runs])),
-                "mean_degree": float(np.mean([o["mean_degree"] for o in runs])),
-                "links_lost": float(np.mean([o["links_lost"] for o in runs])),
-                "centroid_drift": float(np.mean([o["centroid_drift"] for o in runs])),
+                **{key: float(np.mean([o[key] for o in runs])) for key in MEAN_COLUMNS},
                 "converged": len(times),
                 "converge_time_s": float(np.mean(times)) if times else None,
             }
@@ -281,21 +291,16 @@ def why_notes(results: Sequence[claims.ClaimResult]) -> str:
 
 def extended_table(rows: Sequence[dict[str, Any]]) -> str:
     """The markdown table of :func:`aggregate`'s rows."""
-    lines = [
-        "| scenario | N | controller | seeds | in a triangle | mean degree | links lost | "
-        "centroid drift (m) | converged | time to converge (s) |",
-        "|---|---|---|---|---|---|---|---|---|---|",
-    ]
+    header = ["scenario", "N", "controller", "seeds"]
+    header += [title for _, title, _ in EXTENDED_COLUMNS] + ["converged", "time to converge (s)"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for r in rows:
         cells = [
             r["scenario"],
             r["n_agents"],
             "faithful `sequential`" if r["controller"] == "sequential" else f"`{r['controller']}`",
             r["seeds"],
-            f"{r['fraction_in_triangle']:.2f}",
-            f"{r['mean_degree']:.2f}",
-            f"{r['links_lost']:.1f}",
-            f"{r['centroid_drift']:.3f}",
+            *(format(r[key], spec) for key, _, spec in EXTENDED_COLUMNS),
             f"{r['converged']}/{r['seeds']}",
             _fmt(r["converge_time_s"], ".0f"),
         ]
@@ -371,11 +376,17 @@ def render_report(
         "triplet's forces sum to zero. Each row is the mean over "
         f"{seeds} of one run of at most {budget} steps ({budget * params['env']['dt']:g} s); "
         "a run stops when every commanded speed stays below "
-        f"{params['env']['convergence_speed']:g} m/s for the loop's window. Links lost counts "
-        "every robot link broken during the run (in a robot's table at one step, beyond d2 at the "
-        "next), cumulative since the reset; centroid drift is the distance "
-        "between the swarm's centroid at the start and at the end; the time to converge "
-        "averages the converged runs only.",
+        f"{params['env']['convergence_speed']:g} m/s for the loop's window. The measures are "
+        "the env's, at the end of the run: compactness is the links in psi's band "
+        "(d1 - eta, d1 + eta) over a(N) = floor(3N - sqrt(12N - 3)), the most unit-distance "
+        "pairs N points can have (1.0: the triangular lattice); in G is the share of runs in "
+        "which every robot is a vertex of an in-band triangle (G(d1, d2)); in band triangle is "
+        "the share of robots that are; the triangle angle error is the largest deviation of an "
+        "angle of an in-band triangle from 60 deg. Links lost counts the protected links "
+        "broken during the run (held since the reset or CONFINED: what Theorem 3.2 keeps); "
+        "new links dropped counts the NEW links that appeared and broke again, each pair once. "
+        "Centroid drift is the distance between the swarm's centroid at the start and at the "
+        "end; the time to converge averages the converged runs only.",
         "",
         extended_table(rows),
         "",

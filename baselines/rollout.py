@@ -15,7 +15,12 @@ from the observations alone:
   ``convergence_speed``; with ``stop_when_converged`` the loop ends when the window completes.
 
 It also tracks the shortest and longest CONFINED link seen in the observations at every step, so
-a test can check that no confined link ever leaves psi's barrier ``(d1 - eta, d1 + eta)``.
+a test can check that no confined link ever leaves psi's barrier ``(d1 - eta, d1 + eta)``. With
+``record_links`` it keeps each recorded step's link memory as a robot-by-robot phase matrix (read
+from ``env.swarm_state``), so a report can say what happened to one named link.
+
+The loop reads only the neighbour-slot fields of the observation (``nbr_*``), which every
+observation kind carries, so it runs learned policies on ``observation="local"`` too.
 """
 
 from __future__ import annotations
@@ -27,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from baselines.protocol import decode_phase
-from swarm_env.links import CONFINED, DISPERSING, NEW
+from swarm_env.links import CONFINED, DISPERSING, NEW, NONE
 
 DEFAULT_CONVERGENCE_WINDOW: int = 20
 """Consecutive quiet steps (1 s at the default dt) that make a run converged."""
@@ -57,6 +62,7 @@ class Rollout:
     truncated: bool
     final_metrics: dict[str, Any] = field(default_factory=dict)  # env.metrics() at the end
     dispersion_positions: np.ndarray | None = None  # (N, 2) positions at dispersion_step
+    link_phases: np.ndarray | None = None  # (T, N, N) int8 phase of link i-j in i's table
 
     @property
     def converged(self) -> bool:
@@ -82,6 +88,20 @@ def link_phase_summary(obs: Mapping[str, np.ndarray], layout: Any) -> tuple[bool
     return settled, float(length[confined].min()), float(length[confined].max())
 
 
+def link_matrix(state: Any, n_agents: int) -> np.ndarray:
+    """(N, N) int8 phase of each robot link i-j in robot i's table (``NONE`` where absent).
+
+    Args:
+        state: the env's :class:`swarm_env.core.SwarmState` (copy 0 is read).
+        n_agents: robots N (relay slots are left out).
+    """
+    ids, phase = state.link_ids[0], state.link_phase[0]
+    out = np.full((n_agents, n_agents), NONE, np.int8)
+    i, s = np.nonzero((ids >= 0) & (ids < n_agents))
+    out[i, ids[i, s]] = phase[i, s]
+    return out
+
+
 def rollout(
     env: Any,
     controller: Policy,
@@ -93,6 +113,7 @@ def rollout(
     convergence_speed: float | None = None,
     convergence_window: int = DEFAULT_CONVERGENCE_WINDOW,
     record_every: int = 1,
+    record_links: bool = False,
 ) -> Rollout:
     """Run one episode of ``controller`` in ``env`` (a :class:`swarm_env.CompactFormationEnv`).
 
@@ -106,6 +127,10 @@ def rollout(
         convergence_speed: speed threshold (m/s); ``None`` takes ``env.config.convergence_speed``.
         convergence_window: consecutive quiet steps needed, ``>= 1``.
         record_every: record every this many steps (the first and last are always recorded).
+        record_links: also record ``link_phases``, entry ``[t, i, j]`` the phase
+            (:mod:`swarm_env.links`) of the link i-j in robot i's table at recorded step t,
+            ``NONE`` where i does not hold it: O(N^2) memory per recorded step, hence off by
+            default.
     """
     for name, value, minimum in (
         ("convergence_window", convergence_window, 1),
@@ -125,7 +150,7 @@ def rollout(
     if callable(reset):
         reset(seed)
     agents = list(env.possible_agents)
-    recorder = _Recorder(agents)
+    recorder = _Recorder(agents, record_links)
     recorder.record(0, env, infos, np.zeros(len(agents)))
     settled, lo, hi = link_phase_summary(obs, env.layout)
     confined_min, confined_max = [lo], [hi]
@@ -179,6 +204,7 @@ def rollout(
         truncated=truncated,
         final_metrics=env.metrics(),
         dispersion_positions=dispersion_positions,
+        link_phases=np.array(recorder.link_phases, np.int8) if record_links else None,
     )
 
 
@@ -192,8 +218,10 @@ def _speeds(actions: Mapping[str, Any], agents: list[str], max_speed: float) -> 
 class _Recorder:
     """Accumulates the recorded steps."""
 
-    def __init__(self, agents: list[str]) -> None:
+    def __init__(self, agents: list[str], record_links: bool) -> None:
         self.agents = agents
+        self.record_links = record_links
+        self.link_phases: list[np.ndarray] = []
         self.steps: list[int] = []
         self.positions: list[np.ndarray] = []
         self.metrics: dict[str, list[Any]] = {}
@@ -213,6 +241,8 @@ class _Recorder:
             [infos.get(a, {}).get(METRIC_PREFIX + PER_ROBOT_METRIC, np.nan) for a in self.agents]
         )
         self.rewards.append(rewards)
+        if self.record_links:
+            self.link_phases.append(link_matrix(env.swarm_state, len(self.agents)))
 
     def last_positions(self) -> np.ndarray:
         return self.positions[-1].copy()

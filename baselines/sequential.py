@@ -69,6 +69,9 @@ def sequential_gate(view: ObsView) -> np.ndarray:
 class SequentialController(DispersionController):
     """Eq. (5.2) with the constant compactness gain of eq. (4.2).
 
+    Reads the two-hop fields: the env must use ``observation="two_hop"`` (the default); another
+    layout kind raises a ValueError here.
+
     Args:
         layout: the env's observation layout.
         config: the env's configuration.
@@ -78,6 +81,8 @@ class SequentialController(DispersionController):
         gamma_scale: gain of gamma (m^2/s).
         psi_scale: gain of psi and psi^h (m^2/s).
     """
+
+    needs_two_hop = True
 
     def __init__(
         self,

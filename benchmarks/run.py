@@ -226,7 +226,7 @@ def bench_scaling(n: int, budget: Budget) -> dict[str, Any]:
     state = env.swarm_state
     batch_actions = actions[:, None].astype(float)
     core_seconds, _ = median_seconds(
-        lambda t: core.step(env.config, env.layout, state, batch_actions[t % 2], env.relay_ranges),
+        lambda t: core.step(env.spec, state, batch_actions[t % 2]),
         budget,
     )
     peak = peak_traced_bytes(lambda: env.step(action_dicts[0]))

@@ -22,41 +22,58 @@ CUSTOM_SCENARIO = "custom"
 DEFAULT_SCENARIO = "paper_case_1"
 
 
+REWARD_MODES: tuple[str, ...] = ("shaped", "state")
+"""How the reward pays the formation value (see :class:`RewardConfig`)."""
+OBSERVATION_KINDS: tuple[str, ...] = ("two_hop", "local")
+"""``two_hop``: the neighbourhood and what each neighbour measures of its own (1144 floats at
+K = 8), everything the paper's sequential law reads. ``local``: the neighbourhood and a few
+summaries each neighbour reports (96 floats at K = 8), sized for learners
+(:class:`swarm_env.observations.ObservationLayout`)."""
+
+
 @dataclass(frozen=True)
 class RewardConfig:
-    """Weights of the named reward terms (see :mod:`swarm_env.rewards`).
+    """Weights of the named reward terms and how they are paid (see :mod:`swarm_env.rewards`).
 
-    Each term is computed per robot, blended with its team mean by ``team_ratio`` and multiplied
-    by its weight; ``infos[agent]["reward/<term>"]`` reports the weighted, blended contribution,
-    and the reward is their sum. A zero weight skips the term's computation.
+    The formation value Phi sums the weighted potentials ``band_links``, ``spacing`` and
+    ``angle``; ``links_lost`` and ``effort`` are paid per step. Each term is blended with its team
+    mean by ``team_ratio``; ``infos[agent]["reward/<term>"]`` reports the weighted, blended
+    contribution, and the reward is their sum. ``env.formation_value()`` gives Phi. The weights
+    are derived, and the formations they rank measured, in ``docs/reward.md``.
     """
 
+    mode: str = "shaped"
+    """``"shaped"``: a robot earns phi_i(s') - phi_i(s) (potential-based shaping, which leaves
+    the optimal policies unchanged; the undiscounted return is Phi(final) - Phi(start)).
+    ``"state"``: it earns phi_i(s') every step."""
     team_ratio: float = 0.25
     """Share of the team mean in each robot's reward, in [0, 1] (PettingZoo MPE's ``local_ratio``
     read the other way round). A quarter keeps credit mostly local, which eases learning, while the
     shared part rewards the formation as a whole."""
-    links: float = 0.05
-    """Per robot–robot link held (1/link). Small: the spacing and angle terms carry the shape."""
-    links_lost: float = 1.0
-    """Penalty per link of the robot lost this step (1/link). Dominant: Theorem 3.2 loses none."""
-    algebraic_connectivity: float = 0.0
-    """Team term on the Laplacian's Fiedler value, relays included (1/unit of lambda_2). Off by
-    default: it costs an eigenvalue problem per step and its signal duplicates ``links_lost``."""
-    angle: float = 0.5
-    """Penalty on (|theta| - pi/3)^2 (1/rad^2), summed over the Connected Triplets the robot is in
-    (as centre or end), the compactness objective of Section 4."""
-    complete_triplets: float = 0.05
-    """Bonus per Complete Triplet (triangle) the robot is part of (1/triangle)."""
+    band_links: float = 1.0
+    """Value per robot link in psi's band (d1 - eta, d1 + eta) (1/link): the unit of Phi, so that
+    Phi grows with the compactness score and the lattice (a(N) band links) is worth most."""
     spacing: float = 1.0
-    """Penalty on (|q_ij| - d1)^2 (1/m^2), summed over the robot's robot links: the dispersion
-    objective of Section 3, every link at d1."""
-    collision: float = 1.0
-    """Penalty per other robot closer than ``collision_distance`` (1/robot)."""
+    """Penalty on ((|q_ij| - d1) / eta)^2 (1/unit) per link shorter than d1 (the dispersion
+    potential, a finite gamma) and per protected link longer than d1 (a finite psi, which warns
+    before d2). One link squeezed to d1 - eta costs what an in-band link earns."""
+    angle: float = 0.5
+    """Penalty on (g - pi/3)^2 (1/rad^2) over the gaps g between angularly adjacent neighbours
+    (the compactness potential V_c of eq. 5.3 on adjacent pairs). Half: a right angle (0.27 rad^2)
+    then costs 0.14 links, so a square never outranks a formation with one more band link."""
+    links_lost: float = 5.0
+    """Penalty per protected link lost (1/link): a link held since reset or CONFINED, the links
+    Theorem 3.2 keeps. Five band links: no reshaping pays for breaking one."""
     effort: float = 0.01
-    """Penalty on ||a||^2 of the normalised action (1/unit): small, it only breaks ties."""
+    """Penalty on ||a||^2 of the normalised action (1/unit): small, it only breaks ties and makes
+    the swarm settle."""
 
     def __post_init__(self) -> None:
+        if self.mode not in REWARD_MODES:
+            raise ValueError(f"reward.mode must be one of {REWARD_MODES}, got {self.mode!r}")
         for f in dataclasses.fields(self):
+            if f.name == "mode":
+                continue
             value = getattr(self, f.name)
             if not isinstance(value, (int, float)) or isinstance(value, bool):
                 raise TypeError(f"reward.{f.name} must be a real number, got {value!r}")
@@ -67,8 +84,11 @@ class RewardConfig:
 
     @property
     def term_names(self) -> tuple[str, ...]:
-        """Names of the reward terms, in reporting order (``team_ratio`` excluded)."""
-        return tuple(f.name for f in dataclasses.fields(self) if f.name != "team_ratio")
+        """Names of the reward terms, in reporting order (``mode`` and ``team_ratio`` excluded)."""
+        return tuple(f.name for f in dataclasses.fields(self) if f.name not in _NOT_TERMS)
+
+
+_NOT_TERMS = ("mode", "team_ratio")
 
 
 @dataclass(frozen=True)
@@ -108,6 +128,10 @@ class EnvConfig:
     """Speed (m/s) of an action of norm-1 components: u = max_speed * a. With dt it bounds a link's
     change per step to 2 * max_speed * dt = 2 cm, well inside the barrier margin
     eta - switch_tol."""
+    observation: str = "two_hop"
+    """Observation kind (:data:`OBSERVATION_KINDS`): ``two_hop``, what the
+    paper's sequential law reads (1144 floats per robot at K = 8), or ``local``, the neighbourhood
+    with per-neighbour summaries (96 floats at K = 8), sized for learners."""
     max_neighbors: int = 8
     """Neighbour-table slots K per robot: the triangular lattice's 6 plus two relays. Nodes in range
     beyond K (the farthest) are left out of the observation and counted in ``metric/overflow``."""
@@ -116,8 +140,8 @@ class EnvConfig:
     terminate_on_collision: bool = False
     """End the episode (terminated) when two robots come closer than ``collision_distance``."""
     collision_distance: float = 0.05
-    """Safety distance (m) for the collision penalty and termination; below Case 2's closest pair
-    (0.1 m) so the paper's starts are not collisions."""
+    """Safety distance (m) for collision termination; below Case 2's closest pair (0.1 m) so the
+    paper's starts are not collisions."""
     terminate_on_convergence: bool = False
     """End the episode (terminated) once every robot's commanded speed is below
     ``convergence_speed``."""
@@ -168,6 +192,10 @@ class EnvConfig:
         _check_int("max_steps", self.max_steps, minimum=1)
         if self.n_agents is not None:
             _check_int("n_agents", self.n_agents, minimum=1)
+        if self.observation not in OBSERVATION_KINDS:
+            raise ValueError(
+                f"observation must be one of {OBSERVATION_KINDS}, got {self.observation!r}"
+            )
         for name in ("terminate_on_collision", "terminate_on_convergence"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise TypeError(f"{name} must be a bool, got {getattr(self, name)!r}")

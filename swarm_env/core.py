@@ -1,38 +1,62 @@
-"""The environment's transition as one batched pipeline, shared by the ParallelEnv and batch engine.
+"""The environment's transition as named pure stages on batched arrays (leading batch dim B).
 
-``step()`` reads: integrate -> neighbour tables -> link phases -> 2-hop table -> observations ->
-metrics -> rewards -> episode end. Everything here acts on arrays with a leading batch dimension.
+The ParallelEnv (B = 1) and the batch engine both run :func:`reset` and :func:`step`; a step is
+
+    transition (q_dot = u) -> sense (neighbour tables, link memory, triplets, band)
+    -> lost links -> observe -> measure (metrics) -> reward -> terminal
+
+and each stage is a function here or in its own module, computed once per step and passed on.
 """
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
 from swarm_env import links
 from swarm_env.config import EnvConfig
 from swarm_env.dynamics import integrate
-from swarm_env.geometry import NeighborTable, Triplets, two_hop
-from swarm_env.metrics import lost_links, step_metrics
-from swarm_env.observations import ObservationLayout, build_observations
-from swarm_env.rewards import compute_rewards
+from swarm_env.geometry import HopTable, NeighborTable, Triplets, central_triplets, two_hop
+from swarm_env.metrics import Band, LostLinks, band_of, lost_links, step_metrics
+from swarm_env.observations import ObservationLayout, build_local_observations, build_observations
+from swarm_env.rewards import compute_rewards, formation_value, potentials
 from swarm_env.scenarios import Relay, Scenario, custom_scenario, make_scenario, make_scenarios
 from swarm_env.spatial import neighbor_table_auto
 
 
 @dataclass(frozen=True)
 class SwarmState:
-    """Everything that evolves, for B copies of N robots with R relays and K slots."""
+    """Everything that evolves, for B copies of N robots with R relays, K slots, T potentials."""
 
     positions: np.ndarray  # (B, N, 2) float64 robot positions (m)
     relay_positions: np.ndarray  # (B, R, 2) float64 static relay positions (m)
     link_ids: np.ndarray  # (B, N, K) int64 neighbour ids of the link memory (EMPTY when none)
     link_phase: np.ndarray  # (B, N, K) int8 phase per slot (swarm_env.links)
+    link_initial: np.ndarray  # (B, N, K) bool, the slot's link has been held since reset
     steps: np.ndarray  # (B,) int64 steps since reset
-    links_lost: np.ndarray  # (B,) int64 robot–robot links lost since reset
+    links_lost: np.ndarray  # (B,) int64 protected robot–robot links lost since reset
+    new_links_dropped: np.ndarray  # (B,) int64 distinct unprotected links dropped since reset
+    dropped_pairs: np.ndarray  # (M, 3) int64 rows (copy, i, j), i < j, of those links, sorted
+    potential: np.ndarray  # (B, T, N) float64 raw potentials (swarm_env.rewards.potentials)
+
+
+@dataclass(frozen=True)
+class Sensed:
+    """What the robots sense of one configuration: the tables every later stage reads."""
+
+    table: NeighborTable
+    phase: np.ndarray  # (B, N, K) int8 link phases
+    initial: np.ndarray  # (B, N, K) bool, link held since reset
+    triplets: Triplets
+    hop: HopTable | None  # the two-hop table (two_hop observations only)
+    band: Band
+
+    @property
+    def protected(self) -> np.ndarray:
+        """(B, N, K) bool: the slot's link is protected (:func:`swarm_env.links.protected`)."""
+        return links.protected(self.phase, self.initial)
 
 
 @dataclass(frozen=True)
@@ -40,8 +64,7 @@ class Outcome:
     """What a reset or step produces besides the new state."""
 
     obs: np.ndarray  # (B, N, D) float32 observations
-    table: NeighborTable
-    triplets: Triplets
+    sensed: Sensed
     metrics: dict[str, np.ndarray]  # name -> (B,) team metrics
     rewards: np.ndarray  # (B, N) total reward (zeros after reset)
     terms: dict[str, np.ndarray]  # name -> (B, N) weighted reward terms
@@ -49,60 +72,23 @@ class Outcome:
     terminated: np.ndarray  # (B,) bool
     truncated: np.ndarray  # (B,) bool
 
+    @property
+    def table(self) -> NeighborTable:
+        """The step's neighbour tables."""
+        return self.sensed.table
 
-OBS_POOL_DEPTH: int = 2
-"""Observation arrays an :class:`ObservationPool` keeps: the one a caller holds while it asks for
-the next step, and the one before, which a loop like ``obs = env.step(policy(obs))`` has let go."""
-
-
-def _refcount_at(arrays: list[np.ndarray], i: int) -> int:
-    """CPython reference count of ``arrays[i]`` (the one probe, for calibration and checks)."""
-    return sys.getrefcount(arrays[i])
-
-
-class ObservationPool:
-    """The observation arrays handed out last, written into again once nothing else holds them.
-
-    A fresh (B, N, D) float32 array per step costs page faults on hundreds of MiB at large B
-    (1144 floats per robot at K = 8). The pool keeps the last :data:`OBS_POOL_DEPTH` arrays
-    returned; one whose CPython reference count is back to the pool's own (no variable, view,
-    dict or tensor of the caller refers to it) is reused by the next step. An array that anyone
-    still holds is never written again, so callers see exactly the values and the fresh-array
-    semantics they had. Off where ``sys.getrefcount`` does not exist (other interpreters).
-    """
-
-    def __init__(self) -> None:
-        self._arrays: list[np.ndarray] = []
-        probe = [np.empty(0, np.float32)]
-        self._alone = _refcount_at(probe, 0) if hasattr(sys, "getrefcount") else None
-
-    def take(self, shape: tuple[int, ...]) -> np.ndarray | None:
-        """A kept float32 array of ``shape`` that nothing else references, else ``None``."""
-        if self._alone is None:
-            return None
-        # By index: a loop variable would itself hold a reference.
-        for i in range(len(self._arrays)):
-            if _refcount_at(self._arrays, i) == self._alone and self._arrays[i].shape == shape:
-                return self._arrays.pop(i)
-        return None
-
-    def keep(self, array: np.ndarray) -> None:
-        """Remember ``array`` (just handed out) for reuse once it is let go."""
-        if self._alone is None:
-            return
-        self._arrays.append(array)
-        del self._arrays[:-OBS_POOL_DEPTH]
+    @property
+    def triplets(self) -> Triplets:
+        """The step's triplets."""
+        return self.sensed.triplets
 
 
+# -- starts ---------------------------------------------------------------------------------------
 def start_scenario(config: EnvConfig, rng: np.random.Generator) -> Scenario:
     """The configured start: the user's positions and relays, else the named scenario.
 
     The one start rule of the ParallelEnv and the batch engine, so that copy b of a batch draws
     what a ParallelEnv with the same generator draws.
-
-    Args:
-        config: environment configuration.
-        rng: source of randomness of the generated scenarios.
     """
     if config.positions is not None:
         return custom_scenario(config.positions, config.relays or ())
@@ -127,77 +113,161 @@ def start_batch(
     )
 
 
+@dataclass(frozen=True)
+class Spec:
+    """What the ParallelEnv and the batch engine share: agents, relays, layout and spaces."""
+
+    config: EnvConfig
+    n_agents: int
+    relay_names: tuple[str, ...]
+    relay_ranges: np.ndarray  # (R,) relay ranges (m)
+    layout: ObservationLayout
+
+
+def make_spec(config: EnvConfig) -> Spec:
+    """Probe the configured start (with a fixed generator) for N and the relays."""
+    probe = start_scenario(config, np.random.default_rng(0))
+    ranges = np.array([r.range for r in probe.relays], dtype=float)
+    ranges.flags.writeable = False
+    return Spec(
+        config=config,
+        n_agents=probe.n_agents,
+        relay_names=tuple(r.name for r in probe.relays),
+        relay_ranges=ranges,
+        layout=make_layout(config, ranges),
+    )
+
+
 def make_layout(config: EnvConfig, relay_ranges: np.ndarray) -> ObservationLayout:
     """The observation layout for a configuration and its relays."""
     bound = max([config.d2, *np.asarray(relay_ranges, float).tolist()])
-    return ObservationLayout(max_neighbors=config.max_neighbors, position_bound=bound)
+    return ObservationLayout(
+        max_neighbors=config.max_neighbors, position_bound=bound, kind=config.observation
+    )
 
 
-def _observe(
+# -- stages ---------------------------------------------------------------------------------------
+def transition(config: EnvConfig, positions: np.ndarray, velocities: np.ndarray) -> np.ndarray:
+    """q_dot = u held for dt (eq. 2.1)."""
+    return integrate(positions, velocities, config.dt)
+
+
+def sense(
     config: EnvConfig,
-    layout: ObservationLayout,
     positions: np.ndarray,
     relay_positions: np.ndarray,
     relay_ranges: np.ndarray,
     prev: SwarmState | None,
-    obs_out: np.ndarray | None = None,
-) -> tuple[NeighborTable, np.ndarray, Triplets, np.ndarray]:
+) -> Sensed:
+    """Neighbour tables, the link memory carried from ``prev`` (None at reset), triplets, band."""
     table = neighbor_table_auto(
         positions, relay_positions, relay_ranges, config.d2, config.max_neighbors
     )
     if prev is None:
         phase = links.initial_phase(table.beta, table.robot, config.d1, config.switch_tol)
+        initial = table.robot.copy()
     else:
-        phase = links.carry_phase(
-            prev.link_ids,
-            prev.link_phase,
-            table.ids,
-            table.robot,
-            table.beta,
-            config.d1,
-            config.switch_tol,
+        phase, initial = links.carry_links(
+            prev.link_ids, prev.link_phase, prev.link_initial, table.ids, table.robot,
+            table.beta, config.d1, config.switch_tol,
         )
-    triplets, hop = two_hop(positions, relay_positions, relay_ranges, table, phase, config.d2)
-    obs = build_observations(layout, table, phase, triplets, hop, out=obs_out)
-    return table, phase, triplets, obs
+    hop = None
+    if config.observation == "two_hop":
+        triplets, hop = two_hop(positions, relay_positions, relay_ranges, table, phase, config.d2)
+    else:
+        triplets = central_triplets(positions, table, config.d2)
+    band = band_of(table, config.d1, config.eta)
+    return Sensed(table=table, phase=phase, initial=initial, triplets=triplets, hop=hop, band=band)
 
 
+def observe(
+    layout: ObservationLayout, sensed: Sensed, out: np.ndarray | None = None
+) -> np.ndarray:
+    """(B, N, D) float32 observations of the layout's kind, written into ``out`` when given."""
+    if layout.kind == "two_hop":
+        return build_observations(
+            layout, sensed.table, sensed.phase, sensed.triplets, sensed.hop, out=out
+        )
+    return build_local_observations(
+        layout, sensed.table, sensed.phase, sensed.protected, sensed.triplets,
+        sensed.band.link, sensed.band.triangles_per_robot, out=out,
+    )
+
+
+def _record_drops(
+    state: SwarmState, dropped: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Add this step's dropped unprotected links to the episode's set: (counts, pair rows)."""
+    if dropped.shape[0] == 0:
+        return state.new_links_dropped, state.dropped_pairs
+    pairs = np.unique(np.concatenate([state.dropped_pairs, dropped]), axis=0)
+    added = np.bincount(pairs[:, 0], minlength=state.steps.shape[0]) - np.bincount(
+        state.dropped_pairs[:, 0], minlength=state.steps.shape[0]
+    )
+    return state.new_links_dropped + added, pairs
+
+
+def splice(state: SwarmState, start: SwarmState, copies: np.ndarray) -> SwarmState:
+    """``state`` with the copies ``copies`` replaced by the fresh ``start`` (their auto-reset)."""
+    rows = {}
+    for f in fields(SwarmState):
+        if f.name == "dropped_pairs":
+            continue
+        value = getattr(state, f.name).copy()
+        value[copies] = getattr(start, f.name)
+        rows[f.name] = value
+    kept = ~np.isin(state.dropped_pairs[:, 0], copies)
+    renumbered = start.dropped_pairs.copy()
+    renumbered[:, 0] = np.asarray(copies)[renumbered[:, 0]]
+    pairs = np.concatenate([state.dropped_pairs[kept], renumbered])
+    rows["dropped_pairs"] = pairs[np.lexsort(pairs.T[::-1])] if pairs.size else pairs
+    return replace(state, **rows)
+
+
+def terminal(
+    config: EnvConfig, metrics: dict[str, np.ndarray], speeds: np.ndarray, steps: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(terminated, truncated), each (B,) bool."""
+    terminated = np.zeros(steps.shape[0], bool)
+    if config.terminate_on_collision:
+        terminated |= metrics["min_distance"] < config.collision_distance
+    if config.terminate_on_convergence:
+        terminated |= (speeds < config.convergence_speed).all(axis=-1)
+    return terminated, steps >= config.max_steps
+
+
+# -- reset and step -------------------------------------------------------------------------------
 def reset(
-    config: EnvConfig,
-    layout: ObservationLayout,
-    positions: np.ndarray,
-    relay_positions: np.ndarray,
-    relay_ranges: np.ndarray,
+    spec: Spec, positions: np.ndarray, relay_positions: np.ndarray
 ) -> tuple[SwarmState, Outcome]:
-    """Initial state and observations from start positions.
-
-    Args:
-        config: environment configuration.
-        layout: observation layout.
-        positions: (B, N, 2) start positions (m).
-        relay_positions: (B, R, 2) relay positions (m).
-        relay_ranges: (R,) relay ranges (m).
-    """
+    """Initial state and observations from start positions (B, N, 2) and relays (B, R, 2)."""
+    config = spec.config
     positions = np.array(positions, dtype=float)
     relay_positions = np.array(relay_positions, dtype=float)
-    table, phase, triplets, obs = _observe(
-        config, layout, positions, relay_positions, relay_ranges, None
-    )
+    sensed = sense(config, positions, relay_positions, spec.relay_ranges, None)
     batch, n = positions.shape[:2]
+    zeros_b = np.zeros(batch, np.int64)
     state = SwarmState(
         positions=positions,
         relay_positions=relay_positions,
-        link_ids=table.ids,
-        link_phase=phase,
-        steps=np.zeros(batch, np.int64),
-        links_lost=np.zeros(batch, np.int64),
+        link_ids=sensed.table.ids,
+        link_phase=sensed.phase,
+        link_initial=sensed.initial,
+        steps=zeros_b,
+        links_lost=zeros_b.copy(),
+        new_links_dropped=zeros_b.copy(),
+        dropped_pairs=np.zeros((0, 3), np.int64),
+        potential=potentials(
+            sensed.table, sensed.band, sensed.protected, config.d1, config.eta
+        ),
     )
     zeros = np.zeros((batch, n))
     outcome = Outcome(
-        obs=obs,
-        table=table,
-        triplets=triplets,
-        metrics=step_metrics(table, triplets, state.links_lost),
+        obs=observe(spec.layout, sensed),
+        sensed=sensed,
+        metrics=step_metrics(
+            sensed.table, sensed.triplets, sensed.band, state.links_lost, state.new_links_dropped
+        ),
         rewards=zeros,
         terms={name: zeros for name in config.reward.term_names},
         speeds=zeros,
@@ -208,64 +278,56 @@ def reset(
 
 
 def step(
-    config: EnvConfig,
-    layout: ObservationLayout,
-    state: SwarmState,
-    actions: np.ndarray,
-    relay_ranges: np.ndarray,
-    *,
-    obs_out: np.ndarray | None = None,
+    spec: Spec, state: SwarmState, actions: np.ndarray, *, obs_out: np.ndarray | None = None
 ) -> tuple[SwarmState, Outcome]:
     """Advance every copy by one env step.
 
     Args:
-        config: environment configuration.
-        layout: observation layout.
+        spec: the shared spec (configuration, relays, layout).
         state: current state.
         actions: (B, N, 2) finite normalised actions (clipped to [-1, 1] here).
-        relay_ranges: (R,) relay ranges (m).
-        obs_out: optional (B, N, D) float32 array the observations are written into (see
-            :func:`swarm_env.observations.build_observations`).
+        obs_out: optional caller-owned (B, N, D) float32 C-contiguous array the observations are
+            written into.
     """
+    config = spec.config
     actions = np.clip(actions, -1.0, 1.0)
     velocities = config.max_speed * actions
-    positions = integrate(state.positions, velocities, config.dt)
-
+    positions = transition(config, state.positions, velocities)
+    sensed = sense(config, positions, state.relay_positions, spec.relay_ranges, state)
     prev_robot = (state.link_ids >= 0) & (state.link_ids < positions.shape[1])
-    lost_per_robot, lost_total = lost_links(positions, state.link_ids, prev_robot, config.d2)
-    table, phase, triplets, obs = _observe(
-        config, layout, positions, state.relay_positions, relay_ranges, state, obs_out
+    lost: LostLinks = lost_links(
+        positions, state.link_ids, prev_robot,
+        links.protected(state.link_phase, state.link_initial), config.d2,
     )
-    new_state = replace(
-        state,
-        positions=positions,
-        link_ids=table.ids,
-        link_phase=phase,
-        steps=state.steps + 1,
-        links_lost=state.links_lost + lost_total,
-    )
-    metrics = step_metrics(table, triplets, new_state.links_lost)
-    rewards, terms = compute_rewards(
-        config,
+    dropped_count, dropped_pairs = _record_drops(state, lost.dropped)
+    potential = potentials(sensed.table, sensed.band, sensed.protected, config.d1, config.eta)
+    new_state = SwarmState(
         positions=positions,
         relay_positions=state.relay_positions,
-        relay_ranges=relay_ranges,
-        table=table,
-        triplets=triplets,
-        lost_per_robot=lost_per_robot,
+        link_ids=sensed.table.ids,
+        link_phase=sensed.phase,
+        link_initial=sensed.initial,
+        steps=state.steps + 1,
+        links_lost=state.links_lost + lost.protected,
+        new_links_dropped=dropped_count,
+        dropped_pairs=dropped_pairs,
+        potential=potential,
+    )
+    metrics = step_metrics(
+        sensed.table, sensed.triplets, sensed.band, new_state.links_lost, dropped_count
+    )
+    rewards, terms = compute_rewards(
+        config.reward,
+        potential_before=state.potential,
+        potential_after=potential,
+        protected_lost_per_robot=lost.protected_per_robot,
         actions=actions,
     )
     speeds = np.linalg.norm(velocities, axis=-1)
-    terminated = np.zeros(positions.shape[0], bool)
-    if config.terminate_on_collision:
-        terminated |= metrics["min_distance"] < config.collision_distance
-    if config.terminate_on_convergence:
-        terminated |= (speeds < config.convergence_speed).all(axis=-1)
-    truncated = new_state.steps >= config.max_steps
+    terminated, truncated = terminal(config, metrics, speeds, new_state.steps)
     outcome = Outcome(
-        obs=obs,
-        table=table,
-        triplets=triplets,
+        obs=observe(spec.layout, sensed, obs_out),
+        sensed=sensed,
         metrics=metrics,
         rewards=rewards,
         terms=terms,
@@ -274,3 +336,8 @@ def step(
         truncated=truncated,
     )
     return new_state, outcome
+
+
+def team_value(spec: Spec, state: SwarmState) -> np.ndarray:
+    """(B,) :func:`swarm_env.rewards.formation_value` of the current state."""
+    return formation_value(spec.config.reward, state.potential, state.links_lost)

@@ -40,7 +40,8 @@ class CompactFormationEnv(ParallelEnv):
     ## Observation space
     A flat ``float32`` ``Box`` per robot, laid out by :attr:`layout`
     (:class:`swarm_env.observations.ObservationLayout`); read fields by name with
-    ``env.layout.get(obs, name)``. With ``K = max_neighbors`` slots, closest first:
+    ``env.layout.get(obs, name)``. ``observation="two_hop"`` (the default, what the paper's
+    sequential law reads) gives, with ``K = max_neighbors`` slots, closest first:
 
     | field | shape | meaning |
     |---|---|---|
@@ -60,21 +61,34 @@ class CompactFormationEnv(ParallelEnv):
     | ``hop_my_phase`` | (K, K, 3) | one-hot phase of this robot's own link to k |
 
     The ``hop_*`` fields are one communication hop: what each robot neighbour measures of its own
-    neighbourhood (relays report nothing). Link phases are the per-link memory of the paper's hybrid
-    controller (the switching instants t*_ij, t**_ij of Section 3.2; triplet (i, j, k) has passed
-    t*_ijk when links j-i and j-k are both CONFINED); the environment keeps it as state so every
-    policy acts on its observation alone. Empty entries are zeros.
+    neighbourhood (relays report nothing). ``observation="local"`` (96 floats at K = 8, sized for
+    learners) keeps ``nbr_rel_pos``, ``nbr_valid``, ``nbr_is_relay`` and ``nbr_phase`` and adds
+    per slot ``nbr_protected`` (the link is protected, see Metrics), ``nbr_shared`` (this robot's
+    robot neighbours that neighbour s is linked to) and what neighbour s reports of itself:
+    ``nbr_degree``, ``nbr_band_links`` and ``nbr_band_triangles``. Link phases are the per-link
+    memory of the paper's hybrid controller (the switching instants t*_ij, t**_ij of Section 3.2;
+    triplet (i, j, k) has passed t*_ijk when links j-i and j-k are both CONFINED); the
+    environment keeps it as state so every policy acts on its observation alone. Empty entries
+    are zeros.
 
     ## Rewards
-    Named terms (:mod:`swarm_env.rewards`), each blended with the team mean by
-    ``reward.team_ratio`` and weighted: ``links``, ``links_lost``, ``algebraic_connectivity``,
-    ``angle``, ``complete_triplets``, ``spacing``, ``collision``, ``effort``. Each weighted term is
-    reported as ``infos[agent]["reward/<term>"]``.
+    Potential-based shaping of a formation value Phi whose best formation is the compact
+    lattice (:mod:`swarm_env.rewards`, ``docs/reward.md``): a robot earns the change of its
+    weighted potentials ``band_links`` (+1 per link in psi's band (d1 - eta, d1 + eta)),
+    ``spacing`` (finite gamma and psi) and ``angle`` (gaps between angularly adjacent
+    neighbours towards pi/3), minus ``links_lost`` per protected link lost and ``effort``, each
+    blended with the team mean by ``reward.team_ratio``. ``reward.mode="state"`` pays the
+    potentials themselves every step instead. Each weighted term is reported as
+    ``infos[agent]["reward/<term>"]``; :meth:`formation_value` gives the team's Phi.
 
     ## Metrics
     ``infos[agent]["metric/<name>"]`` carries the per-step team metrics of
-    :data:`swarm_env.metrics.STEP_METRICS` plus the robot's own ``degree``; :meth:`metrics`
-    adds the graph metrics (algebraic connectivity, connectivity, hops from the base, coverage).
+    :data:`swarm_env.metrics.STEP_METRICS` plus the robot's own ``degree``: the paper's goal
+    (``band_links``, ``compactness`` = band_links / a(N) with Harborth's a(N), ``in_G``,
+    ``fraction_in_band_triangle``, ``triangle_angle_error_deg``), connectivity (``links_lost``:
+    protected links, those held since reset or CONFINED, that broke; ``new_links_dropped``: NEW
+    links that appeared and broke, once per pair) and the rest; :meth:`metrics` adds the graph
+    metrics (algebraic connectivity, connectivity, hops from the base, coverage).
 
     ## Starting state
     The configured scenario (:mod:`swarm_env.scenarios`): the paper's Cases 1–5, ``random_cluster``,
@@ -111,14 +125,14 @@ class CompactFormationEnv(ParallelEnv):
             )
         self.render_mode = render_mode
         self._rng = np.random.default_rng()
-        probe = core.start_scenario(self.config, np.random.default_rng(0))
-        self.n_agents = probe.n_agents
-        self.relay_names = tuple(r.name for r in probe.relays)
-        self.relay_ranges = np.array([r.range for r in probe.relays], dtype=float)
+        self.spec = core.make_spec(self.config)
+        self.n_agents = self.spec.n_agents
+        self.relay_names = self.spec.relay_names
+        self.relay_ranges = self.spec.relay_ranges
         self.possible_agents = [f"{AGENT_PREFIX}{i}" for i in range(self.n_agents)]
         self.agents: list[str] = []
         self._index = {a: i for i, a in enumerate(self.possible_agents)}
-        self.layout = core.make_layout(self.config, self.relay_ranges)
+        self.layout = self.spec.layout
         self._observation_space = self.layout.space()
         self._action_space = gymnasium.spaces.Box(-1.0, 1.0, (2,), np.float32)
         n_nodes = self.n_agents + len(self.relay_names)
@@ -160,9 +174,7 @@ class CompactFormationEnv(ParallelEnv):
                     f"expected ({self.n_agents}, 2)"
                 )
         relay_positions = np.array([r.position for r in scenario.relays], float).reshape(1, -1, 2)
-        self._state, self._outcome = core.reset(
-            self.config, self.layout, positions[None], relay_positions, self.relay_ranges
-        )
+        self._state, self._outcome = core.reset(self.spec, positions[None], relay_positions)
         self.agents = list(self.possible_agents)
         return self._obs_dict(), self._infos()
 
@@ -181,9 +193,7 @@ class CompactFormationEnv(ParallelEnv):
         if not self.agents:
             raise RuntimeError("the episode has ended; call reset()")
         action_array = self._action_array(actions)
-        self._state, self._outcome = core.step(
-            self.config, self.layout, self._state, action_array, self.relay_ranges
-        )
+        self._state, self._outcome = core.step(self.spec, self._state, action_array)
         out = self._outcome
         terminated, truncated = bool(out.terminated[0]), bool(out.truncated[0])
         rewards = dict(zip(self.agents, out.rewards[0].tolist(), strict=True))
@@ -218,6 +228,17 @@ class CompactFormationEnv(ParallelEnv):
             )
         )
         return out
+
+    def formation_value(self) -> float:
+        """The team's value of the current formation under the configured reward.
+
+        Shaped reward (the default): the potential Phi, so an episode's undiscounted return is
+        Phi(final) - Phi(start) less the effort spent. State reward: what the team earns per step
+        at rest here. See :func:`swarm_env.rewards.formation_value`.
+        """
+        if self._state is None:
+            raise RuntimeError("call reset() before formation_value()")
+        return float(core.team_value(self.spec, self._state)[0])
 
     @property
     def swarm_state(self) -> core.SwarmState:

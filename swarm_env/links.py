@@ -56,6 +56,17 @@ def advance_phase(
     return np.where(reached_from_inside | reached_from_outside, CONFINED, phase).astype(np.int8)
 
 
+def _carried(
+    prev_ids: np.ndarray, prev_phase: np.ndarray, ids: np.ndarray, robot: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(B, N, K, K_old) identity match of the new slots to the old ones, and the carried phase."""
+    # (B, N, K_new, K_old): O(N K^2), the same order as the 2-hop observation. Phases other than
+    # NONE are positive, so the largest matched phase is NONE exactly when no link was carried.
+    match = (ids[..., :, None] == prev_ids[..., None, :]) & robot[..., None]
+    carried = (match * prev_phase[..., None, :]).max(axis=-1)
+    return match, carried
+
+
 def carry_phase(
     prev_ids: np.ndarray,
     prev_phase: np.ndarray,
@@ -80,10 +91,43 @@ def carry_phase(
         (B, N, K) ``int8`` phases for the current table. Links not in the previous table get
         :func:`initial_phase`; a link that left the table has lost its memory.
     """
-    # (B, N, K_new, K_old): O(N K^2), the same order as the 2-hop observation. Phases other than
-    # NONE are positive, so the largest matched phase is NONE exactly when no link was carried.
-    match = ids[..., :, None] == prev_ids[..., None, :]
-    carried = (match * prev_phase[..., None, :]).max(axis=-1)
-    seen = (carried != NONE) & robot
+    _, carried = _carried(prev_ids, prev_phase, ids, robot)
+    return _advance_or_fresh(carried, robot, beta, d1, switch_tol)
+
+
+def _advance_or_fresh(
+    carried: np.ndarray, robot: np.ndarray, beta: np.ndarray, d1: float, switch_tol: float
+) -> np.ndarray:
+    seen = carried != NONE
     fresh = initial_phase(beta, robot, d1, switch_tol)  # NONE outside robot slots
     return np.where(seen, advance_phase(carried, beta, d1, switch_tol), fresh).astype(np.int8)
+
+
+def carry_links(
+    prev_ids: np.ndarray,
+    prev_phase: np.ndarray,
+    prev_initial: np.ndarray,
+    ids: np.ndarray,
+    robot: np.ndarray,
+    beta: np.ndarray,
+    d1: float,
+    switch_tol: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`carry_phase`, and the ``initial`` flag (the link existed at reset) carried along.
+
+    Returns:
+        ``phase`` (B, N, K) int8 as :func:`carry_phase` and ``initial`` (B, N, K) bool: True where
+        the slot's link was in the table at reset and has been held ever since.
+    """
+    match, carried = _carried(prev_ids, prev_phase, ids, robot)
+    initial = (match & prev_initial[..., None, :]).any(axis=-1)
+    return _advance_or_fresh(carried, robot, beta, d1, switch_tol), initial
+
+
+def protected(phase: np.ndarray, initial: np.ndarray) -> np.ndarray:
+    """Links whose loss breaks Theorem 3.2: those held since reset and those that reached CONFINED.
+
+    A NEW link that has not yet been handed over to psi (before ``t**_ij``) sits where psi^h is
+    flat, so nothing in the paper's law holds it: it may enter and leave freely.
+    """
+    return initial | (phase == CONFINED)

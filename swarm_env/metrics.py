@@ -7,6 +7,10 @@ superlinear (algebraic connectivity, connectivity, hops, coverage) are computed 
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
+from functools import cached_property
+
 import numpy as np
 
 from swarm_env import graph
@@ -27,15 +31,21 @@ CENTRES_PER_TRIANGLE: int = 3
 
 STEP_METRICS: tuple[str, ...] = (
     "links",
-    "mean_degree",
+    "band_links",
+    "compactness",
+    "in_G",
+    "fraction_in_band_triangle",
+    "band_triangles",
     "complete_triplets",
-    "fraction_in_triangle",
-    "max_angle_error_deg",
+    "triangle_angle_error_deg",
+    "open_triplet_angle_error_deg",
     "links_lost",
+    "new_links_dropped",
+    "mean_degree",
     "min_distance",
     "overflow",
 )
-"""Team metrics computed every step (each a (B,) array)."""
+"""Team metrics computed every step (each a (B,) array); see :func:`step_metrics`."""
 GRAPH_METRICS: tuple[str, ...] = (
     "algebraic_connectivity",
     "connected",
@@ -44,6 +54,62 @@ GRAPH_METRICS: tuple[str, ...] = (
     "coverage",
 )
 """Metrics computed on demand by :func:`graph_metrics`."""
+
+
+def max_unit_pairs(n_agents: int) -> int:
+    """a(N) = floor(3N - sqrt(12N - 3)): the most pairs at the minimum distance among N points.
+
+    Harborth's theorem (OEIS A047932): a(4) = 5 (the rhombus), a(7) = 12 (the hexagon with its
+    centre), a(10) = 19, a(20) = 44; the densest formations at spacing d1 reach it. Computed in
+    integers: floor(3N - sqrt(m)) = 3N - ceil(sqrt(m)).
+    """
+    n = int(n_agents)
+    if n < 1:
+        raise ValueError(f"n_agents must be >= 1, got {n_agents!r}")
+    m = 12 * n - 3
+    root = math.isqrt(m)
+    return 3 * n - (root if root * root == m else root + 1)
+
+
+def in_band(beta: np.ndarray, robot: np.ndarray, d1: float, eta: float) -> np.ndarray:
+    """Robot links whose length lies in psi's band (d1 - eta, d1 + eta) (the set F, Section 3.1).
+
+    Args:
+        beta: squared link lengths (m^2), any shape.
+        robot: same shape, True where the slot holds a robot neighbour.
+        d1: dispersion radius (m).
+        eta: confinement half-width (m).
+    """
+    return robot & (beta > (d1 - eta) ** 2) & (beta < (d1 + eta) ** 2)
+
+
+@dataclass(frozen=True)
+class Band:
+    """The links and triangles of a step that lie in psi's band: what G(d1, d2) is made of.
+
+    ``triangle[b, c, s, t]`` is True when the robots in slots s and t of robot c's table and c
+    itself form a triangle whose three sides lie in (d1 - eta, d1 + eta): a Complete Triplet of
+    G(d1, d2) (Section 4.1), seen from its vertex c.
+    """
+
+    link: np.ndarray  # (B, N, K) bool, slot's robot link is in the band
+    triangle: np.ndarray  # (B, N, K, K) bool, in-band triangle (c, slot s, slot t)
+
+    @cached_property
+    def triangles_per_robot(self) -> np.ndarray:
+        """(B, N) int64 in-band triangles each robot is a vertex of."""
+        return self.triangle.sum(axis=(-1, -2)) // ORDERINGS_PER_TRIANGLE_CENTRE
+
+
+def band_of(table: NeighborTable, d1: float, eta: float) -> Band:
+    """The in-band links and triangles of the neighbour tables (exact while nothing overflows)."""
+    link = in_band(table.beta, table.robot, d1, eta)
+    pair = link[..., :, None] & link[..., None, :]
+    side = table.rel[..., :, None, :] - table.rel[..., None, :, :]
+    third = np.einsum("...k,...k->...", side, side)
+    # The third side in the band is also within d2 (d1 + eta < d2): a Complete Triplet.
+    triangle = pair & (third > (d1 - eta) ** 2) & (third < (d1 + eta) ** 2)
+    return Band(link=link, triangle=triangle)
 
 
 def triangles_per_robot(triplets: Triplets) -> np.ndarray:
@@ -57,64 +123,114 @@ def _mean_last(values: np.ndarray) -> np.ndarray:
     return np.add.reduce(values, axis=-1, dtype=np.float64) / values.shape[-1]
 
 
+@dataclass(frozen=True)
+class LostLinks:
+    """Robot–robot links of the previous tables that are now longer than d2."""
+
+    protected_per_robot: np.ndarray  # (B, N) protected links lost this step at each of their ends
+    protected: np.ndarray  # (B,) undirected protected links lost this step
+    dropped: np.ndarray  # (M, 3) int64 rows (copy, i, j), i < j: unprotected links that broke
+
+
 def lost_links(
-    positions: np.ndarray, prev_ids: np.ndarray, prev_robot: np.ndarray, d2: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Robot–robot links of the previous tables that are now longer than d2.
+    positions: np.ndarray,
+    prev_ids: np.ndarray,
+    prev_robot: np.ndarray,
+    prev_protected: np.ndarray,
+    d2: float,
+) -> LostLinks:
+    """Robot–robot links of the previous tables that are now longer than d2, by kind.
 
     Args:
         positions: (B, N, 2) current robot positions (m).
         prev_ids: (B, N, K) previous neighbour ids.
         prev_robot: (B, N, K) bool, previous slot held a robot.
+        prev_protected: (B, N, K) bool, that link was protected (:func:`swarm_env.links.protected`).
         d2: sensing radius (m).
 
-    Returns:
-        ``per_robot`` (B, N) links each robot lost this step, and ``total`` (B,) undirected links
-        lost, each counted once even when only one end had it in its table.
+    An undirected link is counted once even when only one end had it in its table; it is
+    protected when either end's memory says so.
     """
     j = np.where(prev_robot, prev_ids, 0)
     diff = gather_rows(positions, j) - positions[:, :, None, :]
     lost = prev_robot & (np.einsum("...k,...k->...", diff, diff) > d2 * d2)
-    batch = positions.shape[0]
-    per_robot = lost.sum(axis=-1)
-    if not per_robot.any():
-        return per_robot, np.zeros(batch, np.int64)
+    batch, n = positions.shape[:2]
+    per_robot = np.zeros((batch, n), np.int64)
+    if not lost.any():
+        return LostLinks(per_robot, np.zeros(batch, np.int64), np.zeros((0, 3), np.int64))
     # Lost links are rare: look each one up in the other end's previous table.
     b, i, s = np.nonzero(lost)
     j = j[b, i, s]
-    reverse_known = (prev_ids[b, j] == i[:, None]).any(axis=-1)
+    reverse = prev_ids[b, j] == i[:, None]  # (M, K) the other end's slot of this link
+    reverse_known = reverse.any(axis=-1)
+    is_protected = prev_protected[b, i, s] | (reverse & prev_protected[b, j]).any(axis=-1)
     counted_here = (i < j) | ~reverse_known
-    return per_robot, np.bincount(b[counted_here], minlength=batch).astype(np.int64, copy=False)
+    charged = counted_here & is_protected
+    # Both ends pay a protected loss, even an end whose table had dropped the link.
+    np.add.at(per_robot, (b[charged], i[charged]), 1)
+    np.add.at(per_robot, (b[charged], j[charged]), 1)
+    protected_total = np.bincount(b[charged], minlength=batch)
+    keep = counted_here & ~is_protected
+    lo, hi = np.minimum(i, j)[keep], np.maximum(i, j)[keep]
+    dropped = np.stack([b[keep], lo, hi], axis=-1).astype(np.int64)
+    return LostLinks(per_robot, protected_total.astype(np.int64, copy=False), dropped)
 
 
 def step_metrics(
-    table: NeighborTable, triplets: Triplets, links_lost_total: np.ndarray
+    table: NeighborTable,
+    triplets: Triplets,
+    band: Band,
+    links_lost_total: np.ndarray,
+    new_links_dropped_total: np.ndarray,
 ) -> dict[str, np.ndarray]:
-    """The per-step team metrics.
+    """The per-step team metrics (:data:`STEP_METRICS`).
 
     Args:
         table: neighbour tables.
         triplets: triplets centred on each robot.
-        links_lost_total: (B,) links lost since reset.
+        band: the in-band links and triangles (:func:`band_of`).
+        links_lost_total: (B,) protected links lost since reset.
+        new_links_dropped_total: (B,) distinct unprotected links dropped since reset.
 
     Returns:
-        ``links`` robot–robot links within d2; ``mean_degree`` robot neighbours per robot;
-        ``complete_triplets`` triangles of robots; ``fraction_in_triangle`` robots in at least one
-        Complete Triplet; ``max_angle_error_deg`` the largest | |theta| - 60° | over Connected
-        Triplets (0 when there are none); ``links_lost`` since reset; ``min_distance`` between two
-        robots (m, inf for one robot); ``overflow`` nodes in range left out of the tables. Triangle
-        counts are read from the tables, exact while ``overflow`` is 0.
+        ``links`` robot–robot links within d2; ``band_links`` those in (d1 - eta, d1 + eta);
+        ``compactness`` band_links / a(N) (:func:`max_unit_pairs`), clipped to 1 (a band of
+        width 2 eta can hold a few more near-d1 pairs than exact unit distances; 1.0 for N = 1);
+        ``in_G`` 1.0 when every robot is a vertex of an in-band triangle (G(d1, d2), Section 4.1);
+        ``fraction_in_band_triangle`` the robots that are; ``band_triangles`` the in-band
+        triangles; ``complete_triplets`` every triangle of the d2-graph, whatever its sides;
+        ``triangle_angle_error_deg`` the largest | |theta| - 60° | inside in-band triangles;
+        ``open_triplet_angle_error_deg`` the same over Connected Triplets (0 when none: in a
+        lattice the boundary's 120° triplets stay open); ``links_lost`` protected links lost since
+        reset (links held since reset or CONFINED: Theorem 3.2's claim); ``new_links_dropped``
+        distinct NEW links that appeared and broke again, each pair counted once an episode;
+        ``mean_degree`` robot neighbours per robot; ``min_distance`` between two robots (m, inf
+        for one robot); ``overflow`` nodes in range left out of the tables. Counts read from the
+        tables are exact while ``overflow`` is 0.
     """
     degree = table.degree
-    per_robot_triangles = triangles_per_robot(triplets)
-    errors = triplets.connected_error
+    n = degree.shape[-1]
+    per_robot_band = band.triangles_per_robot
+    band_links = (band.link & (table.ids > np.arange(n)[:, None])).sum(axis=(-1, -2))
+    bound = max_unit_pairs(n)
+    compactness = np.minimum(band_links / bound, 1.0) if bound else np.ones(degree.shape[0])
+    in_triangle = per_robot_band > 0
+    inner = np.where(band.triangle, angle_error(triplets.theta), 0.0)
     return {
         "links": degree.sum(axis=-1) // 2,
-        "mean_degree": _mean_last(degree),
-        "complete_triplets": per_robot_triangles.sum(axis=-1) // CENTRES_PER_TRIANGLE,
-        "fraction_in_triangle": _mean_last(per_robot_triangles > 0),
-        "max_angle_error_deg": np.degrees(errors.max(axis=(-1, -2, -3))),
+        "band_links": band_links,
+        "compactness": compactness,
+        "in_G": in_triangle.all(axis=-1).astype(np.float64),
+        "fraction_in_band_triangle": _mean_last(in_triangle),
+        "band_triangles": per_robot_band.sum(axis=-1) // CENTRES_PER_TRIANGLE,
+        "complete_triplets": triangles_per_robot(triplets).sum(axis=-1) // CENTRES_PER_TRIANGLE,
+        "triangle_angle_error_deg": np.degrees(inner.max(axis=(-1, -2, -3))),
+        "open_triplet_angle_error_deg": np.degrees(
+            triplets.connected_error.max(axis=(-1, -2, -3))
+        ),
         "links_lost": np.asarray(links_lost_total),
+        "new_links_dropped": np.asarray(new_links_dropped_total),
+        "mean_degree": _mean_last(degree),
         "min_distance": table.nearest.min(axis=-1),
         "overflow": table.overflow.sum(axis=-1),
     }

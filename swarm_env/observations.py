@@ -14,6 +14,7 @@ import gymnasium
 import numpy as np
 
 from swarm_env import links
+from swarm_env.config import OBSERVATION_KINDS
 from swarm_env.geometry import HopTable, NeighborTable, Triplets
 
 PHASES: tuple[int, ...] = (links.DISPERSING, links.CONFINED, links.NEW)
@@ -48,15 +49,39 @@ class ObservationLayout:
     Args:
         max_neighbors: slots K.
         position_bound: bound (m) on any relative position component: the largest link range.
+        kind: one of :data:`OBSERVATION_KINDS`.
     """
 
     max_neighbors: int
     position_bound: float
+    kind: str = "two_hop"
+
+    def __post_init__(self) -> None:
+        if self.kind not in OBSERVATION_KINDS:
+            raise ValueError(f"observation kind must be one of {OBSERVATION_KINDS}, got "
+                             f"{self.kind!r}")
 
     @cached_property
     def fields(self) -> tuple[Field, ...]:
         """The fields, in storage order."""
         k, p, n_ph = self.max_neighbors, self.position_bound, len(PHASES)
+        if self.kind == "local":
+            pairs = k * (k - 1) / 2
+            return (
+                Field("nbr_rel_pos", (k, 2), -p, p, "q_j - q_i of neighbour j in slot s (m)"),
+                Field("nbr_valid", (k,), 0.0, 1.0, "1 if slot s holds a neighbour"),
+                Field("nbr_is_relay", (k,), 0.0, 1.0, "1 if the neighbour is a relay"),
+                Field("nbr_phase", (k, n_ph), 0.0, 1.0,
+                      "one-hot link phase DISPERSING/CONFINED/NEW"),
+                Field("nbr_protected", (k,), 0.0, 1.0,
+                      "1 if the link is protected (held since reset or CONFINED)"),
+                Field("nbr_shared", (k,), 0.0, k - 1,
+                      "robot neighbours of this robot that neighbour s is linked to"),
+                Field("nbr_degree", (k,), 0.0, k, "robots in neighbour s's table"),
+                Field("nbr_band_links", (k,), 0.0, k, "neighbour s's links in (d1-eta, d1+eta)"),
+                Field("nbr_band_triangles", (k,), 0.0, pairs,
+                      "in-band triangles neighbour s is a vertex of"),
+            )
         return (
             Field("nbr_rel_pos", (k, 2), -p, p, "q_j - q_i of neighbour j in slot s (m)"),
             Field("nbr_valid", (k,), 0.0, 1.0, "1 if slot s holds a neighbour"),
@@ -131,6 +156,72 @@ K = 8): at B * N = 32 768, 97 ms per call with blocks of 128 (about the same fro
 against 140 ms for whole-array passes; at N = 10 000, 30 ms against 50 ms."""
 
 
+def _check_out(out: np.ndarray | None, expected: tuple[int, ...]) -> None:
+    if out is not None and (
+        not isinstance(out, np.ndarray)
+        or out.shape != expected
+        or out.dtype != np.float32
+        or not out.flags.c_contiguous
+    ):
+        got = f"{out.dtype} {out.shape}" if isinstance(out, np.ndarray) else type(out).__name__
+        raise ValueError(f"out must be a C-contiguous float32 array of shape {expected}, got {got}")
+
+
+def build_local_observations(
+    layout: ObservationLayout,
+    table: NeighborTable,
+    phase: np.ndarray,
+    protected: np.ndarray,
+    triplets: Triplets,
+    band_link: np.ndarray,
+    band_triangles: np.ndarray,
+    *,
+    out: np.ndarray | None = None,
+) -> np.ndarray:
+    """Every robot's ``local`` observation (:data:`swarm_env.config.OBSERVATION_KINDS`).
+
+    A robot's own summaries are not stored: its slots already tell them (its degree is its robot
+    slots, its band links the slots in the band, its triangles the ``nbr_shared`` entries).
+
+    Args:
+        layout: a ``local`` layout.
+        table: neighbour tables, (B, N, K) slots.
+        phase: (B, N, K) int8 link phases.
+        protected: (B, N, K) bool, the slot's link is protected.
+        triplets: triplets centred on each robot.
+        band_link: (B, N, K) bool, the slot's link lies in the band.
+        band_triangles: (B, N) in-band triangles of each robot.
+        out: optional (B, N, layout.size) float32 array to write into.
+    """
+    batch, n, k = table.ids.shape
+    _check_out(out, (batch, n, layout.size))
+    robot = table.robot
+    # Each robot's summaries, gathered by its neighbours (zeros for relays and empty slots).
+    own = np.stack(
+        [robot.sum(axis=-1), band_link.sum(axis=-1), band_triangles], axis=-1
+    ).astype(np.float32)
+    padded = np.concatenate([own, np.zeros((batch, 1, own.shape[-1]), np.float32)], axis=1)
+    rows = np.where(robot, table.ids, n)
+    told = np.take_along_axis(padded, rows.reshape(batch, n * k, 1), axis=1)
+    told = told.reshape(batch, n, k, -1)
+    values = {
+        "nbr_rel_pos": table.rel,
+        "nbr_valid": table.valid,
+        "nbr_is_relay": table.is_relay,
+        "nbr_phase": one_hot_phase(phase),
+        "nbr_protected": protected & robot,
+        "nbr_shared": triplets.complete.sum(axis=-1),
+        "nbr_degree": told[..., 0],
+        "nbr_band_links": told[..., 1],
+        "nbr_band_triangles": told[..., 2],
+    }
+    if out is None:
+        out = np.empty((batch, n, layout.size), dtype=np.float32)
+    for name, sl in layout.slices.items():
+        out[..., sl] = np.reshape(values[name], (batch, n, -1))
+    return out
+
+
 def build_observations(
     layout: ObservationLayout,
     table: NeighborTable,
@@ -156,13 +247,7 @@ def build_observations(
     """
     batch, n, k = table.ids.shape
     expected = (batch, n, layout.size)
-    if out is not None and (
-        out.shape != expected or out.dtype != np.float32 or not out.flags.c_contiguous
-    ):
-        raise ValueError(
-            f"out must be a C-contiguous float32 array of shape {expected}, got "
-            f"{out.dtype} {out.shape} (contiguous: {out.flags.c_contiguous})"
-        )
+    _check_out(out, expected)
     rows = batch * n
     n_ph = len(PHASES)
     # Each robot's own fields as float32 rows plus a zero sentinel row: the nbr_* fields are a

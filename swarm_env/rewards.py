@@ -1,159 +1,197 @@
-"""Reward terms as pure functions on explicit arrays, blended per robot with the team mean.
+"""The reward: potential-based shaping of a formation value whose best formation is the lattice.
 
-Each term returns a raw (B, N) value per robot (positive is good); :func:`compute_rewards` blends
-it with its team mean by ``team_ratio`` and weights it:
-``r_i = sum_term w_term * ((1 - team_ratio) * x_i + team_ratio * mean_j x_j)``.
+The team's value of a formation is ``Phi(s) = sum_i phi_i(s)`` with per-robot potentials
+(:data:`POTENTIAL_TERMS`, weights in :class:`swarm_env.config.RewardConfig`):
+
+* ``band_links``: half of each in-band link, +1 per link (d1 - eta, d1 + eta) for the team, so
+  that Phi rises with the compactness score band_links / a(N);
+* ``spacing``: finite forms of the paper's gamma and psi (Section 3.1, eq. 8.1): minus
+  ((|q_ij| - d1) / eta)^2 per link shorter than d1 and per protected link longer than d1, half
+  to each end. It prices squeezing, and stretching a link that must not be lost;
+* ``angle``: minus (g - pi/3)^2 over the gaps g between angularly adjacent robot neighbours of
+  each robot, the widest gap faded out between 2 pi / 3 and pi (from pi on it is the outside
+  of the formation). It is the paper's
+  V_c (eq. 5.3) restricted to adjacent pairs: over all pairs, V_c would still prefer the square
+  and the chain.
+
+In ``"shaped"`` mode each robot earns ``phi_i(s') - phi_i(s)`` per step (Ng, Harada and Russell
+1999: the optimal policies are unchanged and the undiscounted return is Phi(final) - Phi(start));
+in ``"state"`` mode it earns ``phi_i(s')``. Two event terms are added in both modes: minus
+``links_lost`` per protected link lost (half to each end) and minus ``effort * ||a||^2``. Every
+term is blended with its team mean by ``team_ratio``; the blend keeps the team sum. The
+derivation and the measured ranking are in ``docs/reward.md``.
 """
 
 from __future__ import annotations
 
-from functools import lru_cache
+import math
 
 import numpy as np
 
-from swarm_env import graph
-from swarm_env.config import EnvConfig, RewardConfig
-from swarm_env.geometry import NeighborTable, Triplets
-from swarm_env.metrics import triangles_per_robot
+from swarm_env.config import RewardConfig
+from swarm_env.geometry import TARGET_ANGLE, NeighborTable
+from swarm_env.metrics import Band
 
-CONFIG_CACHE_SIZE: int = 64
-"""Reward configurations whose weight vectors are kept (reading them costs more than a term)."""
+POTENTIAL_TERMS: tuple[str, ...] = ("band_links", "spacing", "angle")
+"""Terms of the formation value Phi, in the order of the potential array's first axis."""
+EVENT_TERMS: tuple[str, ...] = ("links_lost", "effort")
+"""Terms paid per step whatever the mode."""
+TERM_NAMES: tuple[str, ...] = POTENTIAL_TERMS + EVENT_TERMS
+"""Every reward term, in reporting order (``infos[agent]["reward/<term>"]``)."""
+HALF: float = 0.5
+"""A link's share of each of its two ends."""
+FULL_TURN: float = 2.0 * math.pi
+OPEN_GAP: float = 2.0 * math.pi / 3.0
+"""Largest-gap size (rad) up to which a robot's widest gap is charged in full: three neighbours
+120° apart surround a robot. From there to pi the charge fades out (a smoothstep), and a widest
+gap of pi or more (all neighbours in a half-plane: the formation's boundary) is not charged, so
+the angle potential is continuous when a boundary robot moves inward."""
 
 
-def links_term(table: NeighborTable) -> np.ndarray:
-    """Robot–robot links held by each robot (connectivity)."""
-    return table.degree.astype(float)
+def band_links_potential(band: Band) -> np.ndarray:
+    """(B, N) half the in-band links of each robot (+1 per link for the team)."""
+    return HALF * band.link.sum(axis=-1)
 
 
-def links_lost_term(lost_per_robot: np.ndarray) -> np.ndarray:
-    """Minus the links each robot lost this step (connectivity)."""
-    return -lost_per_robot.astype(float)
-
-
-def algebraic_connectivity_term(
-    positions: np.ndarray,
-    relay_positions: np.ndarray,
-    relay_ranges: np.ndarray,
-    d2: float,
+def spacing_potential(
+    table: NeighborTable, protected: np.ndarray, d1: float, eta: float
 ) -> np.ndarray:
-    """The team's Fiedler value, relays included, given to every robot (connectivity)."""
-    batch, n = positions.shape[:2]
-    n_nodes = n + relay_positions.shape[1]
-    # One eigenvalue problem per copy: there is no batched sparse eigensolver to lean on.
-    values = [
-        graph.algebraic_connectivity(
-            n_nodes, graph.node_edges(positions[b], relay_positions[b], relay_ranges, d2)
-        )
-        for b in range(batch)
-    ]
-    return np.repeat(np.asarray(values, float)[:, None], n, axis=1)
+    """(B, N) minus half of ((|q_ij| - d1) / eta)^2 over each robot's links, both ends paying.
 
-
-def angle_term(table: NeighborTable, triplets: Triplets) -> np.ndarray:
-    """Minus (|theta| - pi/3)^2 summed over the Connected Triplets each robot is in (compactness).
-
-    A triplet centred on ``j`` appears as the ordered slot pairs (s, t) and (t, s): the centre
-    takes half of each, and the end in slot ``s`` takes the whole of (s, t), so every member of a
-    triplet is charged its error once.
+    Every link pays when shorter than d1 (the dispersion potential gamma, Section 3.1); a
+    protected link (:func:`swarm_env.links.protected`) also pays when longer, like psi, so that
+    stretching it towards d2, where it would be lost, costs more the closer it gets. A NEW link
+    pays nothing beyond d1: psi^h is flat there and the link may come and go.
     """
-    batch, n, k = table.ids.shape
-    err = triplets.connected_error**2
-    centre = err.sum(axis=(-1, -2)) / 2.0
-    end_rows = np.where(table.robot, table.ids, 0) + (np.arange(batch) * n)[:, None, None]
-    # Only Connected Triplets carry an error: the others would add +0.0 to their end's sum.
-    pick = np.flatnonzero(triplets.connected)
-    flat = end_rows.ravel()[pick // k]  # entry (b, c, s, t) charges the end in slot s
-    ends = np.bincount(flat, weights=err.ravel()[pick], minlength=batch * n).reshape(batch, n)
-    return -(centre + ends)
+    dev = (np.sqrt(table.beta) - d1) / eta
+    charged = table.robot & ((dev < 0.0) | protected)
+    return -HALF * np.where(charged, dev * dev, 0.0).sum(axis=-1)
 
 
-def complete_triplets_term(triplets: Triplets) -> np.ndarray:
-    """Complete Triplets (triangles) each robot is part of (compactness)."""
-    return triangles_per_robot(triplets).astype(float)
+def _fade(gap: np.ndarray) -> np.ndarray:
+    """1 up to :data:`OPEN_GAP`, a smoothstep down to 0 at pi, 0 beyond."""
+    x = np.clip((gap - OPEN_GAP) / (math.pi - OPEN_GAP), 0.0, 1.0)
+    return 1.0 - x * x * (3.0 - 2.0 * x)
 
 
-def spacing_term(table: NeighborTable, d1: float) -> np.ndarray:
-    """Minus (|q_ij| - d1)^2 summed over each robot's robot links in its table (spacing)."""
-    dev = np.sqrt(table.beta) - d1
-    return -np.where(table.robot, dev * dev, 0.0).sum(axis=-1)
+def adjacent_gaps(table: NeighborTable) -> tuple[np.ndarray, np.ndarray]:
+    """Angles between angularly adjacent robot neighbours of each robot, and their charge.
+
+    Returns:
+        ``gaps`` (B, N, K) in [0, 2 pi] (rad) and ``weight`` (B, N, K) in [0, 1]: 1 for every gap
+        of a robot with at least two robot neighbours except its widest, which is weighted by
+        :func:`_fade` (0 once it is >= pi: the outside of the formation); 0 for empty entries.
+        A robot with two neighbours is charged exactly on the paper's inter-agent angle |theta|.
+    """
+    robot = table.robot
+    k = robot.shape[-1]
+    bearing = np.where(robot, np.arctan2(table.rel[..., 1], table.rel[..., 0]), np.inf)
+    bearing = np.sort(bearing, axis=-1)  # the robots' bearings first, ascending
+    m = robot.sum(axis=-1, keepdims=True)
+    slot = np.arange(k)
+    wraps = slot + 1 >= m
+    nxt = np.take_along_axis(bearing, np.where(wraps, 0, slot + 1), axis=-1)
+    valid = (slot < m) & (m >= 2)
+    gaps = np.where(valid, nxt - np.where(valid, bearing, 0.0) + wraps * FULL_TURN, 0.0)
+    widest = slot == np.argmax(gaps, axis=-1)[..., None]
+    weight = np.where(widest, _fade(gaps), 1.0)
+    return gaps, np.where(valid, weight, 0.0)
 
 
-def collision_term(table: NeighborTable, collision_distance: float) -> np.ndarray:
-    """Minus the robots closer than ``collision_distance`` to each robot (spacing)."""
-    close = table.robot & (table.beta < collision_distance**2)
-    return -close.sum(axis=-1).astype(float)
+def angle_potential(table: NeighborTable) -> np.ndarray:
+    """(B, N) minus the weighted (g - pi/3)^2 over each robot's adjacent gaps (rad^2)."""
+    gaps, weight = adjacent_gaps(table)
+    err = gaps - TARGET_ANGLE
+    return -(weight * err * err).sum(axis=-1)
+
+
+def potentials(
+    table: NeighborTable, band: Band, protected: np.ndarray, d1: float, eta: float
+) -> np.ndarray:
+    """(B, T, N) raw per-robot potentials of :data:`POTENTIAL_TERMS` (unweighted).
+
+    Args:
+        table: neighbour tables.
+        band: the in-band links (:func:`swarm_env.metrics.band_of`).
+        protected: (B, N, K) bool, the slot's link is protected.
+        d1: dispersion radius (m).
+        eta: confinement half-width (m).
+    """
+    return np.stack(
+        [
+            band_links_potential(band),
+            spacing_potential(table, protected, d1, eta),
+            angle_potential(table),
+        ],
+        axis=1,
+    )
+
+
+def links_lost_term(protected_lost_per_robot: np.ndarray) -> np.ndarray:
+    """(B, N) minus half the protected links each robot lost this step."""
+    return -HALF * protected_lost_per_robot
 
 
 def effort_term(actions: np.ndarray) -> np.ndarray:
-    """Minus ||a||^2 of each robot's normalised action (effort)."""
+    """(B, N) minus ||a||^2 of each robot's normalised action."""
     return -np.einsum("...k,...k->...", actions, actions)
 
 
 def blend(values: np.ndarray, team_ratio: float) -> np.ndarray:
-    """Blend per-robot values (B, N) with their team mean."""
+    """Blend per-robot values (..., N) with their team mean."""
     # np.mean's own arithmetic (sum, then divide by the count) without its Python wrapper.
     mean = np.add.reduce(values, axis=-1, keepdims=True) / values.shape[-1]
     return (1.0 - team_ratio) * values + team_ratio * mean
 
 
-@lru_cache(maxsize=CONFIG_CACHE_SIZE)
-def _weights(w: RewardConfig) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
-    """Term names, (T,) weights and the indices of the non-zero ones, once per configuration."""
-    names = w.term_names
-    weights = np.array([getattr(w, name) for name in names], float)
-    weights.flags.writeable = False
-    active = np.flatnonzero(weights)
-    active.flags.writeable = False
-    return names, weights, active
+def weights(reward: RewardConfig) -> np.ndarray:
+    """(T,) weights of :data:`TERM_NAMES`."""
+    return np.array([getattr(reward, name) for name in TERM_NAMES], float)
+
+
+def formation_value(
+    reward: RewardConfig, potential: np.ndarray, links_lost_total: np.ndarray
+) -> np.ndarray:
+    """(B,) the team's value of the current formation under ``reward``.
+
+    Shaped mode: the potential Phi (its weighted potentials plus minus ``links_lost`` per
+    protected link lost since reset), so that a shaped episode's undiscounted return is
+    Phi(final) - Phi(start) less the effort spent. State mode: what the team earns per step at
+    rest there (the weighted potentials).
+    """
+    w = weights(reward)[: len(POTENTIAL_TERMS)]
+    value = np.einsum("t,btn->b", w, potential)
+    if reward.mode == "shaped":
+        value = value - reward.links_lost * np.asarray(links_lost_total, float)
+    return value
 
 
 def compute_rewards(
-    config: EnvConfig,
+    reward: RewardConfig,
     *,
-    positions: np.ndarray,
-    relay_positions: np.ndarray,
-    relay_ranges: np.ndarray,
-    table: NeighborTable,
-    triplets: Triplets,
-    lost_per_robot: np.ndarray,
+    potential_before: np.ndarray,
+    potential_after: np.ndarray,
+    protected_lost_per_robot: np.ndarray,
     actions: np.ndarray,
 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """Total reward and its weighted, blended terms.
+    """Per-robot rewards of one step and their weighted, blended terms.
 
     Args:
-        config: environment configuration (weights in ``config.reward``).
-        positions: (B, N, 2) robot positions after the step (m).
-        relay_positions: (B, R, 2) relay positions (m).
-        relay_ranges: (R,) relay ranges (m).
-        table: neighbour tables after the step.
-        triplets: triplets after the step.
-        lost_per_robot: (B, N) links each robot lost this step.
+        reward: weights and mode.
+        potential_before: (B, T, N) :func:`potentials` before the step.
+        potential_after: (B, T, N) after it.
+        protected_lost_per_robot: (B, N) protected links each robot lost in the step.
         actions: (B, N, 2) normalised actions applied.
 
     Returns:
-        ``total`` (B, N) and ``terms`` name -> (B, N); a zero-weight term is all zeros and is not
-        computed.
+        ``total`` (B, N) and ``terms`` name -> (B, N) weighted, blended contribution.
     """
-    w = config.reward
-    raw = {
-        "links": lambda: links_term(table),
-        "links_lost": lambda: links_lost_term(lost_per_robot),
-        "algebraic_connectivity": lambda: algebraic_connectivity_term(
-            positions, relay_positions, relay_ranges, config.d2
-        ),
-        "angle": lambda: angle_term(table, triplets),
-        "complete_triplets": lambda: complete_triplets_term(triplets),
-        "spacing": lambda: spacing_term(table, config.d1),
-        "collision": lambda: collision_term(table, config.collision_distance),
-        "effort": lambda: effort_term(actions),
-    }
-    shape = positions.shape[:2]
-    names, weights, active = _weights(w)
-    # One stacked blend for every weighted term (the same element-wise operations as blend()
-    # term by term); zero-weight terms stay exact zeros.
-    stacked = np.zeros((len(names), *shape))
-    if active.size:
-        values = np.array([raw[names[t]]() for t in active])
-        stacked[active] = weights[active, None, None] * blend(values, w.team_ratio)
-    total = np.sum(stacked, axis=0)
-    return total, dict(zip(names, stacked, strict=True))
+    if reward.mode == "shaped":
+        earned = potential_after - potential_before
+    else:
+        earned = potential_after
+    events = np.stack([links_lost_term(protected_lost_per_robot), effort_term(actions)], axis=1)
+    raw = np.concatenate([earned, events], axis=1)
+    stacked = weights(reward)[None, :, None] * blend(raw, reward.team_ratio)
+    terms = {name: stacked[:, t] for t, name in enumerate(TERM_NAMES)}
+    return stacked.sum(axis=1), terms

@@ -8,7 +8,6 @@ rewards exist once; this module only seeds, draws starts, validates actions and 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import fields, replace
 from typing import Any
 
 import gymnasium
@@ -49,11 +48,8 @@ class BatchEnv:
     ``reset`` -> ``(obs, infos)``; ``step`` -> ``(obs, rewards, terminated, truncated, infos)``
     with ``rewards`` (B, N) float64 and ``terminated`` / ``truncated`` (B,) bool. ``infos`` is a
     dict of arrays with the ParallelEnv's keys: ``"reward/<term>"`` (B, N), ``"metric/<name>"``
-    (B,) for the team metrics and ``"metric/degree"`` (B, N). Each step's ``obs`` is a new array,
-    or the memory of an earlier one that nothing references any more (no variable, view or info
-    of the caller): at B = 8192 that spares the page faults of a fresh array of hundreds of MiB
-    per step (:class:`swarm_env.core.ObservationPool`), and an array the caller holds is never
-    written again.
+    (B,) for the team metrics and ``"metric/degree"`` (B, N). Each step's ``obs`` is a new array
+    unless the caller passes its own buffer as ``step(actions, out=buffer)``.
 
     ## Auto-reset (Gymnasium's "same-step" mode)
     A copy whose episode ends (terminated or truncated) is reset inside the same ``step``: its row
@@ -86,18 +82,17 @@ class BatchEnv:
             self.config = make_config(config, **config_fields)
         else:
             self.config = config
-        probe = core.start_scenario(self.config, np.random.default_rng(0))
-        self.n_agents = probe.n_agents
-        self.relay_names = tuple(r.name for r in probe.relays)
-        self.relay_ranges = np.array([r.range for r in probe.relays], dtype=float)
-        self.layout = core.make_layout(self.config, self.relay_ranges)
+        self.spec = core.make_spec(self.config)
+        self.n_agents = self.spec.n_agents
+        self.relay_names = self.spec.relay_names
+        self.relay_ranges = self.spec.relay_ranges
+        self.layout = self.spec.layout
         self.single_observation_space = self.layout.space()
         self.single_action_space = gymnasium.spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
         self._rngs = [
             np.random.default_rng(s) for s in np.random.SeedSequence().spawn(self.num_envs)
         ]
         self._state: core.SwarmState | None = None
-        self._obs_pool = core.ObservationPool()
 
     # -- episode --------------------------------------------------------------------------------
     def reset(
@@ -128,19 +123,19 @@ class BatchEnv:
                 )
         copies = np.arange(self.num_envs)
         positions, relay_positions = self._starts(copies, override)
-        self._state, first = core.reset(
-            self.config, self.layout, positions, relay_positions, self.relay_ranges
-        )
-        self._obs_pool.keep(first.obs)
+        self._state, first = core.reset(self.spec, positions, relay_positions)
         return first.obs, _info_arrays(first)
 
     def step(
-        self, actions: np.ndarray
+        self, actions: np.ndarray, *, out: np.ndarray | None = None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
         """Step every copy by ``dt``; copies whose episode ends are reset (see the class doc).
 
         Args:
             actions: (B, N, 2) normalised velocities.
+            out: optional caller-owned C-contiguous (B, N, D) float32 array the observations are
+                written into (and returned as ``obs``), so a loop that consumes each observation
+                before the next step can skip a fresh allocation; a new array when ``None``.
 
         Returns:
             ``obs`` (B, N, D) float32, ``rewards`` (B, N), ``terminated`` (B,), ``truncated``
@@ -149,15 +144,9 @@ class BatchEnv:
         if self._state is None:
             raise RuntimeError("call reset() before step()")
         action_array = self._check_actions(actions)
-        # An earlier observation array that the caller has let go is written into again.
-        reusable = self._obs_pool.take((self.num_envs, self.n_agents, self.layout.size))
-        state, out = core.step(
-            self.config, self.layout, self._state, action_array, self.relay_ranges,
-            obs_out=reusable,
-        )
-        del reusable
-        obs, infos = out.obs, _info_arrays(out)
-        done = out.terminated | out.truncated
+        state, result = core.step(self.spec, self._state, action_array, obs_out=out)
+        obs, infos = result.obs, _info_arrays(result)
+        done = result.terminated | result.truncated
         if done.any():
             copies = np.flatnonzero(done)
             final_obs = np.full(self.num_envs, None, dtype=object)
@@ -165,11 +154,9 @@ class BatchEnv:
                 final_obs[b] = rows
             final_info = infos
             positions, relay_positions = self._starts(copies, None)
-            start, first = core.reset(
-                self.config, self.layout, positions, relay_positions, self.relay_ranges
-            )
-            state = _splice_state(state, start, copies)
-            obs[copies] = first.obs  # `obs` is this step's fresh array: overwrite in place
+            start, first = core.reset(self.spec, positions, relay_positions)
+            state = core.splice(state, start, copies)
+            obs[copies] = first.obs  # this step's own array (or the caller's buffer)
             infos = {}
             for key, value in _info_arrays(first).items():
                 infos[key] = final_info[key].copy()
@@ -179,8 +166,7 @@ class BatchEnv:
             infos[FINAL_INFO_KEY] = final_info
             infos[MASK_PREFIX + FINAL_INFO_KEY] = done
         self._state = state
-        self._obs_pool.keep(obs)
-        return obs, out.rewards, out.terminated, out.truncated, infos
+        return obs, result.rewards, result.terminated, result.truncated, infos
 
     def graph_metrics(self, copy: int) -> dict[str, Any]:
         """The on-demand graph metrics (algebraic connectivity, hops, coverage) of copy ``copy``."""
@@ -259,15 +245,3 @@ def _info_arrays(out: core.Outcome) -> dict[str, np.ndarray]:
     infos.update({f"metric/{name}": value for name, value in out.metrics.items()})
     infos["metric/degree"] = out.table.degree
     return infos
-
-
-def _splice_state(
-    state: core.SwarmState, start: core.SwarmState, copies: np.ndarray
-) -> core.SwarmState:
-    """``state`` with the rows of ``copies`` replaced by the fresh ``start`` (same field order)."""
-    rows = {}
-    for f in fields(core.SwarmState):
-        value = getattr(state, f.name).copy()
-        value[copies] = getattr(start, f.name)
-        rows[f.name] = value
-    return replace(state, **rows)

@@ -4,8 +4,10 @@ Everything here is written one node at a time, with plain Python loops, straight
 definitions (Section 2.2, Definitions 2.1-2.3) and ``docs/architecture.md``, so that the
 vectorised code in ``swarm_env`` is checked against an independent reading rather than against
 itself. Angles use the paper's ``arccos`` (eq. 2.3) and take their sign from the cross product,
-not ``atan2``. Functions take the same batched arrays as the code under test and loop over the
-batch too.
+not ``atan2``; only the angle potential's neighbour bearings are ``atan2``, a bearing being what
+it sorts. The measures of G(d1, d2) (band links, in-band triangles, compactness) are counted from
+the positions, pair by pair and triple by triple, rather than from the tables. Functions take the
+same batched arrays as the code under test and loop over the batch too.
 
 It also holds the random scenes shared by the hypothesis tests.
 """
@@ -124,14 +126,16 @@ def scenes(
     return continuous_scene(seed, n, n_relays, k, batch, spread)
 
 
-def well_conditioned(scene: Scene, margin: float = 1e-6) -> bool:
+def well_conditioned(scene: Scene, margin: float = 1e-6, radii: tuple[float, ...] = ()) -> bool:
     """No squared distance within ``margin`` of a threshold or of another in the same row.
 
     Transformed scenes (rotated, relabelled) round differently; away from every threshold and tie
-    their tables, masks and phases cannot change.
+    their tables, masks and phases cannot change. ``radii`` adds thresholds (m), such as the band
+    edges d1 - eta and d1 + eta.
     """
     d1, tol = scene.d1, scene.switch_tol
     thresholds = [scene.d2**2, (d1 - tol) ** 2, (d1 + tol) ** 2]
+    thresholds += [r * r for r in radii]
     thresholds += [float(r) ** 2 for r in scene.relay_ranges]
     for b in range(scene.batch):
         nodes = all_nodes(scene.positions[b], scene.relay_positions[b])
@@ -365,6 +369,18 @@ def carried_phases(
     return out
 
 
+def carried_initial(
+    prev_ids: np.ndarray, prev_initial: np.ndarray, ids: np.ndarray, robot: np.ndarray
+) -> np.ndarray:
+    """A current robot link is initial when the same neighbour held an initial link before."""
+    out = np.zeros(ids.shape, bool)
+    for idx in np.ndindex(ids.shape[:-1]):
+        held = {int(m) for m, flag in zip(prev_ids[idx], prev_initial[idx], strict=True) if flag}
+        for slot in range(ids.shape[-1]):
+            out[idx + (slot,)] = bool(robot[idx + (slot,)]) and int(ids[idx + (slot,)]) in held
+    return out
+
+
 def random_phases(robot: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """Arbitrary non-empty phases on robot slots, NONE elsewhere."""
     return np.where(robot, rng.integers(DISPERSING, NEW + 1, size=robot.shape), NONE).astype(
@@ -420,6 +436,111 @@ def observation_fields(
 # ----------------------------------------------------------------------------------------------
 
 
+def max_unit_pairs(n: int) -> int:
+    """Harborth's a(N) = floor(3N - sqrt(12N - 3)), in floats (exact for the N tests use)."""
+    return math.floor(3 * n - math.sqrt(12 * n - 3))
+
+
+def in_band(beta: float, d1: float, eta: float) -> bool:
+    """A squared length strictly inside psi's band (d1 - eta, d1 + eta)."""
+    return (d1 - eta) ** 2 < beta < (d1 + eta) ** 2
+
+
+def band_pairs(p: np.ndarray, d1: float, eta: float) -> list[tuple[int, int]]:
+    """Robot pairs (i < j) of one copy whose distance lies in the band, from positions alone."""
+    n = len(p)
+    return [
+        (i, j)
+        for i in range(n)
+        for j in range(i + 1, n)
+        if in_band(squared_distance(p[i], p[j]), d1, eta)
+    ]
+
+
+def band_triangles(p: np.ndarray, d1: float, eta: float) -> list[tuple[int, int, int]]:
+    """Robot triples (i < j < m) of one copy whose three sides all lie in the band."""
+    pairs = set(band_pairs(p, d1, eta))
+    n = len(p)
+    return [
+        (i, j, m)
+        for i in range(n)
+        for j in range(i + 1, n)
+        for m in range(j + 1, n)
+        if (i, j) in pairs and (j, m) in pairs and (i, m) in pairs
+    ]
+
+
+def interior_angle(a: np.ndarray, centre: np.ndarray, c: np.ndarray) -> float:
+    """The unsigned angle at ``centre`` of the triangle (a, centre, c) (rad)."""
+    return abs(inter_agent_angle(a, centre, c))
+
+
+def step_metrics(
+    positions: np.ndarray,
+    table: dict[str, np.ndarray],
+    trip: dict,
+    d1: float,
+    eta: float,
+    d2: float,
+    links_lost: np.ndarray,
+    new_links_dropped: np.ndarray,
+) -> dict[str, np.ndarray]:
+    """The per-step team metrics, each (B,).
+
+    The band measures (``band_links`` .. ``triangle_angle_error_deg``) come from the positions
+    alone, so they equal the code's table-based ones only while no table overflows;
+    ``complete_triplets`` and ``open_triplet_angle_error_deg`` come from the oracle tables.
+    """
+    batch, n, k = table["ids"].shape
+    per_robot = triangles_per_robot(table, trip)
+    names = (
+        "links", "band_links", "compactness", "in_G", "fraction_in_band_triangle",
+        "band_triangles", "complete_triplets", "triangle_angle_error_deg",
+        "open_triplet_angle_error_deg", "mean_degree", "overflow",
+    )  # fmt: skip
+    out = {name: np.zeros(batch) for name in names}
+    out["min_distance"] = np.full(batch, np.inf)
+    bound = max_unit_pairs(n)
+    for b in range(batch):
+        p = positions[b]
+        pairs = 0
+        for i in range(n):
+            for j in range(i + 1, n):
+                beta = squared_distance(p[i], p[j])
+                pairs += beta <= d2 * d2
+                out["min_distance"][b] = min(out["min_distance"][b], math.sqrt(beta))
+        out["links"][b] = pairs
+        out["mean_degree"][b] = 2.0 * pairs / n
+        band = len(band_pairs(p, d1, eta))
+        out["band_links"][b] = band
+        # a(1) = 0: a single robot is as compact as it can be.
+        out["compactness"][b] = 1.0 if bound == 0 else min(band / bound, 1.0)
+        triangles = band_triangles(p, d1, eta)
+        out["band_triangles"][b] = len(triangles)
+        vertices = {v for tri in triangles for v in tri}
+        out["in_G"][b] = float(len(vertices) == n)
+        out["fraction_in_band_triangle"][b] = len(vertices) / n
+        worst = 0.0
+        for i, j, m in triangles:
+            for a, centre, c in ((j, i, m), (i, j, m), (i, m, j)):
+                angle = interior_angle(p[a], p[centre], p[c])
+                worst = max(worst, math.degrees(abs(angle - TARGET_ANGLE)))
+        out["triangle_angle_error_deg"][b] = worst
+        out["complete_triplets"][b] = sum(per_robot[b]) // 3
+        worst = 0.0
+        for j in range(n):
+            for s in range(k):
+                for t in range(k):
+                    if trip["connected"][b, j, s, t]:
+                        err = abs(abs(trip["theta"][b, j, s, t]) - TARGET_ANGLE)
+                        worst = max(worst, math.degrees(err))
+        out["open_triplet_angle_error_deg"][b] = worst
+        out["overflow"][b] = sum(table["overflow"][b])
+    out["links_lost"] = np.asarray(links_lost)
+    out["new_links_dropped"] = np.asarray(new_links_dropped)
+    return out
+
+
 def triangles_per_robot(table: dict[str, np.ndarray], trip: dict) -> np.ndarray:
     """(B, N) unordered pairs of robot neighbours in j's table that sense each other."""
     batch, n, k = table["ids"].shape
@@ -429,6 +550,17 @@ def triangles_per_robot(table: dict[str, np.ndarray], trip: dict) -> np.ndarray:
             for s in range(k):
                 for t in range(s + 1, k):
                     out[b, j] += bool(trip["complete"][b, j, s, t])
+    return out
+
+
+def band_triangles_per_robot(positions: np.ndarray, d1: float, eta: float) -> np.ndarray:
+    """(B, N) in-band triangles each robot is a vertex of, from positions alone."""
+    batch, n, _ = positions.shape
+    out = np.zeros((batch, n), np.int64)
+    for b in range(batch):
+        for tri in band_triangles(positions[b], d1, eta):
+            for v in tri:
+                out[b, v] += 1
     return out
 
 
@@ -449,63 +581,50 @@ def geometric_triangles(positions: np.ndarray, d2: float) -> np.ndarray:
     return out
 
 
-def step_metrics(
-    positions: np.ndarray, table: dict, trip: dict, d2: float, links_lost: np.ndarray
-) -> dict[str, np.ndarray]:
-    """The per-step team metrics, each (B,)."""
-    batch, n, k = table["ids"].shape
-    per_robot = triangles_per_robot(table, trip)
-    out = {name: np.zeros(batch) for name in ("links", "mean_degree", "complete_triplets")}
-    out |= {"fraction_in_triangle": np.zeros(batch), "max_angle_error_deg": np.zeros(batch)}
-    out |= {"min_distance": np.full(batch, np.inf), "overflow": np.zeros(batch)}
-    for b in range(batch):
-        pairs = 0
-        for i in range(n):
-            for j in range(i + 1, n):
-                beta = squared_distance(positions[b, i], positions[b, j])
-                pairs += beta <= d2 * d2
-                out["min_distance"][b] = min(out["min_distance"][b], math.sqrt(beta))
-        out["links"][b] = pairs
-        out["mean_degree"][b] = 2.0 * pairs / n
-        out["complete_triplets"][b] = sum(per_robot[b]) // 3
-        out["fraction_in_triangle"][b] = sum(1 for x in per_robot[b] if x > 0) / n
-        worst = 0.0
-        for j in range(n):
-            for s in range(k):
-                for t in range(k):
-                    if trip["connected"][b, j, s, t]:
-                        err = abs(abs(trip["theta"][b, j, s, t]) - TARGET_ANGLE)
-                        worst = max(worst, math.degrees(err))
-        out["max_angle_error_deg"][b] = worst
-        out["overflow"][b] = sum(table["overflow"][b])
-    out["links_lost"] = np.asarray(links_lost)
-    return out
+@dataclass(frozen=True)
+class LostLinks:
+    """The robot links of the previous tables that broke, by kind."""
+
+    per_robot: np.ndarray  # (B, N) protected links lost that the robot is an end of
+    protected: np.ndarray  # (B,) undirected protected links lost
+    dropped: set  # {(copy, i, j)}, i < j: unprotected links lost
 
 
 def lost_links(
-    positions: np.ndarray, prev_ids: np.ndarray, prev_robot: np.ndarray, d2: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Links of the previous tables now longer than d2: per robot, and undirected per copy."""
+    positions: np.ndarray,
+    prev_ids: np.ndarray,
+    prev_robot: np.ndarray,
+    prev_protected: np.ndarray,
+    d2: float,
+) -> LostLinks:
+    """Links of the previous tables now longer than d2, one undirected link at a time.
+
+    A link is protected when either end's previous slot says so. ``per_robot`` counts each
+    protected link at both of its ends, whether or not an end still had it in its table: the
+    reward pays half of it to each end.
+    """
     batch, n, k = prev_ids.shape
     per_robot = np.zeros((batch, n), np.int64)
     total = np.zeros(batch, np.int64)
+    dropped = set()
     for b in range(batch):
-        gone = set()
+        lost: dict[tuple[int, int], bool] = {}
         for i in range(n):
             for s in range(k):
                 if not prev_robot[b, i, s]:
                     continue
                 j = int(prev_ids[b, i, s])
                 if squared_distance(positions[b, i], positions[b, j]) > d2 * d2:
-                    per_robot[b, i] += 1
-                    gone.add(frozenset((i, j)))
-        total[b] = len(gone)
-    return per_robot, total
-
-
-# ----------------------------------------------------------------------------------------------
-# Rewards
-# ----------------------------------------------------------------------------------------------
+                    key = (min(i, j), max(i, j))
+                    lost[key] = lost.get(key, False) or bool(prev_protected[b, i, s])
+        for (i, j), is_protected in lost.items():
+            if is_protected:
+                total[b] += 1
+                per_robot[b, i] += 1
+                per_robot[b, j] += 1
+            else:
+                dropped.add((b, i, j))
+    return LostLinks(per_robot, total, dropped)
 
 
 def fiedler_value(
@@ -527,53 +646,59 @@ def fiedler_value(
     return float(np.sort(np.linalg.eigvalsh(lap))[1])
 
 
-def reward_terms(
-    scene: Scene,
-    table: dict,
-    trip: dict,
-    lost_per_robot: np.ndarray,
-    actions: np.ndarray,
-    collision_distance: float,
+# ----------------------------------------------------------------------------------------------
+# Rewards
+# ----------------------------------------------------------------------------------------------
+
+POTENTIAL_TERMS = ("band_links", "spacing", "angle")
+EVENT_TERMS = ("links_lost", "effort")
+OPEN_GAP = 2.0 * math.pi / 3.0
+"""Widest gap (rad) still charged in full; the charge fades to 0 at pi."""
+
+
+def gap_weight(gap: float) -> float:
+    """The widest gap's charge: 1 up to 2 pi / 3, a smoothstep down to 0 at pi, 0 beyond."""
+    x = min(max((gap - OPEN_GAP) / (math.pi - OPEN_GAP), 0.0), 1.0)
+    return 1.0 - x * x * (3.0 - 2.0 * x)
+
+
+def adjacent_gaps(bearings: list[float]) -> list[tuple[float, float]]:
+    """(gap, weight) between angularly adjacent bearings (rad); the widest gap is faded."""
+    if len(bearings) < 2:
+        return []
+    ordered = sorted(bearings)
+    gaps = [ordered[m + 1] - ordered[m] for m in range(len(ordered) - 1)]
+    gaps.append(ordered[0] - ordered[-1] + 2.0 * math.pi)
+    widest = gaps.index(max(gaps))  # either one when two tie: both give the same sum
+    return [(g, gap_weight(g) if m == widest else 1.0) for m, g in enumerate(gaps)]
+
+
+def potentials(
+    table: dict[str, np.ndarray], protected: np.ndarray, d1: float, eta: float
 ) -> dict[str, np.ndarray]:
-    """Every raw (unweighted, unblended) reward term, (B, N)."""
+    """Each robot's raw potentials (B, N), from the robot neighbours in its table.
+
+    ``protected`` (B, N, K): the slot's link is protected, so it pays for stretching as well.
+    """
     batch, n, k = table["ids"].shape
-    terms = {
-        name: np.zeros((batch, n))
-        for name in (
-            "links",
-            "links_lost",
-            "algebraic_connectivity",
-            "angle",
-            "complete_triplets",
-            "spacing",
-            "collision",
-            "effort",
-        )
-    }
-    per_robot_triangles = triangles_per_robot(table, trip)
+    out = {name: np.zeros((batch, n)) for name in POTENTIAL_TERMS}
     for b in range(batch):
-        fiedler = fiedler_value(
-            scene.positions[b], scene.relay_positions[b], scene.relay_ranges, scene.d2
-        )
-        for j in range(n):
-            terms["links"][b, j] = table["degree"][b, j]
-            terms["links_lost"][b, j] = -lost_per_robot[b, j]
-            terms["algebraic_connectivity"][b, j] = fiedler
-            terms["complete_triplets"][b, j] = per_robot_triangles[b, j]
-            terms["effort"][b, j] = -(actions[b, j, 0] ** 2 + actions[b, j, 1] ** 2)
+        for i in range(n):
+            bearings = []
             for s in range(k):
-                if not table["robot"][b, j, s]:
+                if not table["robot"][b, i, s]:
                     continue
-                dist = math.sqrt(table["beta"][b, j, s])
-                terms["spacing"][b, j] -= (dist - scene.d1) ** 2
-                terms["collision"][b, j] -= dist < collision_distance
-                # Each unordered Connected Triplet {i, k} centred on j charges all three members.
-                for t in range(s + 1, k):
-                    if trip["connected"][b, j, s, t]:
-                        err = (abs(trip["theta"][b, j, s, t]) - TARGET_ANGLE) ** 2
-                        for member in (j, table["ids"][b, j, s], table["ids"][b, j, t]):
-                            terms["angle"][b, member] -= err
-    return terms
+                beta = float(table["beta"][b, i, s])
+                dx, dy = (float(v) for v in table["rel"][b, i, s])
+                bearings.append(math.atan2(dy, dx))
+                if in_band(beta, d1, eta):
+                    out["band_links"][b, i] += 0.5
+                r = math.sqrt(beta)
+                if r < d1 or (r > d1 and protected[b, i, s]):
+                    out["spacing"][b, i] -= 0.5 * ((r - d1) / eta) ** 2
+            for gap, weight in adjacent_gaps(bearings):
+                out["angle"][b, i] -= weight * (gap - TARGET_ANGLE) ** 2
+    return out
 
 
 def blend(values: np.ndarray, team_ratio: float) -> np.ndarray:
@@ -583,4 +708,53 @@ def blend(values: np.ndarray, team_ratio: float) -> np.ndarray:
         mean = sum(values[b]) / len(values[b])
         for i in range(values.shape[1]):
             out[b, i] = (1.0 - team_ratio) * values[b, i] + team_ratio * mean
+    return out
+
+
+def rewards(
+    weights: dict[str, float],
+    mode: str,
+    team_ratio: float,
+    before: dict[str, np.ndarray],
+    after: dict[str, np.ndarray],
+    protected_lost_per_robot: np.ndarray,
+    actions: np.ndarray,
+) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Per-robot rewards (B, N) and their weighted, blended terms.
+
+    Shaped: each potential pays its change; state: its value after the step. Both add minus half
+    a protected link lost per end and minus the squared action norm.
+    """
+    batch, n = protected_lost_per_robot.shape
+    raw = {}
+    for name in POTENTIAL_TERMS:
+        raw[name] = np.zeros((batch, n))
+        for b in range(batch):
+            for i in range(n):
+                change = after[name][b, i] - before[name][b, i]
+                raw[name][b, i] = change if mode == "shaped" else after[name][b, i]
+    raw["links_lost"] = np.zeros((batch, n))
+    raw["effort"] = np.zeros((batch, n))
+    for b in range(batch):
+        for i in range(n):
+            raw["links_lost"][b, i] = -0.5 * protected_lost_per_robot[b, i]
+            raw["effort"][b, i] = -(actions[b, i, 0] ** 2 + actions[b, i, 1] ** 2)
+    terms = {name: weights[name] * blend(raw[name], team_ratio) for name in raw}
+    total = np.zeros((batch, n))
+    for value in terms.values():
+        total = total + value
+    return total, terms
+
+
+def formation_value(
+    weights: dict[str, float], mode: str, potential: dict[str, np.ndarray], links_lost: np.ndarray
+) -> np.ndarray:
+    """(B,) the team's weighted potentials, less ``links_lost`` per protected loss when shaped."""
+    batch, n = potential[POTENTIAL_TERMS[0]].shape
+    out = np.zeros(batch)
+    for b in range(batch):
+        for name in POTENTIAL_TERMS:
+            out[b] += weights[name] * sum(potential[name][b, i] for i in range(n))
+        if mode == "shaped":
+            out[b] -= weights["links_lost"] * links_lost[b]
     return out

@@ -100,8 +100,10 @@ def test_every_unknown_key_is_named() -> None:
 
 
 def test_unknown_reward_key_is_named_with_a_suggestion() -> None:
-    with _raises(TypeError, "'reward.linkz'", "did you mean 'reward.links'", "team_ratio"):
-        make_config(reward={"linkz": 1.0})
+    with _raises(
+        TypeError, "'reward.band_linkz'", "did you mean 'reward.band_links'", "team_ratio"
+    ):
+        make_config(reward={"band_linkz": 1.0})
 
 
 def test_unknown_reward_key_through_envconfig_is_named() -> None:
@@ -112,6 +114,16 @@ def test_unknown_reward_key_through_envconfig_is_named() -> None:
 def test_reward_team_ratio_out_of_range_is_rejected() -> None:
     with _raises(ValueError, "team_ratio", "1.5", "[0, 1]"):
         make_reward_config(team_ratio=1.5)
+
+
+def test_unknown_reward_mode_is_rejected() -> None:
+    with _raises(ValueError, "reward.mode", "'potential'", "shaped", "state"):
+        RewardConfig(mode="potential")
+
+
+def test_unknown_observation_kind_is_rejected() -> None:
+    with _raises(ValueError, "observation", "'tiny'", "two_hop", "local"):
+        EnvConfig(observation="tiny")
 
 
 def test_reward_weight_must_be_a_number() -> None:

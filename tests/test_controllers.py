@@ -25,9 +25,12 @@ from baselines.protocol import (
     controller_names,
     decode_phase,
     make_controller,
+    read_neighbours,
+    read_view,
     velocities_to_actions,
 )
 from baselines.rollout import rollout
+from baselines.sequential import SequentialController
 from swarm_env.links import CONFINED, DISPERSING, NEW, NONE
 
 EXPECTED_NAMES = {
@@ -42,6 +45,10 @@ EXPECTED_NAMES = {
 CONFIG = swarm_env.EnvConfig()
 D1, D2, ETA, TOL = CONFIG.d1, CONFIG.d2, CONFIG.eta, CONFIG.switch_tol
 LAW_CONTROLLERS = ("dispersion", "sequential", "sequential-variable", "extended")
+TWO_HOP_CONTROLLERS = ("sequential", "sequential-variable", "extended")
+"""Controllers that read the two-hop fields (nbr_pair_*, hop_*)."""
+NEIGHBOUR_CONTROLLERS = ("dispersion", "bishop", "zero", "random")
+"""Controllers that read the neighbour slots only: they work on every observation kind."""
 WARM_STEPS = 150
 """Steps of the sequential controller before comparing laws: by then links are CONFINED and
 compactness triplets are active (asserted), so every term of the law is exercised."""
@@ -206,6 +213,63 @@ def test_controllers_need_only_the_public_layout_and_config(name: str) -> None:
         assert action.dtype == np.float32 and action.shape == (2,)
         assert np.all(np.abs(action) <= 1.0)
         np.testing.assert_array_equal(action, out_b[agent])
+
+
+# ---------------------------------------------------------------------------------------------
+# Observation kinds: the two-hop laws refuse the "local" layout, the others run on both.
+
+
+def test_the_kinds_split_the_registry() -> None:
+    assert set(TWO_HOP_CONTROLLERS) | set(NEIGHBOUR_CONTROLLERS) == EXPECTED_NAMES
+
+
+@pytest.mark.parametrize("name", TWO_HOP_CONTROLLERS)
+def test_two_hop_controllers_refuse_the_local_layout(name: str) -> None:
+    env = swarm_env.parallel_env(scenario="paper_case_4", observation="local")
+    assert env.layout.kind == "local"
+    with pytest.raises(ValueError, match=rf"{name}.*'local'.*observation=\"two_hop\""):
+        make_controller(name, env)
+
+
+def test_direct_construction_refuses_the_local_layout_too() -> None:
+    env = swarm_env.parallel_env(observation="local")
+    with pytest.raises(ValueError, match="'local' observation layout"):
+        SequentialController(env.layout, env.config)
+
+
+@pytest.mark.parametrize("name", NEIGHBOUR_CONTROLLERS)
+def test_neighbour_controllers_act_alike_on_both_kinds(name: str) -> None:
+    # Same start, two layouts: a controller that reads only nbr_* must not see the difference.
+    actions = []
+    for kind in ("two_hop", "local"):
+        env = swarm_env.parallel_env(scenario="paper_case_4", observation=kind)
+        obs, _ = env.reset(seed=0)
+        ctrl = make_controller(name, env)
+        ctrl.reset(3)
+        actions.append(np.stack(list(ctrl(obs).values())))
+    np.testing.assert_array_equal(actions[0], actions[1])
+    if name in ("dispersion", "random"):
+        assert np.abs(actions[0]).max() > 0.0, "the comparison is vacuous"
+
+
+def test_neighbour_controllers_roll_out_on_the_local_layout() -> None:
+    env = swarm_env.parallel_env(scenario="paper_case_1", observation="local")
+    run = rollout(env, make_controller("dispersion", env), seed=0)
+    assert run.converged and run.final_metrics["links_lost"] == 0
+
+
+def test_read_view_needs_the_two_hop_layout() -> None:
+    env = swarm_env.parallel_env(scenario="paper_case_4", observation="local")
+    obs, _ = env.reset(seed=0)
+    stacked = np.stack(list(obs.values()))
+    with pytest.raises(ValueError, match="read_view.*'local'"):
+        read_view(env.layout, stacked)
+    near = read_neighbours(env.layout, stacked)
+    two_hop = swarm_env.parallel_env(scenario="paper_case_4")
+    full = read_view(two_hop.layout, np.stack(list(two_hop.reset(seed=0)[0].values())))
+    np.testing.assert_array_equal(near.nbr_rel, full.nbr_rel)
+    np.testing.assert_array_equal(near.nbr_robot, full.nbr_robot)
+    np.testing.assert_array_equal(near.nbr_phase, full.nbr_phase)
 
 
 def test_empty_observations_give_empty_actions() -> None:

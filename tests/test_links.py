@@ -1,7 +1,9 @@
 """Tests of swarm_env.links: the per-link hybrid memory (t*_ij and t**_ij, Sections 3.2 and 5.1).
 
 Thresholds are checked exactly at their boundaries with dyadic radii (so ``(d1 +- tol)^2`` is
-exact in float64); ``carry_phase`` is compared with the loop oracle on random tables.
+exact in float64); ``carry_phase`` and ``carry_links`` are compared with the loop oracle on random
+tables. The ``initial`` flag (the link was in the table at reset) and :func:`protected`, which
+decides which lost links count against Theorem 3.2, are checked by hand and in the env.
 """
 
 from __future__ import annotations
@@ -12,6 +14,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+import swarm_env
 from swarm_env.links import (
     CONFINED,
     DISPERSING,
@@ -19,8 +22,10 @@ from swarm_env.links import (
     NEW,
     NONE,
     advance_phase,
+    carry_links,
     carry_phase,
     initial_phase,
+    protected,
 )
 
 D1 = 1.0
@@ -221,3 +226,121 @@ def test_initial_phase_matches_oracle(tables: tuple) -> None:
     for idx in zip(*np.nonzero(robot), strict=True):
         want[idx] = oracle.first_phase(beta[idx], D1, TOL)
     np.testing.assert_array_equal(initial_phase(beta, robot, D1, TOL), want)
+
+
+@given(link_tables(), st.integers(0, 2**31 - 1))
+@settings(max_examples=80, deadline=None)
+def test_carry_links_matches_oracle(tables: tuple, seed: int) -> None:
+    prev_ids, prev_phase, ids, robot, beta = tables
+    prev_robot = prev_phase != NONE
+    prev_initial = prev_robot & (np.random.default_rng(seed).random(prev_ids.shape) < 0.5)
+    phase, initial = carry_links(prev_ids, prev_phase, prev_initial, ids, robot, beta, D1, TOL)
+    np.testing.assert_array_equal(
+        phase, carry_phase(prev_ids, prev_phase, ids, robot, beta, D1, TOL)
+    )
+    np.testing.assert_array_equal(
+        initial, oracle.carried_initial(prev_ids, prev_initial, ids, robot)
+    )
+    assert initial.dtype == np.bool_ and initial.shape == ids.shape
+    assert not (initial & ~robot).any()
+
+
+def links(prev_ids, prev_phase, prev_initial, ids, beta, n_robots=10):
+    """carry_links on one row: (phase, initial)."""
+    ids = np.array([[ids]])
+    robot = (ids >= 0) & (ids < n_robots)
+    phase, initial = carry_links(
+        np.array([[prev_ids]]),
+        np.array([[prev_phase]], np.int8),
+        np.array([[prev_initial]], bool),
+        ids,
+        robot,
+        np.array([[beta]], float),
+        D1,
+        TOL,
+    )
+    return phase[0, 0], initial[0, 0]
+
+
+def test_initial_flag_follows_the_neighbour_not_the_slot() -> None:
+    # At reset 3 (slot 0) and 5 (slot 1) were held; now 5 is in slot 0, a fresh 7 in slot 1 and
+    # 3 in slot 2.
+    phase, initial = links(
+        [3, 5, EMPTY], [DISPERSING, NEW, NONE], [True, True, False], [5, 7, 3], [1.69, 1.0, 0.25]
+    )
+    np.testing.assert_array_equal(phase, [NEW, CONFINED, DISPERSING])
+    np.testing.assert_array_equal(initial, [True, False, True])
+
+
+def test_fresh_links_are_never_initial() -> None:
+    _, initial = links([EMPTY, EMPTY], [NONE, NONE], [False, False], [3, 4], [1.0, 2.25])
+    np.testing.assert_array_equal(initial, [False, False])
+    # A link carried from a non-initial slot stays non-initial, even once it is CONFINED.
+    phase, initial = links([3], [NEW], [False], [3], [1.0])
+    np.testing.assert_array_equal(phase, [CONFINED])
+    np.testing.assert_array_equal(initial, [False])
+
+
+def test_a_link_that_leaves_the_table_loses_the_flag() -> None:
+    _, held = links([3], [NEW], [True], [3], [2.25])
+    np.testing.assert_array_equal(held, [True])
+    gone_phase, gone = links([3], [NEW], held, [EMPTY], [0.0])
+    np.testing.assert_array_equal(gone, [False])
+    # Back in range: a fresh link, not an initial one.
+    _, back = links([EMPTY], gone_phase, gone, [3], [2.25])
+    np.testing.assert_array_equal(back, [False])
+
+
+def test_relay_slots_are_never_initial() -> None:
+    # Node 10 is a relay: even a set flag on its previous slot is not carried.
+    _, initial = links([10, 3], [NONE, CONFINED], [True, True], [10, 3], [0.25, 0.25])
+    np.testing.assert_array_equal(initial, [False, True])
+
+
+@pytest.mark.parametrize(
+    ("phase", "initial", "expected"),
+    [
+        (NONE, False, False),
+        (DISPERSING, False, False),
+        (NEW, False, False),
+        (CONFINED, False, True),
+        (DISPERSING, True, True),
+        (NEW, True, True),
+        (CONFINED, True, True),
+    ],
+)
+def test_protected_is_initial_or_confined(phase: int, initial: bool, expected: bool) -> None:
+    got = protected(np.array([phase], np.int8), np.array([initial]))
+    assert got.dtype == np.bool_
+    assert got[0] == expected
+
+
+def test_protected_keeps_the_shape() -> None:
+    phase = np.full((2, 3, 4), NEW, np.int8)
+    phase[0, 1, 2] = CONFINED
+    initial = np.zeros((2, 3, 4), bool)
+    initial[1, 2, 3] = True
+    got = protected(phase, initial)
+    assert got.shape == (2, 3, 4)
+    assert got.sum() == 2 and got[0, 1, 2] and got[1, 2, 3]
+
+
+def test_env_memory_at_reset_and_after_a_new_link() -> None:
+    # At reset every robot link is initial, whatever its phase: a NEW one at 1.06 m included.
+    env = swarm_env.parallel_env(positions=[(0.0, 0.0), (1.06, 0.0), (5.0, 0.0), (6.095, 0.0)])
+    env.reset(seed=0)
+    state = env.swarm_state
+    robot = (state.link_ids >= 0) & (state.link_ids < 4)
+    np.testing.assert_array_equal(state.link_initial, robot)
+    assert state.link_phase[0, 0, 0] == NEW
+    assert protected(state.link_phase, state.link_initial)[robot].all()
+    # Robots 2 and 3, 1.095 m apart, were linked at reset too; 2 steps away and back: the link
+    # comes back fresh, NEW and unprotected.
+    still = np.zeros(2, np.float32)
+    env.step({"robot_2": np.array([-1.0, 0.0], np.float32), "robot_0": still})
+    env.step({"robot_2": np.array([1.0, 0.0], np.float32), "robot_0": still})
+    state = env.swarm_state
+    assert state.link_ids[0, 2, 0] == 3
+    assert state.link_phase[0, 2, 0] == NEW
+    assert not state.link_initial[0, 2, 0]
+    assert not protected(state.link_phase, state.link_initial)[0, 2, 0]

@@ -9,17 +9,25 @@ asserts what we measured and says why in a comment. ``paper``-marked tests are t
 Measured with the defaults (d1 = 1, d2 = 1.1, eta = 0.08 m, dt = 0.05 s, max_speed = 0.2 m/s;
 alpha = 1, gamma 0.3 m^2/s, psi 0.01 m^2/s, lambda = 0.05, K = K* = 1, w = pi/6):
 
+Measures are the env's (:mod:`swarm_env.metrics`): "no link lost" is its protected
+``links_lost`` (links held since reset or CONFINED), G(d1, d2) its ``in_G`` (every robot a vertex
+of a triangle with all three sides in psi's band), and "every final link in the band" (F(d1, eta))
+is checked apart, being stricter.
+
 * Thm 3.2, Case 1: no link lost, all links at d1 (1e-4 m). random_cluster N = 7, seeds 0-9:
-  no link lost, no confined link leaves its barrier; 8/10 end in F(d1, eta). Seed 8 keeps a new
-  link at 1.097 m (psi^h is flat beyond d1 + eta, so nothing pulls it in); seed 9 starts with four
-  mutually linked robots (K4), which no planar configuration holds all at d1: dispersion parks a
-  square with sides 0.75 m, and the discrete loop chatters there.
+  no protected link lost, no confined link leaves its barrier; 8/10 end in F(d1, eta). Seed 8
+  keeps a new link at 1.097 m (psi^h is flat beyond d1 + eta, so nothing pulls it in); seed 9
+  starts with four mutually linked robots (K4), which no planar configuration holds all at d1:
+  dispersion parks a square with sides 0.75 m, and the discrete loop chatters there.
 * Thm 4.3 / Case 3: equilateral, sides 1.0000 m, angles 60.00 deg.
 * Thm 4.2 / Case 4, constant gain: the star, centre angles 119.5-120.5 deg.
-* Thm 4.4 / Case 4, variable gain: a rhombus (2 triangles), every robot in a Complete Triplet.
+* Thm 4.4 / Case 4, variable gain: a rhombus (2 in-band triangles), in G, compactness 1.
 * Thm 4.1 / 5.1: chains of four from I'' (seeds 0-4) end as rhombi: sides 0.991 m, short
   diagonal 1.010 m (the residual 120-degree triplets press on the barriers).
-* Table 1: initial neighbour counts match exactly. Case 1: after compaction every robot has >= 2
+* Table 1: initial neighbour counts match exactly; after compaction both cases are in G with
+  compactness 1 and no protected link lost. Case 2's A2-A3 link (1.044 m at the start, NEW, held
+  at reset) is CONFINED at step 2 and kept; its NEW A3-A4 link flaps at d2 (gone at steps 13 and
+  16), counted once as a new link dropped. Case 1: after compaction every robot has >= 2
   robot neighbours and is within 2 hops of the base, but the operator's only link (to agent 1)
   is lost: unreachable. Case 2: dispersion already links the operator (to agent 2, 3 hops);
   after compaction it is still 3 hops away, not 2, and no base–operator link can appear (both are
@@ -66,10 +74,10 @@ def assert_barrier_kept(m: dict[str, Any]) -> None:
     assert m["confined_min"] > D1 - ETA and m["confined_max"] < D1 + ETA, m
 
 
-def assert_in_g(in_triplet: list[bool], lengths: list[float]) -> None:
-    """G(d1, d2): every robot in a Complete Triplet, every link inside psi's band."""
-    assert all(in_triplet), (in_triplet, lengths)
-    x = np.array(lengths)
+def assert_in_g_and_f(m: dict[str, Any]) -> None:
+    """G(d1, d2) by the env's in_G, and (stricter) every final link inside psi's band."""
+    assert m["in_G"], m
+    x = np.array(m["link_lengths"])
     assert ((x > D1 - ETA) & (x < D1 + ETA)).all(), x
 
 
@@ -128,24 +136,24 @@ def test_thm_4_2_case_4_constant_gain_ends_at_the_star() -> None:
     m = claims.thm_4_2_case_4_constant().measured
     assert_star_run(m)
     np.testing.assert_allclose(m["centre_gaps_deg"], 120.0, atol=STAR_ANGLE_TOL_DEG)
-    assert not m["any_in_triplet"]
+    assert m["complete_triplets"] == 0
 
 
 def test_thm_4_4_case_4_variable_gain_escapes_to_g() -> None:
     m = claims.thm_4_4_case_4_variable().measured
     assert m["converged"] and m["links_lost"] == 0
     assert_barrier_kept(m)
-    assert_in_g(m["in_triplet"], m["link_lengths"])
-    assert m["complete_triplets"] == 2
+    assert_in_g_and_f(m)
+    assert all(m["in_band_triangle"])
+    assert m["band_triangles"] == m["complete_triplets"] == 2
+    assert m["compactness"] == 1.0
 
 
 def assert_chain_of_four(seed: int) -> None:
     (s,) = claims.thm_4_1_chain_of_four(seeds=(seed,)).measured["per_seed"]
     assert s["converged"] and s["links_lost"] == 0
     assert_barrier_kept(s)
-    assert s["all_in_triplet"], s
-    x = np.array(s["link_lengths"])
-    assert ((x > D1 - ETA) & (x < D1 + ETA)).all(), x
+    assert_in_g_and_f(s)
 
 
 def test_thm_4_1_5_1_chain_of_four_ends_in_g() -> None:
@@ -168,7 +176,9 @@ def test_table_1_neighbours_and_hops(scenario: str) -> None:
     assert min(after["robot_neighbours"]) >= 2
     assert 0 < max(after["hops"][:n]) <= 2
     assert all(h > 0 for h in after["hops"][:n])
-    assert m["complete_triplets"] == 2
+    assert m["complete_triplets"] == m["band_triangles"] == 2
+    assert m["in_G"] and m["compactness"] == 1.0
+    assert m["dispersion_links_lost"] == m["compaction_links_lost"] == 0
     assert tuple(m["links"]) == TABLE_1_LINKS[scenario]
     operator = m["operator"]
     if scenario == "paper_case_1":
@@ -187,6 +197,19 @@ def test_table_1_neighbours_and_hops(scenario: str) -> None:
         assert after_dispersion["hops"][operator] == 3
         assert after["hops"][operator] == 3
         assert after["neighbours"][operator] == 1
+        # The A2-A3 link starts at 1.044 m, outside I(d1): NEW, but held at reset, so protected.
+        # psi^h pulls it to d1 + switch_tol in two steps, where it is CONFINED and then kept.
+        (watched,) = m["watched_links"]
+        for run in ("dispersion", "compaction"):
+            h = watched[run]
+            assert h["start_phase"] == "NEW" and h["held_at_reset"], h
+            assert h["fate"] == "confined" and h["dropped_steps"] == [], h
+            assert D1 - ETA < h["final_length"] < D1 + ETA, h
+        # One NEW link (A3-A4) appears near d2 and flaps out twice: one pair, counted once.
+        assert m["new_links_dropped"] == [1, 1]
+        for run in ("dispersion", "compaction"):
+            assert {tuple(d["pair"]) for d in m["dropped_links"][run]} == {(2, 3)}
+            assert {d["phase"] for d in m["dropped_links"][run]} == {"NEW"}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -225,7 +248,7 @@ def test_star_seeds(seed: int) -> None:
     np.testing.assert_allclose(s["constant"]["centre_gaps_deg"], 120.0, atol=STAR_ANGLE_TOL_DEG)
     v = s["variable"]
     assert v["converged"] and v["links_lost"] == 0
-    assert_in_g([v["all_in_triplet"]], v["link_lengths"])
+    assert_in_g_and_f(v)
 
 
 @pytest.mark.paper
@@ -249,7 +272,8 @@ def test_extended_does_not_drift_where_the_faithful_law_does() -> None:
     # the extended law's forces sum to zero and it converges in place.
     m = claims.extended_no_drift().measured
     assert m["extended"]["converged"]
-    assert m["extended"]["fraction_in_triangle"] == 1.0
+    assert m["extended"]["in_G"] and m["extended"]["fraction_in_band_triangle"] == 1.0
+    assert m["extended"]["links_lost"] == 0
     assert m["sequential"]["drift"] > claims.FAITHFUL_DRIFT_MIN_M
     assert m["extended"]["drift"] < claims.EXTENDED_DRIFT_MAX_M
 
@@ -263,15 +287,23 @@ UNIT_SQUARE = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
 STAR = np.array([[0.0, 0.0], [1.0, 0.0], [-0.5, np.sqrt(3) / 2], [-0.5, -np.sqrt(3) / 2]])
 
 
-def test_robot_links_and_triplets_by_hand() -> None:
+def test_robot_links_and_band_triangles_by_hand() -> None:
     pairs, lengths = claims.robot_links(UNIT_SQUARE)
     assert pairs.tolist() == [[0, 1], [0, 3], [1, 2], [2, 3]]
     np.testing.assert_allclose(lengths, 1.0)
-    assert not claims.in_complete_triplet(UNIT_SQUARE).any()
-    assert claims.in_complete_triplet(EQUILATERAL).all()
+    assert claims.adjacency(UNIT_SQUARE).sum() == 8
+    assert not claims.in_band_triangle(UNIT_SQUARE).any()
+    assert claims.in_band_triangle(EQUILATERAL).all()
+    # A squeezed triangle is a Complete Triplet, but its sides are outside the band: not in G.
+    assert not claims.in_band_triangle(EQUILATERAL / 2).any()
     # A triangle plus a pendant robot 1 m beyond vertex 1: only the pendant is outside.
     pendant = np.vstack([EQUILATERAL, [[2.0, 0.0]]])
-    assert claims.in_complete_triplet(pendant).tolist() == [True, True, True, False]
+    assert claims.in_band_triangle(pendant).tolist() == [True, True, True, False]
+
+
+def test_lengths_in_band_is_open_at_both_ends() -> None:
+    inside = claims.lengths_in_band([D1, D1 - ETA, D1 + ETA, D1 - ETA / 2, D1 + 0.99 * ETA])
+    assert inside.tolist() == [True, False, False, True, True]
 
 
 def test_angular_gaps_by_hand() -> None:

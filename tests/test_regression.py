@@ -1,61 +1,55 @@
 """Regression: golden values on fixed seeds (tests/golden/regression.json).
 
-The golden file was produced by ``tests/golden/regenerate.py`` from this code base; a failure
-here means a behaviour change, intended or not. Tolerances are at round-off level (1e-9), so any
-change of the dynamics, the scenarios, the observations or the rewards shows.
+The golden file is written by ``tests/golden/regenerate.py`` from the functions of
+``tests/golden/cases.py`` that this test calls; a failure here means a behaviour change, intended
+or not. Tolerances are at round-off level, so any change of the dynamics, the scenarios, the
+observations, the metrics or the rewards shows.
 """
 
 from __future__ import annotations
 
 import json
+import math
+import sys
 from pathlib import Path
+from typing import Any
 
-import numpy as np
 import pytest
 
-import swarm_env
-from baselines import make_controller, rollout
+sys.path.insert(0, str(Path(__file__).parent / "golden"))
+
+from cases import CASES  # noqa: E402
 
 GOLDEN = json.loads((Path(__file__).parent / "golden" / "regression.json").read_text())
 ROUND_OFF = 1e-9
 """Absolute tolerance (m, or reward units): a few ulps of the accumulated float64 arithmetic."""
+FLOAT32_ROUND_OFF = 1e-6
+"""Observation entries are float32: a few of its ulps at the scale of a few metres."""
 
 
-def test_random_cluster_start_is_stable() -> None:
-    env = swarm_env.parallel_env(scenario="random_cluster", n_agents=7)
-    env.reset(seed=3)
-    np.testing.assert_allclose(
-        env.swarm_state.positions[0], GOLDEN["random_cluster_7_seed_3_start"], atol=ROUND_OFF
-    )
-
-
-def test_case_2_under_seeded_random_actions() -> None:
-    golden = GOLDEN["case_2_random_actions"]
-    env = swarm_env.parallel_env(scenario="paper_case_2")
-    obs, _ = env.reset(seed=0)
-    rng = np.random.default_rng(0)
-    total = np.zeros(env.n_agents)
-    for _ in range(50):
-        obs, rewards, _, _, _ = env.step({a: rng.uniform(-1, 1, 2) for a in env.agents})
-        total += [rewards[a] for a in env.possible_agents]
-    np.testing.assert_allclose(total, golden["return"], atol=ROUND_OFF)
-    np.testing.assert_allclose(env.swarm_state.positions[0], golden["positions"], atol=ROUND_OFF)
-    assert float(np.sum(obs["robot_0"], dtype=np.float64)) == pytest.approx(
-        golden["obs_robot_0_sum"], abs=1e-4
-    )
-    metrics = env.metrics()
-    for key, value in golden["metrics"].items():
-        if isinstance(value, float):
-            assert metrics[key] == pytest.approx(value, abs=ROUND_OFF), key
+def _compare(actual: Any, golden: Any, path: str, atol: float) -> None:
+    if isinstance(golden, dict):
+        assert set(actual) == set(golden), path
+        for key in golden:
+            tol = FLOAT32_ROUND_OFF if key.startswith("obs") else atol
+            _compare(actual[key], golden[key], f"{path}/{key}", tol)
+    elif isinstance(golden, list):
+        assert len(actual) == len(golden), path
+        for i, (a, g) in enumerate(zip(actual, golden, strict=True)):
+            _compare(a, g, f"{path}[{i}]", atol)
+    elif isinstance(golden, float) or isinstance(actual, float):
+        if math.isinf(golden):
+            assert actual == golden, path
         else:
-            assert metrics[key] == value, key
+            assert actual == pytest.approx(golden, abs=atol), path
+    else:
+        assert actual == golden, path
 
 
-def test_case_3_sequential_trajectory() -> None:
-    golden = GOLDEN["case_3_sequential_300"]
-    env = swarm_env.parallel_env(scenario="paper_case_3")
-    result = rollout(
-        env, make_controller("sequential", env), seed=0, max_steps=300, stop_when_converged=False
-    )
-    assert result.dispersion_step == golden["dispersion_step"]
-    np.testing.assert_allclose(result.final_positions, golden["positions"], atol=ROUND_OFF)
+@pytest.mark.parametrize("name", sorted(CASES))
+def test_golden_case(name: str) -> None:
+    _compare(CASES[name](), GOLDEN[name], name, ROUND_OFF)
+
+
+def test_every_golden_value_has_a_case() -> None:
+    assert set(GOLDEN) == set(CASES)

@@ -123,13 +123,20 @@ def test_quick_extended_table_has_every_cell(quick_report: tuple[Path, str]) -> 
     out, _ = quick_report
     text = (out / reproduce.REPORT_NAME).read_text(encoding="utf-8")
     rows = table_rows(text, "| scenario | N |")
+    header = next(line for line in text.splitlines() if line.startswith("| scenario | N |"))
+    columns = [c.strip() for c in header.split("|")[1:-1]]
     plan = reproduce.QUICK_PLAN
     expected = len(plan.ext_scenarios) * len(plan.ext_agents) * len(reproduce.EXTENDED_CONTROLLERS)
     assert len(rows) == expected
     assert {r[0] for r in rows} == set(plan.ext_scenarios)
+    seeds = len(plan.ext_seeds)
     for r in rows:
-        assert 0.0 <= float(r[4]) <= 1.0
-        assert r[8] in {f"{k}/{len(plan.ext_seeds)}" for k in range(len(plan.ext_seeds) + 1)}
+        cell = dict(zip(columns, r, strict=True))
+        for name in ("compactness", "in G", "in band triangle"):
+            assert 0.0 <= float(cell[name]) <= 1.0, cell
+        assert float(cell["links lost (protected)"]) >= 0, cell
+        assert float(cell["new links dropped"]) >= 0, cell
+        assert cell["converged"] in {f"{k}/{seeds}" for k in range(seeds + 1)}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -143,9 +150,13 @@ def outcome(controller: str, seed: int, time_s: float | None, **values: float) -
         "n_agents": 7,
         "seed": seed,
         "steps": 10,
-        "fraction_in_triangle": 1.0,
+        "compactness": 1.0,
+        "in_G": 1.0,
+        "fraction_in_band_triangle": 1.0,
+        "triangle_angle_error_deg": 0.0,
         "mean_degree": 2.0,
         "links_lost": 0,
+        "new_links_dropped": 0,
         "centroid_drift": 0.0,
         "converge_time_s": time_s,
     }
@@ -155,8 +166,8 @@ def outcome(controller: str, seed: int, time_s: float | None, **values: float) -
 def test_aggregate_by_hand() -> None:
     rows = reproduce.aggregate(
         [
-            outcome("sequential", 0, None, fraction_in_triangle=0.5, links_lost=2),
-            outcome("sequential", 1, None, fraction_in_triangle=1.0, links_lost=1),
+            outcome("sequential", 0, None, fraction_in_band_triangle=0.5, in_G=0.0, links_lost=2),
+            outcome("sequential", 1, None, fraction_in_band_triangle=1.0, new_links_dropped=3),
             outcome("extended", 0, 10.0, centroid_drift=0.2),
             outcome("extended", 1, None, centroid_drift=0.4),
             outcome("extended", 2, 30.0, centroid_drift=0.6),
@@ -165,8 +176,10 @@ def test_aggregate_by_hand() -> None:
     assert [r["controller"] for r in rows] == ["sequential", "extended"]
     seq, ext = rows
     assert seq["seeds"] == 2 and seq["converged"] == 0 and seq["converge_time_s"] is None
-    assert seq["fraction_in_triangle"] == pytest.approx(0.75)
-    assert seq["links_lost"] == pytest.approx(1.5)
+    assert seq["fraction_in_band_triangle"] == pytest.approx(0.75)
+    assert seq["in_G"] == pytest.approx(0.5)
+    assert seq["links_lost"] == pytest.approx(1.0)
+    assert seq["new_links_dropped"] == pytest.approx(1.5)
     assert ext["seeds"] == 3 and ext["converged"] == 2
     # The time to converge averages the converged runs only.
     assert ext["converge_time_s"] == pytest.approx(20.0)

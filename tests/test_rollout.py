@@ -9,6 +9,8 @@ import pytest
 
 import swarm_env
 from baselines import Rollout, make_controller, rollout
+from baselines.rollout import link_matrix
+from swarm_env.links import CONFINED, NEW, NONE
 from swarm_env.metrics import STEP_METRICS
 
 PAPER_CASES = ("paper_case_1", "paper_case_2", "paper_case_3", "paper_case_4", "paper_case_5")
@@ -124,6 +126,42 @@ def test_no_confined_link_leaves_its_barrier(scenario: str) -> None:
         run = rollout(env, make_controller(name, env), seed=0)
         assert np.nanmin(run.confined_min) > c.d1 - c.eta, (name, np.nanmin(run.confined_min))
         assert np.nanmax(run.confined_max) < c.d1 + c.eta, (name, np.nanmax(run.confined_max))
+
+
+def test_links_are_recorded_only_on_request() -> None:
+    env = swarm_env.parallel_env(scenario="paper_case_2")
+    assert rollout(env, make_controller("zero", env), seed=0, max_steps=3).link_phases is None
+    run = rollout(
+        env,
+        make_controller("dispersion", env),
+        seed=0,
+        max_steps=30,
+        record_every=10,
+        record_links=True,
+    )
+    assert run.link_phases is not None and run.link_phases.dtype == np.int8
+    assert run.link_phases.shape == (len(run.steps), 4, 4)
+    np.testing.assert_array_equal(run.link_phases[-1], link_matrix(env.swarm_state, 4))
+    assert (np.diagonal(run.link_phases, axis1=1, axis2=2) == NONE).all()
+    # Case 2's A2-A3 link (robots 1 and 2) starts at 1.044 m, beyond d1 + switch_tol: NEW, in
+    # both tables; psi^h pulls it in and it is CONFINED by step 10.
+    assert run.link_phases[0, 1, 2] == run.link_phases[0, 2, 1] == NEW
+    assert run.link_phases[1, 1, 2] == run.link_phases[1, 2, 1] == CONFINED
+
+
+def test_link_matrix_by_hand() -> None:
+    env = swarm_env.parallel_env(positions=((0.0, 0.0), (1.0, 0.0), (5.0, 0.0)))
+    env.reset(seed=0)
+    m = link_matrix(env.swarm_state, 3)
+    assert m.tolist() == [[NONE, CONFINED, NONE], [CONFINED, NONE, NONE], [NONE, NONE, NONE]]
+
+
+def test_rollout_runs_on_the_local_layout() -> None:
+    # The loop reads only nbr_* fields, which every observation kind carries.
+    env = swarm_env.parallel_env(scenario="paper_case_3", observation="local")
+    run = rollout(env, make_controller("dispersion", env), seed=0)
+    assert run.dispersion_step is not None and run.converged
+    assert set(run.metrics) == set(STEP_METRICS)
 
 
 @pytest.mark.parametrize(

@@ -140,13 +140,12 @@ def _peak_step_bytes(n_agents: int) -> int:
     config = make_config(scenario="random_cluster", n_agents=n_agents)
     scenario = make_scenario("random_cluster", n_agents=n_agents, rng=np.random.default_rng(0),
                              d1=config.d1, d2=config.d2)
-    layout = core.make_layout(config, np.zeros(0))
+    spec = core.make_spec(config)
     tracemalloc.start()
     try:
-        state, _ = core.reset(config, layout, scenario.positions[None], np.zeros((1, 0, 2)),
-                              np.zeros(0))
+        state, _ = core.reset(spec, scenario.positions[None], np.zeros((1, 0, 2)))
         actions = np.random.default_rng(1).uniform(-1, 1, (1, n_agents, 2))
-        core.step(config, layout, state, actions, np.zeros(0))
+        core.step(spec, state, actions)
         return tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
@@ -165,12 +164,14 @@ def test_pipeline_outputs_do_not_depend_on_the_path(n: int, monkeypatch) -> None
     config = make_config(scenario="random_cluster", n_agents=n)
     positions = make_scenario("random_cluster", n_agents=n, rng=np.random.default_rng(3),
                               d1=config.d1, d2=config.d2).positions[None]
-    layout = core.make_layout(config, np.zeros(0))
+    spec = core.make_spec(config)
     none = np.zeros((1, 0, 2))
-    _, tree_out = core.reset(config, layout, positions, none, np.zeros(0))
+    _, tree_out = core.reset(spec, positions, none)
     monkeypatch.setattr(core, "neighbor_table_auto", neighbor_table)
-    _, dense_out = core.reset(config, layout, positions, none, np.zeros(0))
+    _, dense_out = core.reset(spec, positions, none)
     assert np.array_equal(tree_out.obs, dense_out.obs)
+    for name, value in tree_out.metrics.items():
+        assert np.array_equal(value, dense_out.metrics[name]), name
 
 
 def _naive_slot_of(table: NeighborTable, rows: np.ndarray, nodes: np.ndarray) -> np.ndarray:

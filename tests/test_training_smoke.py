@@ -24,7 +24,6 @@ from training.evaluate import (  # noqa: E402
     EPISODE_METRICS,
     evaluate,
     format_table,
-    mean_ci,
 )
 from training.policy import NeighbourhoodExtractor, PolicyController  # noqa: E402
 
@@ -82,10 +81,13 @@ def test_train_with_bc_then_evaluate_the_checkpoint(tmp_path: Path) -> None:
     config = swarm_env.EnvConfig()
     for term in config.reward.term_names:
         assert f"reward/{term}" in columns
-    for metric in ("links", "fraction_in_triangle", "max_angle_error_deg", "links_lost"):
+    for metric in ("compactness", "in_G", "fraction_in_band_triangle", "band_links",
+                   "links_lost", "new_links_dropped", "min_distance"):
         assert f"metric/{metric}" in columns
         assert f"eval/N4/{metric}" in columns
-    assert "episode_end/metric/fraction_in_triangle" in columns
+    for metric in ("compactness", "in_G", "links_lost"):
+        assert f"episode_end/metric/{metric}" in columns
+    assert "eval/score" in columns
 
     report = evaluate(
         [f"ppo:{path}", "zero"], n_agents=(4, 5), seeds=2, max_steps=25,
@@ -97,9 +99,10 @@ def test_train_with_bc_then_evaluate_the_checkpoint(tmp_path: Path) -> None:
     assert f"`ppo:{path}`" in table and "`zero`" in table
     for n in (4, 5):
         cell = report.summary[f"ppo:{path}"][n]
-        assert cell["links"]["n"] == 2 and math.isfinite(cell["links"]["mean"])
-    # zero never moves: no link is ever lost and it converges at once.
+        assert cell["compactness"]["n"] == 2 and math.isfinite(cell["compactness"]["mean"])
+    # zero never moves: no link is ever lost or dropped and it converges at once.
     assert report.summary["zero"][4]["links_lost"]["mean"] == 0.0
+    assert report.summary["zero"][4]["new_links_dropped"]["mean"] == 0.0
     assert report.summary["zero"][4]["time_to_converge_s"]["mean"] == 0.0
 
 
@@ -147,7 +150,7 @@ def test_sac_trains_and_loads_as_a_controller(tmp_path: Path) -> None:
                    bc_rounds=1, bc_epochs=1)
     )
     report = evaluate([f"sac:{path}"], n_agents=(3,), seeds=1, max_steps=5, plot=False)
-    assert report.summary[f"sac:{path}"][3]["links"]["n"] == 1
+    assert report.summary[f"sac:{path}"][3]["compactness"]["n"] == 1
 
 
 @pytest.mark.smoke
@@ -213,6 +216,9 @@ def test_every_train_arg_has_a_docstring_that_reaches_help() -> None:
         ({"scenarios": ("paper_case_1",), "n_agents": (6,)}, ValueError, "exactly 4 robots"),
         ({"resume": "missing.zip"}, FileNotFoundError, "resume checkpoint"),
         ({"policy": "cnn"}, ValueError, "policy must be one of"),
+        ({"eval_seed_offset": 19_990, "eval_seeds": 20}, ValueError, "held-out report seeds"),
+        ({"eval_seed_offset": 10**9 - 4}, ValueError, "reach the training seeds"),
+        ({"reward": {"mode": "greedy"}}, ValueError, "reward.mode must be one of"),
     ],
 )
 def test_bad_train_args_raise_named_errors(
@@ -233,7 +239,9 @@ def test_curriculum_keeps_the_robot_count_and_splits_the_budget() -> None:
 
 
 def test_args_round_trip_through_json() -> None:
-    args = TrainArgs(n_agents=(4, 5), reward={"angle": 2.0}, env={"eta": 0.05})
+    args = TrainArgs(
+        n_agents=(4, 5), reward={"angle": 2.0, "mode": "state"}, env={"observation": "local"}
+    )
     assert TrainArgs.from_json(json.loads(json.dumps(args.to_json()))) == args
 
 
@@ -247,31 +255,7 @@ def test_building_the_cli_imports_neither_torch_nor_sb3() -> None:
                    timeout=SUBPROCESS_TIMEOUT_S)
 
 
-# -- evaluation statistics -------------------------------------------------------------------------
-def test_mean_ci_matches_a_hand_computed_student_t_interval() -> None:
-    # Values 1, 2, 3: mean 2, s = 1, t_{0.975, 2} = 4.302653, half-width 4.302653 / sqrt(3).
-    cell = mean_ci([1.0, 2.0, 3.0])
-    assert cell["mean"] == pytest.approx(2.0)
-    assert cell["ci"] == pytest.approx(4.302653 / math.sqrt(3.0), rel=1e-6)
-    assert cell["n"] == 3
-    assert mean_ci([5.0, float("nan")]) == {"mean": 5.0, "ci": pytest.approx(math.nan,
-                                                                             nan_ok=True), "n": 1}
-    assert mean_ci([])["n"] == 0
-
-
-def test_validation_score_puts_a_lost_link_above_any_triangle() -> None:
-    from training.train import validation_score
-
-    def cell(mean: float) -> dict[str, float]:
-        return {"mean": mean, "ci": 0.0, "n": 2}
-
-    summary = {
-        4: {"fraction_in_triangle": cell(0.5), "links_lost": cell(1.0)},
-        7: {"fraction_in_triangle": cell(1.0), "links_lost": cell(0.0)},
-    }
-    assert validation_score(summary) == pytest.approx(((0.5 - 1.0) + (1.0 - 0.0)) / 2)
-
-
+# -- evaluation ----------------------------------------------------------------------------------
 def test_evaluate_rejects_unknown_controllers() -> None:
     with pytest.raises(ValueError, match="unknown controller 'seqential'"):
         evaluate(["seqential"], n_agents=(3,), seeds=1)
@@ -288,9 +272,11 @@ def test_evaluation_uses_the_shared_rollout_loop_metrics() -> None:
     env = swarm_env.parallel_env(scenario="random_cluster", n_agents=4, max_steps=40)
     run = rollout(env, make_controller("dispersion", env), seed=3, max_steps=40)
     episode = report.episodes["dispersion"][4][0]
-    assert episode["links"] == run.metrics["links"][-1]
-    assert episode["fraction_in_triangle"] == run.metrics["fraction_in_triangle"][-1]
+    for metric in ("compactness", "in_G", "fraction_in_band_triangle", "band_links",
+                   "links_lost", "new_links_dropped", "min_distance"):
+        assert episode[metric] == run.metrics[metric][-1], metric
     assert episode["closest_approach"] == np.min(run.metrics["min_distance"])
+    assert episode["converged"] == float(run.converged)
     assert set(episode) == set(EPISODE_METRICS)
 
 

@@ -30,6 +30,10 @@ CASES: dict[str, list[tuple[int, dict[str, Any]]]] = {
     # (copies, config) per engine; short horizons so every run crosses two auto-resets.
     "one_engine": [(3, {"scenario": "random_cluster", "n_agents": 4, "max_steps": 5})],
     "relays": [(2, {"scenario": "paper_case_1", "max_steps": 4})],
+    "local_observation": [
+        (2, {"scenario": "random_cluster", "n_agents": 4, "max_steps": 5, "observation": "local"}),
+        (1, {"scenario": "chain", "n_agents": 3, "max_steps": 4, "observation": "local"}),
+    ],
     "mixture": [
         (2, {"scenario": "random_cluster", "n_agents": 3, "max_steps": 4}),
         (1, {"scenario": "chain", "n_agents": 5, "max_steps": 6}),
@@ -295,11 +299,18 @@ def test_bad_input_raises_named_errors() -> None:
         SwarmVecEnv([])
     with pytest.raises(TypeError, match=r"engines\[0\] must be a BatchEnv"):
         SwarmVecEnv(["not an engine"])  # type: ignore[list-item]
-    with pytest.raises(ValueError, match="same max_neighbors"):
+    with pytest.raises(ValueError, match="one observation layout"):
         SwarmVecEnv(
             [
                 BatchEnv(1, scenario="paper_case_3", max_neighbors=4),
                 BatchEnv(1, scenario="paper_case_3", max_neighbors=6),
+            ]
+        )
+    with pytest.raises(ValueError, match=r"observation kind.*'local'.*'two_hop'"):
+        SwarmVecEnv(
+            [
+                BatchEnv(1, scenario="paper_case_3", observation="local"),
+                BatchEnv(1, scenario="paper_case_3"),
             ]
         )
     venv = SwarmVecEnv(BatchEnv(2, scenario="paper_case_3"))
@@ -320,3 +331,39 @@ def test_options_set_start_positions() -> None:
     venv.set_options({"positions": start})
     venv.reset()
     assert np.array_equal(venv.engines[0].swarm_state.positions, np.stack([start, start]))
+
+
+@pytest.mark.parametrize("observation", ["two_hop", "local"])
+def test_engines_write_observations_into_the_steps_own_array(
+    observation: str, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    engines = [
+        BatchEnv(2, scenario="random_cluster", n_agents=3, max_steps=2, observation=observation),
+        BatchEnv(1, scenario="chain", n_agents=4, max_steps=3, observation=observation),
+    ]
+    venv = SwarmVecEnv(engines)
+    assert venv.observation_space.shape == engines[0].single_observation_space.shape
+    buffers: list[np.ndarray] = []
+    for engine in engines:
+        step = engine.step
+
+        def spy(actions: np.ndarray, *, out: np.ndarray | None = None, step: Any = step) -> Any:
+            assert out is not None, "the adapter must hand the engine its own buffer"
+            buffers.append(out)
+            return step(actions, out=out)
+
+        monkeypatch.setattr(engine, "step", spy)
+    venv.seed(0)
+    venv.reset()
+    previous = None
+    for _ in range(4):  # crosses auto-resets of both engines
+        buffers.clear()
+        obs, _, _, infos = venv.step(np.full((venv.num_envs, 2), 0.5))
+        assert len(buffers) == len(engines)
+        assert all(np.shares_memory(b, obs) for b in buffers)
+        assert previous is None or not np.shares_memory(obs, previous)  # a fresh array per step
+        for info in infos:
+            if TERMINAL_OBS_KEY in info:
+                assert not np.shares_memory(info[TERMINAL_OBS_KEY], obs)
+        previous = obs
+        assert engines[0].single_observation_space.contains(obs[0])

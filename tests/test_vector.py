@@ -30,11 +30,12 @@ EQUALITY_CASES: dict[str, dict[str, Any]] = {
         "terminate_on_collision": True,
         "collision_distance": 0.65,
     },
-    "algebraic_connectivity_reward": {
+    "state_reward_local_observation": {
         "scenario": "random_cluster",
         "n_agents": 5,
         "max_steps": 3,
-        "reward": {"algebraic_connectivity": 1.0},
+        "observation": "local",
+        "reward": {"mode": "state"},
     },
 }
 N_COPIES = 3

@@ -1,6 +1,17 @@
 """Training arguments: a dataclass with a docstring per field, shown by ``swarm-env train --help``.
 
 Nothing here imports torch or Stable-Baselines3, so building the CLI stays cheap.
+
+Seed plan (every start is drawn from its seed, so disjoint seeds are disjoint episodes):
+
+* training environments and behaviour cloning: :data:`TRAIN_SEED_BASE` (10^9) and up;
+* validation, the periodic evaluations during training that pick ``best_model.zip``:
+  ``eval_seed_offset .. eval_seed_offset + eval_seeds - 1``, by default 10000 .. 10007;
+* the held-out report, the default of ``swarm-env evaluate``: :data:`REPORT_SEED_BASE` ..
+  ``REPORT_SEED_BASE + REPORT_SEED_COUNT - 1`` = 20000 .. 20019, never used to train, validate or
+  select a model (:class:`TrainArgs` rejects validation seeds that meet it);
+* a count ``--seeds M`` means 0 .. M-1, the seeds of the scripted controllers' reproduction runs:
+  disjoint from training and validation, but not held out from the scripted controllers' design.
 """
 
 from __future__ import annotations
@@ -10,8 +21,10 @@ import ast
 import dataclasses
 import inspect
 import json
+import re
 import types
 import typing
+from collections import Counter
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
@@ -30,9 +43,17 @@ SEED_STRIDE: int = 1_000_003
 """Offset (a prime) between the environment seeds of runs with successive ``seed`` values, of
 curriculum stages and of resumed runs, so their start streams never overlap."""
 TRAIN_SEED_BASE: int = 1_000_000_000
-"""Training environments are seeded from here up, far from the evaluation seeds (0 .. M-1 in
-the report, ``eval_seed_offset`` up during training): no training episode starts where an
+"""Training environments (and behaviour cloning) are seeded from here up, far from every
+evaluation seed (the seed plan is in the module docstring): no training episode starts where an
 evaluation episode does."""
+REPORT_SEED_BASE: int = 20_000
+"""First seed of the held-out evaluation report (the default of ``swarm-env evaluate``)."""
+REPORT_SEED_COUNT: int = 20
+"""Seeds of the held-out report: the learning targets (issue 8) are means over >= 20 seeds."""
+SEED_LIST_SEPARATOR = ","
+_COUNT = re.compile(r"\d+", re.ASCII)
+_SEED_ITEM = re.compile(r"(\d+)(?:-(\d+))?", re.ASCII)
+"""A seed ``7`` or an inclusive range ``100-119``."""
 
 
 @dataclass
@@ -56,8 +77,9 @@ class TrainArgs:
     """Swarm copies per batch engine (SB3 sees n_envs * N robot sub-envs per engine)."""
     max_steps: int = 500
     """Training episode horizon (env steps); evaluation uses eval_max_steps."""
-    reward: dict[str, float] = field(default_factory=dict)
-    """Reward weight overrides, KEY=VALUE (fields of swarm_env.RewardConfig)."""
+    reward: dict[str, Any] = field(default_factory=dict)
+    """Reward overrides, KEY=VALUE, fields of swarm_env.RewardConfig: mode (shaped or state),
+    team_ratio, and the term weights band_links, spacing, angle, links_lost, effort."""
     env: dict[str, Any] = field(default_factory=dict)
     """Other environment overrides, KEY=VALUE (fields of swarm_env.EnvConfig, e.g. d2=1.1)."""
     total_timesteps: int = 1_000_000
@@ -134,9 +156,11 @@ class TrainArgs:
     """Evaluate with the shared rollout loop every this many timesteps (0: only at the end), on
     validation seeds; the best-scoring weights are kept as best_model.zip."""
     eval_seeds: int = 8
-    """Episodes per N of each periodic evaluation."""
+    """Episodes per N of each periodic evaluation (the validation seeds)."""
     eval_seed_offset: int = 10_000
-    """First seed of the periodic evaluations, away from the report's seeds 0 .. M-1."""
+    """First validation seed: the periodic evaluations use eval_seed_offset .. eval_seed_offset +
+    eval_seeds - 1, which must avoid the held-out report seeds (20000 .. 20019) and the training
+    seeds (1e9 and up)."""
     eval_max_steps: int = 1_000
     """Step budget of each periodic evaluation episode."""
     eval_n_agents: tuple[int, ...] = ()
@@ -198,6 +222,7 @@ class TrainArgs:
         for name in ("gamma", "gae_lambda"):
             if not 0.0 < getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must lie in (0, 1], got {getattr(self, name)!r}")
+        _check_validation_seeds(self.eval_seed_offset, self.eval_seeds)
         if self.bc_noise < 0:
             raise ValueError(f"bc_noise must be >= 0, got {self.bc_noise!r}")
         if self.curriculum:
@@ -260,6 +285,94 @@ class TrainArgs:
     def save(self, path: Path) -> None:
         """Write :meth:`to_json` to ``path``."""
         path.write_text(json.dumps(self.to_json(), indent=2) + "\n")
+
+
+def report_seeds() -> list[int]:
+    """The held-out seeds of the evaluation report (:data:`REPORT_SEED_BASE` up)."""
+    return list(range(REPORT_SEED_BASE, REPORT_SEED_BASE + REPORT_SEED_COUNT))
+
+
+def _check_validation_seeds(offset: int, count: int) -> None:
+    """Validation seeds must not meet the held-out report seeds or the training seeds."""
+    stop = offset + count
+    if offset < REPORT_SEED_BASE + REPORT_SEED_COUNT and stop > REPORT_SEED_BASE:
+        raise ValueError(
+            f"validation seeds {offset} .. {stop - 1} (eval_seed_offset, eval_seeds) overlap the "
+            f"held-out report seeds {REPORT_SEED_BASE} .. "
+            f"{REPORT_SEED_BASE + REPORT_SEED_COUNT - 1}; pick an eval_seed_offset outside them "
+            "(the default is 10000)"
+        )
+    if stop > TRAIN_SEED_BASE:
+        raise ValueError(
+            f"validation seeds {offset} .. {stop - 1} reach the training seeds ({TRAIN_SEED_BASE} "
+            "and up); lower eval_seed_offset or eval_seeds"
+        )
+
+
+def parse_seeds(tokens: str | typing.Sequence[str]) -> list[int]:
+    """Seeds from the ``--seeds`` syntax.
+
+    A lone integer ``M`` is a count, seeds ``0 .. M-1`` (``"10"``); otherwise every item is a seed
+    (``"3 5 7"``) or an inclusive range ``LO-HI`` (``"100-119"``), mixed freely
+    (``"100-104 200"``); items are separated by spaces or commas. A lone seed is written as a
+    range (``"10-10"``). Order is kept; a seed named twice is an error, since it would count one
+    start twice in every mean.
+
+    Raises:
+        ValueError: naming the offending item.
+    """
+    raw = tokens.split() if isinstance(tokens, str) else list(tokens)
+    items = [
+        item.strip()
+        for token in raw
+        for item in str(token).split(SEED_LIST_SEPARATOR)
+        if item.strip()
+    ]
+    if not items:
+        raise ValueError("expected a count, seeds or ranges LO-HI, got nothing")
+    if len(items) == 1 and _COUNT.fullmatch(items[0]):
+        count = int(items[0])
+        if count < 1:
+            raise ValueError(
+                f"a count of seeds must be >= 1, got {items[0]!r} (write 0-0 for seed 0 alone)"
+            )
+        return list(range(count))
+    seeds: list[int] = []
+    for item in items:
+        match = _SEED_ITEM.fullmatch(item)
+        if match is None:
+            raise ValueError(
+                f"{item!r} is not a seed or a range LO-HI of non-negative integers "
+                "(e.g. 7, 100-119)"
+            )
+        lo, hi = match.group(1), match.group(2)
+        if hi is None:
+            seeds.append(int(lo))
+        elif int(lo) > int(hi):
+            raise ValueError(f"range {item!r} is empty: write LO-HI with LO <= HI")
+        else:
+            seeds.extend(range(int(lo), int(hi) + 1))
+    twice = sorted(s for s, n in Counter(seeds).items() if n > 1)
+    if twice:
+        raise ValueError(f"seeds named more than once: {', '.join(map(str, twice))}")
+    return seeds
+
+
+class SeedsAction(argparse.Action):
+    """argparse action for ``--seeds``: :func:`parse_seeds` on the tokens, errors named."""
+
+    def __call__(
+        self,
+        parser: argparse.ArgumentParser,
+        namespace: argparse.Namespace,
+        values: Any,
+        option_string: str | None = None,
+    ) -> None:
+        try:
+            seeds = parse_seeds(values if isinstance(values, list) else [values])
+        except ValueError as err:
+            raise argparse.ArgumentError(self, str(err)) from None
+        setattr(namespace, self.dest, seeds)
 
 
 def _check_int(name: str, value: Any, *, minimum: int) -> None:

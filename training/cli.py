@@ -8,14 +8,24 @@ Building the parsers imports neither torch nor Stable-Baselines3; the handlers d
 from __future__ import annotations
 
 import argparse
+import contextlib
+import json
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from training.args import add_dataclass_arguments, from_namespace, parse_key_values
+from training.args import (
+    TRAIN_SEED_BASE,
+    SeedsAction,
+    add_dataclass_arguments,
+    from_namespace,
+    parse_key_values,
+    report_seeds,
+)
 
-DEFAULT_CONTROLLERS: tuple[str, ...] = ("sequential", "dispersion", "zero", "random")
+DEFAULT_CONTROLLERS: tuple[str, ...] = ("sequential", "extended", "dispersion", "zero", "random")
+"""The scripted comparison: sequential is the best scripted controller at N = 4, extended beyond."""
 DEFAULT_EVAL_N: tuple[int, ...] = (4, 7, 10)
 
 
@@ -51,26 +61,34 @@ def _evaluate(ns: argparse.Namespace) -> int:
 
         torch.set_num_threads(ns.threads)
     env_overrides = parse_key_values(ns.env, "--env")
-    report = evaluate(
-        ns.controller or list(DEFAULT_CONTROLLERS),
-        n_agents=ns.n_agents,
-        seeds=ns.seeds,
-        scenario=ns.scenario,
-        max_steps=ns.max_steps,
-        env_overrides=env_overrides,
-        out_dir=ns.out,
-        plot=not ns.no_plot,
-        progress=(lambda line: print(line, file=sys.stderr)) if ns.verbose else None,
-    )
-    print(format_table(report))
+    # With --json, stdout carries the report alone: anything else printed goes to stderr.
+    notes = sys.stderr if ns.json else sys.stdout
+    with contextlib.redirect_stdout(sys.stderr) if ns.json else contextlib.nullcontext():
+        report = evaluate(
+            ns.controller or list(DEFAULT_CONTROLLERS),
+            n_agents=ns.n_agents,
+            seeds=ns.seeds,
+            scenario=ns.scenario,
+            max_steps=ns.max_steps,
+            env_overrides=env_overrides,
+            out_dir=ns.out,
+            plot=not ns.no_plot,
+            progress=(lambda line: print(line, file=sys.stderr)) if ns.verbose else None,
+        )
+        curves = None
+        if ns.learning_curves:
+            runs = parse_key_values(ns.learning_curves, "--learning-curves")
+            target = (ns.out or Path(".")) / "learning_curves.png"
+            curves = plot_learning_curves({k: Path(str(v)) for k, v in runs.items()}, target)
+    if ns.json:
+        print(json.dumps(report.to_json(), indent=2, allow_nan=False))
+    else:
+        print(format_table(report))
     if ns.out is not None:
-        print(f"\nwrote {ns.out / 'eval.json'}, {ns.out / 'eval.md'}"
-              + ("" if ns.no_plot else f", {ns.out / 'eval.png'}"))
-    if ns.learning_curves:
-        runs = parse_key_values(ns.learning_curves, "--learning-curves")
-        target = (ns.out or Path(".")) / "learning_curves.png"
-        if plot_learning_curves({k: Path(str(v)) for k, v in runs.items()}, target):
-            print(f"wrote {target}")
+        print(f"wrote {ns.out / 'eval.json'}, {ns.out / 'eval.md'}"
+              + ("" if ns.no_plot else f", {ns.out / 'eval.png'}"), file=notes)
+    if curves is not None:
+        print(f"wrote {curves}", file=notes)
     return 0
 
 
@@ -78,35 +96,49 @@ def add_evaluate_command(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``evaluate``."""
     from training.evaluate import DEFAULT_MAX_STEPS, DEFAULT_SCENARIO
 
+    held_out = report_seeds()
     parser = subparsers.add_parser(
         "evaluate",
         help="score controllers and checkpoints with the shared rollout loop",
-        description="Mean ± 95% CI over seeds of final links, fraction in a triangle, max angle "
-        "error, links lost, convergence and distances, per controller and N.",
+        description="Mean ± 95% CI over seeds, per controller and N, of the final compactness, "
+        "in_G rate, fraction in an in-band triangle, band links and triangle angle error; "
+        "protected links lost and NEW links dropped over the run; whether and when the swarm "
+        "settled; final and closest robot distance. The default seeds "
+        f"{held_out[0]}-{held_out[-1]} are held out: no training or validation episode starts "
+        "there.",
     )
     parser.add_argument(
         "--controller", action="append", default=None, metavar="SPEC",
-        help="a baseline name (sequential, dispersion, zero, random, ...) or ALGO:PATH for a "
-        f"checkpoint (ppo:model.zip); repeat it; default {' '.join(DEFAULT_CONTROLLERS)}",
+        help="a baseline name (sequential, extended, dispersion, zero, random, ...) or ALGO:PATH "
+        f"for a checkpoint (ppo:model.zip); repeat it; default {' '.join(DEFAULT_CONTROLLERS)}",
     )
     parser.add_argument("--n-agents", type=int, nargs="+", default=list(DEFAULT_EVAL_N),
                         help="swarm sizes N (default: %(default)s)")
-    parser.add_argument("--seeds", type=int, default=10,
-                        help="episodes per cell, seeds 0 .. M-1 (default: %(default)s)")
+    parser.add_argument(
+        "--seeds", nargs="+", action=SeedsAction, default=None, metavar="SEEDS",
+        help="a count M (seeds 0 .. M-1), or seeds and inclusive ranges: 100-119, 3 5 7, "
+        f"100-104 200 (default: the held-out seeds {held_out[0]}-{held_out[-1]}; training "
+        f"uses {TRAIN_SEED_BASE} and up, validation eval_seed_offset up, 10000 by default)",
+    )
     parser.add_argument("--scenario", default=DEFAULT_SCENARIO,
                         help="start generator (default: %(default)s)")
     parser.add_argument("--max-steps", type=int, default=DEFAULT_MAX_STEPS,
                         help="step budget per episode (default: %(default)s)")
     parser.add_argument("--env", nargs="*", default=[], metavar="KEY=VALUE",
-                        help="other swarm_env.EnvConfig overrides, e.g. d2=1.1")
+                        help="other swarm_env.EnvConfig overrides, e.g. d2=1.1 or "
+                        "observation=local (for a checkpoint trained on it)")
     parser.add_argument("--out", type=Path, default=None,
                         help="folder for eval.json, eval.md and eval.png")
+    parser.add_argument("--json", action="store_true",
+                        help="print the whole report (summary and every episode) as JSON on "
+                        "stdout instead of the table; notes and progress go to stderr")
     parser.add_argument("--no-plot", action="store_true", help="skip eval.png")
     parser.add_argument("--learning-curves", nargs="*", default=[], metavar="LABEL=RUN_DIR",
                         help="also plot these training runs' curves into learning_curves.png")
     parser.add_argument("--threads", type=int, default=1,
                         help="torch threads for checkpoints (default: %(default)s)")
-    parser.add_argument("--verbose", action="store_true", help="print each cell as it finishes")
+    parser.add_argument("--verbose", action="store_true",
+                        help="print each cell to stderr as it finishes")
     parser.set_defaults(func=_evaluate)
     return parser
 

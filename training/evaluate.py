@@ -3,14 +3,25 @@
 Every controller, scripted or learned, runs through :func:`baselines.rollout` on a fresh
 :class:`swarm_env.CompactFormationEnv` per (N, seed), with the same seeds, the same budget and the
 same convergence rule, so the numbers are comparable row by row. A spec is a baseline name
-(``sequential``, ``dispersion``, ``zero``, ``random``, ...) or ``ALGO:PATH`` for a checkpoint
-(``ppo:training/checkpoints/ppo_bc_n4.zip``).
+(``sequential``, ``extended``, ``dispersion``, ``zero``, ``random``, ...) or ``ALGO:PATH`` for a
+checkpoint (``ppo:training/checkpoints/ppo_bc_n4.zip``).
 
-Per episode (``EPISODE_METRICS``): the final ``links``, ``fraction_in_triangle``,
-``max_angle_error_deg`` and ``min_distance``; ``links_lost`` over the run; ``converged`` (a quiet
-window was found, see :mod:`baselines.rollout`); ``time_to_converge_s`` (only for the episodes
-that converged); ``closest_approach`` (the smallest robot distance over the run). Summaries are
-the mean and the half-width of a two-sided 95 % Student-t confidence interval over episodes.
+Per episode (:data:`EPISODE_METRICS`), at the last step of the run: ``compactness`` (in-band links
+over the most an N-robot formation can have), ``in_G`` (1 when every robot is a vertex of an
+in-band triangle, the paper's G(d1, d2)), ``fraction_in_band_triangle``, ``band_links`` and
+``triangle_angle_error_deg`` (the largest | |theta| - 60° | inside in-band triangles; NaN, so left
+out of the mean, when the run ends with none); over the run: ``links_lost`` (protected links,
+those held since reset or CONFINED, that broke: Theorem 3.2's claim), ``new_links_dropped`` (NEW
+links that appeared and broke, each pair once); ``converged`` (the swarm settled: every commanded
+speed below ``convergence_speed`` for a window, the rule of :mod:`baselines.rollout`);
+``time_to_converge_s`` (only for the episodes that converged); ``min_distance`` (final) and
+``closest_approach`` (the smallest robot distance over the run). Summaries are the mean and the
+half-width of a two-sided 95 % Student-t confidence interval over the episodes where the value is
+finite (``n`` counts them).
+
+Seeds: by default the held-out report seeds :func:`training.args.report_seeds` (20000 .. 20019),
+disjoint from the training seeds (10^9 and up) and the validation seeds that pick a checkpoint
+(``eval_seed_offset`` up, 10000 by default); see the seed plan in :mod:`training.args`.
 """
 
 from __future__ import annotations
@@ -29,6 +40,7 @@ from scipy import stats
 import swarm_env
 from baselines import controller_names, make_controller, rollout
 from baselines.rollout import Rollout
+from training.args import TRAIN_SEED_BASE, parse_seeds, report_seeds
 
 DEFAULT_SCENARIO = "random_cluster"
 DEFAULT_MAX_STEPS: int = 1_500
@@ -37,10 +49,13 @@ the sequential controller's metrics stop changing by about 1000 steps on random 
 N = 4 to 10, and 3000 (the env's horizon) would triple the cost for the same numbers."""
 CONFIDENCE: float = 0.95
 EPISODE_METRICS: tuple[str, ...] = (
-    "links",
-    "fraction_in_triangle",
-    "max_angle_error_deg",
+    "compactness",
+    "in_G",
+    "fraction_in_band_triangle",
+    "band_links",
+    "triangle_angle_error_deg",
     "links_lost",
+    "new_links_dropped",
     "converged",
     "time_to_converge_s",
     "min_distance",
@@ -48,10 +63,13 @@ EPISODE_METRICS: tuple[str, ...] = (
 )
 """Per-episode metrics, in table order."""
 HIGHER_IS_BETTER: dict[str, bool] = {
-    "links": True,
-    "fraction_in_triangle": True,
-    "max_angle_error_deg": False,
+    "compactness": True,
+    "in_G": True,
+    "fraction_in_band_triangle": True,
+    "band_links": True,
+    "triangle_angle_error_deg": False,
     "links_lost": False,
+    "new_links_dropped": False,
     "converged": True,
     "time_to_converge_s": False,
     "min_distance": True,
@@ -59,11 +77,21 @@ HIGHER_IS_BETTER: dict[str, bool] = {
 }
 """Direction of improvement of each metric (for the report's reading, not for any tuning)."""
 UNITS: dict[str, str] = {
-    "max_angle_error_deg": "deg",
+    "triangle_angle_error_deg": "deg",
     "time_to_converge_s": "s",
     "min_distance": "m",
     "closest_approach": "m",
 }
+METRIC_RANGE: dict[str, tuple[float, float]] = {
+    **dict.fromkeys(("compactness", "in_G", "fraction_in_band_triangle", "converged"), (0.0, 1.0)),
+    **dict.fromkeys(("band_links", "triangle_angle_error_deg", "links_lost", "new_links_dropped",
+                     "time_to_converge_s", "min_distance", "closest_approach"), (0.0, math.inf)),
+}
+"""Values each metric can take; the plot clips its error bars to them (the table does not)."""
+VALIDATION_WEIGHTS: dict[str, float] = {"compactness": 1.0, "in_G": 1.0, "links_lost": -3.0}
+"""Weights of the episode means in :func:`validation_score`. Compactness and the in-G rate each
+lie in [0, 1], so one protected link lost per episode (weight 3) outweighs their whole range (2):
+the selected model first keeps its links (Theorem 3.2), then is the most compact."""
 SPEC_SEPARATOR = ":"
 PLOT_COLUMNS: int = 4
 PLOT_PANEL_SIZE: tuple[float, float] = (3.6, 2.8)
@@ -113,6 +141,9 @@ class EvalReport:
                 "max_steps": self.max_steps,
                 "scenario": self.scenario,
                 "confidence": CONFIDENCE,
+                "metrics": list(EPISODE_METRICS),
+                "higher_is_better": dict(HIGHER_IS_BETTER),
+                "units": dict(UNITS),
                 "summary": {c: {str(n): v for n, v in s.items()} for c, s in self.summary.items()},
                 "episodes": {
                     c: {str(n): v for n, v in e.items()} for c, e in self.episodes.items()
@@ -140,16 +171,68 @@ def episode_metrics(run: Rollout, dt: float) -> dict[str, float]:
     """The :data:`EPISODE_METRICS` of one rollout (``dt`` in s converts steps to seconds)."""
     m = run.metrics
     converged = run.converged_step is not None
+    final = {name: float(m[name][-1]) for name in (
+        "compactness", "in_G", "fraction_in_band_triangle", "band_links", "links_lost",
+        "new_links_dropped", "min_distance",
+    )}
+    # With no in-band triangle the metric's 0 would read as a perfect angle: leave it out.
+    angle = float(m["triangle_angle_error_deg"][-1]) if m["band_triangles"][-1] > 0 else math.nan
     return {
-        "links": float(m["links"][-1]),
-        "fraction_in_triangle": float(m["fraction_in_triangle"][-1]),
-        "max_angle_error_deg": float(m["max_angle_error_deg"][-1]),
-        "links_lost": float(m["links_lost"][-1]),
+        **final,
+        "triangle_angle_error_deg": angle,
         "converged": float(converged),
         "time_to_converge_s": float(run.converged_step * dt) if converged else math.nan,
-        "min_distance": float(m["min_distance"][-1]),
         "closest_approach": float(np.min(m["min_distance"])),
     }
+
+
+def validation_score(summary: Mapping[int, Mapping[str, Mapping[str, float]]]) -> float:
+    """Mean over the validation N of ``compactness + in_G - 3 links_lost`` (episode means).
+
+    The score that picks ``best_model.zip`` during training (:data:`VALIDATION_WEIGHTS`).
+
+    Args:
+        summary: N -> :func:`summarise` of that N's episodes.
+    """
+    if not summary:
+        raise ValueError("validation_score needs the summary of at least one N, got none")
+    values = [
+        sum(w * cell[metric]["mean"] for metric, w in VALIDATION_WEIGHTS.items())
+        for cell in summary.values()
+    ]
+    return float(sum(values) / len(values))
+
+
+def resolve_seeds(seeds: int | str | Sequence[int] | None) -> list[int]:
+    """The seed list of :func:`evaluate`: ``None`` the held-out report seeds, an int M seeds
+    ``0 .. M-1``, a string the ``--seeds`` syntax (:func:`training.args.parse_seeds`), or the
+    seeds themselves (non-negative, each once)."""
+    if seeds is None:
+        out = report_seeds()
+    elif isinstance(seeds, str):
+        out = parse_seeds(seeds)
+    elif isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool):
+        if seeds < 1:
+            raise ValueError(f"seeds must be >= 1 (a count) or a list of seeds, got {seeds}")
+        out = list(range(int(seeds)))
+    else:
+        out = []
+        for s in seeds:
+            if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0:
+                raise ValueError(f"seeds must be non-negative ints, got {s!r}")
+            out.append(int(s))
+        if not out:
+            raise ValueError("seeds must name at least one seed, got none")
+        twice = sorted({s for s in out if out.count(s) > 1})
+        if twice:
+            raise ValueError(f"seeds named more than once: {twice}")
+    if max(out) >= TRAIN_SEED_BASE:
+        warnings.warn(
+            f"seeds from {TRAIN_SEED_BASE} up are the training seeds: a learned policy has seen "
+            "those starts, so its scores there are not held out",
+            stacklevel=3,
+        )
+    return out
 
 
 ControllerFactory = Callable[[swarm_env.CompactFormationEnv], Any]
@@ -167,7 +250,19 @@ def controller_factory(spec: str) -> ControllerFactory:
                 f"{sorted(ALGORITHMS)}, got ALGO={algo!r}"
             )
         policy = PolicyController.load(path, algo=algo, name=spec)
-        return lambda env: policy
+
+        def checked(env: swarm_env.CompactFormationEnv) -> Any:
+            size = env.layout.size
+            if policy.obs_dim != size:
+                raise ValueError(
+                    f"checkpoint {spec!r} reads observations of {policy.obs_dim} floats, but the "
+                    f"env gives {size} (observation={env.config.observation!r}, max_neighbors="
+                    f"{env.config.max_neighbors}); pass the env fields it was trained with, e.g. "
+                    "--env observation=local"
+                )
+            return policy
+
+        return checked
     if spec not in controller_names():
         raise ValueError(
             f"unknown controller {spec!r}; use one of {', '.join(controller_names())} or "
@@ -204,7 +299,7 @@ def summarise(episodes: Sequence[Mapping[str, float]]) -> dict[str, dict[str, fl
 def evaluate(
     controllers: Sequence[str],
     n_agents: Sequence[int] = (4, 7, 10),
-    seeds: int | Sequence[int] = 10,
+    seeds: int | str | Sequence[int] | None = None,
     *,
     scenario: str = DEFAULT_SCENARIO,
     max_steps: int = DEFAULT_MAX_STEPS,
@@ -218,7 +313,8 @@ def evaluate(
     Args:
         controllers: specs (baseline names or ``ALGO:PATH``).
         n_agents: swarm sizes.
-        seeds: M (seeds ``0 .. M-1``) or the seeds themselves.
+        seeds: ``None`` for the held-out report seeds (20000 .. 20019), M for seeds
+            ``0 .. M-1``, a ``--seeds`` string (``"100-119"``) or the seeds themselves.
         scenario: start generator (a generated one, so that N varies).
         max_steps: step budget per episode (also the env's horizon).
         env_overrides: other :class:`swarm_env.EnvConfig` fields (the physics the policy knows).
@@ -226,12 +322,7 @@ def evaluate(
         plot: write the plot (needs matplotlib).
         progress: called with a line per (controller, N) finished.
     """
-    if isinstance(seeds, (int, np.integer)) and not isinstance(seeds, bool):
-        if seeds < 1:
-            raise ValueError(f"seeds must be >= 1 (a count) or a list of seeds, got {seeds}")
-        seed_list = list(range(int(seeds)))
-    else:
-        seed_list = [int(s) for s in seeds]
+    seed_list = resolve_seeds(seeds)
     if not controllers:
         raise ValueError("controllers must name at least one controller")
     factories = {spec: controller_factory(spec) for spec in controllers}
@@ -259,12 +350,16 @@ def evaluate(
     return report
 
 
-def _fmt(cell: Mapping[str, float]) -> str:
+def _fmt(cell: Mapping[str, float], episodes: int | None = None) -> str:
+    """``mean ± ci``; with ``episodes``, also how many of them had a finite value if not all."""
     mean, ci = cell["mean"], cell["ci"]
     if not math.isfinite(mean):
         return "–"
     digits = 3 if abs(mean) < 10 else 1
-    return f"{mean:.{digits}f}" if not math.isfinite(ci) else f"{mean:.{digits}f} ± {ci:.{digits}f}"
+    text = f"{mean:.{digits}f}" if not math.isfinite(ci) else f"{mean:.{digits}f} ± {ci:.{digits}f}"
+    if episodes is not None and cell["n"] < episodes:
+        text += f" ({cell['n']}/{episodes})"
+    return text
 
 
 def _row_text(summary: Mapping[str, Mapping[str, float]]) -> str:
@@ -279,16 +374,26 @@ def _header(metric: str) -> str:
 def format_table(report: EvalReport) -> str:
     """A markdown table: one row per (N, controller), mean ± 95 % CI per metric.
 
-    ``time_to_converge_s`` averages the converged episodes only; ``converged`` says how many.
+    A cell averaged over fewer episodes than the seeds says how many in brackets, ``(7/20)``:
+    ``time_to_converge_s`` averages the converged episodes only and
+    ``triangle_angle_error_deg`` those that end with an in-band triangle.
     """
     cols = ["N", "controller", *(_header(m) for m in EPISODE_METRICS)]
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     for n in report.n_agents:
         for spec in report.controllers:
             s = report.summary[spec][n]
-            cells = [_fmt(s[m]) for m in EPISODE_METRICS]
+            episodes = len(report.episodes[spec][n])
+            cells = [_fmt(s[m], episodes) for m in EPISODE_METRICS]
             lines.append("| " + " | ".join([str(n), f"`{spec}`", *cells]) + " |")
     return "\n".join(lines)
+
+
+def _seed_text(seeds: Sequence[int]) -> str:
+    """``20000..20019`` for a run of consecutive seeds, else the list."""
+    if list(seeds) == list(range(seeds[0], seeds[0] + len(seeds))):
+        return f"{seeds[0]}..{seeds[-1]}"
+    return ", ".join(map(str, seeds))
 
 
 def write_report(report: EvalReport, out_dir: Path, *, plot: bool = True) -> dict[str, Path]:
@@ -296,11 +401,16 @@ def write_report(report: EvalReport, out_dir: Path, *, plot: bool = True) -> dic
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = {"json": out_dir / "eval.json", "markdown": out_dir / "eval.md"}
     paths["json"].write_text(json.dumps(report.to_json(), indent=2) + "\n")
+    held_out = set(report.seeds) <= set(report_seeds())
     note = (
-        f"Scenario `{report.scenario}`, seeds {report.seeds[0]}..{report.seeds[-1]} "
-        f"({len(report.seeds)} per cell), {report.max_steps} steps per episode; mean ± "
-        f"{CONFIDENCE:.0%} CI (Student t). `time_to_converge_s` averages the converged episodes "
-        "only (`converged` is their fraction).\n\n"
+        f"Scenario `{report.scenario}`, seeds {_seed_text(report.seeds)} "
+        f"({len(report.seeds)} per cell{', held out' if held_out else ''}), {report.max_steps} "
+        f"steps per episode; mean ± {CONFIDENCE:.0%} CI (Student t). `links_lost` counts "
+        "protected links (held since reset or CONFINED), `new_links_dropped` NEW links that "
+        "broke; `converged`: every commanded speed stayed below `convergence_speed` for the "
+        "window. A bracket `(k/M)` says a cell averages k of the M episodes: the converged ones "
+        "for `time_to_converge_s`, those ending with an in-band triangle for "
+        "`triangle_angle_error_deg`.\n\n"
     )
     paths["markdown"].write_text(note + format_table(report) + "\n")
     if plot:
@@ -327,7 +437,8 @@ def _pyplot() -> Any:
 
 
 def plot_report(report: EvalReport, path: Path) -> Path | None:
-    """Bar charts per metric: groups by N, one bar per controller, 95 % CI error bars."""
+    """Bar charts per metric: groups by N, one bar per controller, 95 % CI error bars (clipped to
+    :data:`METRIC_RANGE`); a metric with no finite value in a cell has no bar."""
     plt = _pyplot()
     if plt is None:
         return None
@@ -342,8 +453,13 @@ def plot_report(report: EvalReport, path: Path) -> Path | None:
     for ax, metric in zip(axes.flat, EPISODE_METRICS, strict=False):
         for c, spec in enumerate(report.controllers):
             cells = [report.summary[spec][n][metric] for n in report.n_agents]
-            means = [cell["mean"] for cell in cells]
-            errs = [0.0 if not math.isfinite(cell["ci"]) else cell["ci"] for cell in cells]
+            means = np.array([cell["mean"] for cell in cells])
+            half = np.array([cell["ci"] if math.isfinite(cell["ci"]) else 0.0 for cell in cells])
+            # The t interval can pass a metric's natural bounds (a rate below 0): draw it clipped.
+            lo, hi = METRIC_RANGE.get(metric, (-math.inf, math.inf))
+            below = means - np.maximum(means - half, lo)
+            above = np.minimum(means + half, hi) - means
+            errs = np.nan_to_num(np.stack([below, above]))
             ax.bar(x + (c - (len(report.controllers) - 1) / 2) * width, means, width,
                    yerr=errs, capsize=2, label=spec)
         arrow = "higher is better" if HIGHER_IS_BETTER[metric] else "lower is better"
@@ -367,10 +483,11 @@ def plot_report(report: EvalReport, path: Path) -> Path | None:
 
 LEARNING_CURVE_COLUMNS: tuple[str, ...] = (
     "rollout/ep_rew_mean",
-    "episode_end/metric/fraction_in_triangle",
-    "episode_end/metric/max_angle_error_deg",
+    "episode_end/metric/compactness",
+    "episode_end/metric/in_G",
     "episode_end/metric/links_lost",
     "episode_end/metric/min_distance",
+    "eval/score",
 )
 """progress.csv columns drawn by :func:`plot_learning_curves`, against time/total_timesteps."""
 TIMESTEPS_COLUMN = "time/total_timesteps"

@@ -20,6 +20,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.policies import BasePolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
+from swarm_env.config import OBSERVATION_KINDS
 from swarm_env.observations import ObservationLayout
 
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
@@ -220,18 +221,121 @@ def _mlp(inputs: int, hidden: int, outputs: int) -> torch.nn.Sequential:
     )
 
 
-def _layout_for(size: int) -> ObservationLayout:
-    """The layout whose vector has ``size`` entries (the position bound does not move slices)."""
+def _layout_for(size: int, kind: str = "two_hop") -> ObservationLayout:
+    """The ``kind`` layout whose vector has ``size`` entries (the position bound moves no slice)."""
     for k in range(1, MAX_SLOTS_SEARCHED + 1):
-        layout = ObservationLayout(max_neighbors=k, position_bound=1.0)
+        layout = ObservationLayout(max_neighbors=k, position_bound=1.0, kind=kind)
         if layout.size == size:
             return layout
         if layout.size > size:
             break
     raise ValueError(
-        f"observation size {size} matches no swarm_env ObservationLayout (max_neighbors 1 .. "
-        f"{MAX_SLOTS_SEARCHED})"
+        f"observation size {size} matches no swarm_env {kind!r} ObservationLayout "
+        f"(max_neighbors 1 .. {MAX_SLOTS_SEARCHED})"
     )
+
+
+def observation_kind(size: int) -> str:
+    """The observation kind (``two_hop`` or ``local``) whose layout has ``size`` entries."""
+    kinds = []
+    for kind in OBSERVATION_KINDS:
+        try:
+            _layout_for(size, kind)
+        except ValueError:
+            continue
+        kinds.append(kind)
+    if len(kinds) != 1:
+        raise ValueError(f"observation size {size} matches the kinds {kinds}, expected one")
+    return kinds[0]
+
+
+class LocalNeighbourhoodExtractor(BaseFeaturesExtractor):
+    """:class:`NeighbourhoodExtractor` for the ``local`` observation: slots and pairs of slots.
+
+    The ``local`` observation has no hop table, so the pair MLP reads pairs ``(s, t)`` of this
+    robot's own slots: the invariants of both slots, the distance ``|q_s - q_t|`` and the cosine
+    and sine of the angle from ``q_s`` to ``q_t`` (what the compactness law needs). A slot MLP
+    reads each slot's invariants (distance, flags, phase and the neighbour's reported summaries)
+    and the sum over ``t`` of the pair outputs; its ``channels`` weights
+    per slot scale ``q_s`` and ``R_ot q_s``. Masked sums over slots make the features independent
+    of the slot order and of how many slots are filled, so one network serves every N.
+
+    Args:
+        observation_space: the env's ``local`` observation space.
+        hidden: width of the two hidden layers of each MLP.
+        channels: weighted vector sums of each kind.
+        pooled: invariant features summed over slots.
+    """
+
+    def __init__(
+        self,
+        observation_space: gymnasium.spaces.Box,
+        hidden: int = 64,
+        channels: int = 8,
+        pooled: int = 32,
+    ) -> None:
+        self.layout = _layout_for(int(observation_space.shape[0]), "local")
+        super().__init__(observation_space, features_dim=4 * channels + pooled)
+        self.channels, self.pooled = channels, pooled
+        self.pair_net = _mlp(2 * LOCAL_SLOT_INPUTS + LOCAL_PAIR_EXTRA, hidden, channels + pooled)
+        self.slot_net = _mlp(LOCAL_SLOT_INPUTS + pooled, hidden, 2 * channels + pooled)
+
+    def _get(self, obs: torch.Tensor, name: str, slots: int | None = None) -> torch.Tensor:
+        x = obs[:, self.layout.slices[name]].reshape(obs.shape[0], *self.layout.shapes[name])
+        return x if slots is None else x[:, :slots]
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        c, m = self.channels, obs.shape[0]
+        slots = _used_prefix(obs[:, self.layout.slices["nbr_valid"]])
+        rel = self._get(obs, "nbr_rel_pos", slots)  # (M, S, 2)
+        valid = self._get(obs, "nbr_valid", slots)[..., None]  # (M, S, 1)
+        dist = torch.linalg.vector_norm(rel, dim=-1, keepdim=True)
+        reported = [
+            self._get(obs, f"nbr_{name}", slots)[..., None]
+            for name in ("protected", "shared", "degree", "band_links", "band_triangles")
+        ]
+        slot_inv = torch.cat(
+            [
+                dist,
+                valid,
+                self._get(obs, "nbr_is_relay", slots)[..., None],
+                self._get(obs, "nbr_phase", slots),
+                *reported,
+            ],
+            dim=-1,
+        )  # (M, S, LOCAL_SLOT_INPUTS)
+        side = rel[:, None, :, :] - rel[:, :, None, :]  # q_t - q_s at (s, t)
+        cross = rel[:, :, None, 0] * rel[:, None, :, 1] - rel[:, :, None, 1] * rel[:, None, :, 0]
+        dot = (rel[:, :, None, :] * rel[:, None, :, :]).sum(-1)
+        norm = (dist * dist.transpose(1, 2)).clamp_min(EPS)
+        pair_mask = valid * valid.transpose(1, 2) * (1.0 - torch.eye(slots))  # (M, S, S)
+        pair_inv = torch.cat(
+            [
+                slot_inv[:, :, None, :].expand(-1, -1, slots, -1),
+                slot_inv[:, None, :, :].expand(-1, slots, -1, -1),
+                torch.linalg.vector_norm(side, dim=-1, keepdim=True),
+                (dot / norm)[..., None],
+                (cross / norm)[..., None],
+            ],
+            dim=-1,
+        )
+        pair_out = (self.pair_net(pair_inv) * pair_mask[..., None]).sum(dim=2)  # (M, S, c + p)
+        slot_out = self.slot_net(torch.cat([slot_inv, pair_out[..., c:]], dim=-1)) * valid
+        along = slot_out[..., :c]
+        across = slot_out[..., c : 2 * c] + pair_out[..., :c]
+        rot = torch.stack([rel[..., 1], -rel[..., 0]], dim=-1)
+        v_along = torch.einsum("mkc,mkd->mcd", along, rel).reshape(m, 2 * c)
+        v_across = torch.einsum("mkc,mkd->mcd", across, rot).reshape(m, 2 * c)
+        return torch.cat([v_along, v_across, slot_out[..., 2 * c :].sum(dim=1)], dim=-1)
+
+
+LOCAL_SLOT_INPUTS: int = 11
+"""Per slot of the ``local`` observation: distance, valid, relay, one-hot phase (3), protected,
+and the four reported summaries (shared, degree, band links, band triangles)."""
+LOCAL_PAIR_EXTRA: int = 3
+"""Per pair of slots besides both slots' inputs: |q_s - q_t|, cos and sin of the angle s -> t."""
+EPS: float = 1e-9
+"""Floor (m^2) of a product of two distances, for the empty slots' masked entries."""
 
 
 MAX_SLOTS_SEARCHED: int = 64

@@ -38,8 +38,14 @@ from training.evaluate import (
     plot_learning_curves,
     score,
     summarise,
+    validation_score,
 )
-from training.policy import ALGORITHMS, NeighbourhoodExtractor, PolicyController
+from training.policy import (
+    ALGORITHMS,
+    LocalNeighbourhoodExtractor,
+    NeighbourhoodExtractor,
+    PolicyController,
+)
 from training.vec_env import SwarmVecEnv
 
 MODEL_FILE = "model.zip"
@@ -67,7 +73,10 @@ def policy_kwargs(args: TrainArgs) -> dict[str, Any]:
     net_arch = list(args.net_arch)
     out: dict[str, Any] = {"activation_fn": activation}
     if args.policy == "slots":
-        out["features_extractor_class"] = NeighbourhoodExtractor
+        local = args.env.get("observation", "two_hop") == "local"
+        out["features_extractor_class"] = (
+            LocalNeighbourhoodExtractor if local else NeighbourhoodExtractor
+        )
         out["features_extractor_kwargs"] = {
             "hidden": args.slot_hidden,
             "channels": args.slot_channels,
@@ -163,16 +172,6 @@ class _TermLogger(BaseCallback):
         adapter = self.training_env.unwrapped
         for key, value in adapter.pop_log_terms().items():
             self.logger.record(key, value)
-
-
-def validation_score(summary: dict[int, dict[str, dict[str, float]]]) -> float:
-    """Mean over the validation N of ``fraction_in_triangle - links_lost`` (episode means).
-
-    One lost link outweighs any gain in triangles, so the best model first keeps its links (the
-    target that no link be lost), then forms the most triangles.
-    """
-    values = [s["fraction_in_triangle"]["mean"] - s["links_lost"]["mean"] for s in summary.values()]
-    return float(sum(values) / len(values))
 
 
 class _PeriodicEval(BaseCallback):

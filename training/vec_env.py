@@ -14,7 +14,12 @@ The adapter honours the contract of SB3's ``DummyVecEnv`` exactly (the tests com
   ``"terminal_observation"`` (the last observation of the ended episode) and every info carries
   ``"TimeLimit.truncated"`` (truncated and not terminated), and the returned observation is
   already the first of the next episode.
-* Returned arrays are fresh: nothing the adapter returns is written to later.
+* Returned arrays are fresh: nothing the adapter returns is written to later. Each step allocates
+  one (num_envs, D) observation array and every engine writes its block straight into it
+  (``BatchEnv.step(actions, out=view)``), so no observation is copied on the way.
+
+Both observation kinds work (``EnvConfig.observation``: ``"two_hop"`` or ``"local"``); the
+engines of one adapter must share the kind and ``max_neighbors``, hence one layout.
 
 What is kept out of the hot path: by default the per-robot ``reward/*`` and ``metric/*`` infos
 are *not* copied into the ``num_envs`` info dicts (building ``B * N`` dicts of ~17 keys per step
@@ -99,8 +104,8 @@ class SwarmVecEnv(VecEnv):
 
     Args:
         engines: a :class:`swarm_env.vector.BatchEnv` or several (a scenario / N mixture).
-            Their observations must have the same shape (the same ``max_neighbors``); the
-            observation space is the union of their boxes.
+            Their observations must have the same layout (the same ``observation`` kind and
+            ``max_neighbors``); the observation space is the union of their boxes.
         full_infos: copy every ``reward/*`` and ``metric/*`` term into each robot's info dict
             (the ParallelEnv's per-agent infos); off by default for speed.
         track_terms: accumulate the terms for :meth:`pop_log_terms`.
@@ -121,11 +126,11 @@ class SwarmVecEnv(VecEnv):
         for k, e in enumerate(self.engines):
             if not isinstance(e, BatchEnv):
                 raise TypeError(f"engines[{k}] must be a BatchEnv, got {type(e).__name__}")
-        shapes = {e.single_observation_space.shape for e in self.engines}
-        if len(shapes) != 1:
+        layouts = {(e.layout.kind, e.layout.max_neighbors) for e in self.engines}
+        if len(layouts) != 1:
             raise ValueError(
-                f"every engine must share one observation shape (the same max_neighbors), got "
-                f"{sorted(shapes)}"
+                "every engine must share one observation layout (the same observation kind and "
+                f"max_neighbors), got (kind, max_neighbors) {sorted(layouts)}"
             )
         self.full_infos = bool(full_infos)
         self.track_terms = bool(track_terms)
@@ -201,8 +206,10 @@ class SwarmVecEnv(VecEnv):
             start, n = int(self._offsets[k]), engine.n_agents
             stop = start + engine.num_envs * n
             block = actions[start:stop].reshape(engine.num_envs, n, ACTION_DIM)
-            b_obs, b_rew, term, trunc, b_infos = engine.step(block)
-            obs[start:stop] = b_obs.reshape(-1, self._obs_dim)
+            # A C-contiguous view of this step's fresh array: the engine writes into it, auto-reset
+            # rows included, and keeps no reference to it afterwards.
+            out = obs[start:stop].reshape(engine.num_envs, n, self._obs_dim)
+            _, b_rew, term, trunc, b_infos = engine.step(block, out=out)
             rewards[start:stop] = b_rew.reshape(-1)
             done = term | trunc
             dones[start:stop] = np.repeat(done, n)
@@ -216,6 +223,8 @@ class SwarmVecEnv(VecEnv):
             ):
                 info[TIME_LIMIT_KEY] = limit
             for b in np.flatnonzero(done):
+                # The engine's final observations live apart from `out` (overwritten by the
+                # reset); the copy gives each robot its own array, as DummyVecEnv does.
                 final = b_infos[FINAL_OBS_KEY][b]
                 for m in range(n):
                     block_infos[b * n + m][TERMINAL_OBS_KEY] = final[m].copy()

@@ -1,0 +1,389 @@
+"""Evaluation: the ``--seeds`` syntax, the held-out seeds, the statistics and the JSON report."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+
+import training.evaluate as evaluate_module
+from baselines.rollout import Rollout
+from training.args import (
+    REPORT_SEED_BASE,
+    REPORT_SEED_COUNT,
+    TRAIN_SEED_BASE,
+    TrainArgs,
+    parse_seeds,
+    report_seeds,
+)
+from training.cli import main as cli_main
+from training.evaluate import (
+    EPISODE_METRICS,
+    HIGHER_IS_BETTER,
+    METRIC_RANGE,
+    EvalReport,
+    episode_metrics,
+    evaluate,
+    format_table,
+    mean_ci,
+    resolve_seeds,
+    validation_score,
+)
+
+T_975_DF2 = 4.302652729911275
+"""Student t quantile 0.975 with 2 degrees of freedom (tables: 4.303)."""
+T_975_DF1 = 12.706204736174707
+"""Student t quantile 0.975 with 1 degree of freedom (tables: 12.71)."""
+
+
+# -- --seeds ---------------------------------------------------------------------------------------
+@pytest.mark.parametrize(
+    ("tokens", "seeds"),
+    [
+        (["10"], list(range(10))),  # a lone integer is a count: the old behaviour
+        (["1"], [0]),
+        (["100-119"], list(range(100, 120))),
+        (["3", "5", "7"], [3, 5, 7]),
+        (["100-104", "200"], [100, 101, 102, 103, 104, 200]),
+        (["10-10"], [10]),  # a lone seed is a one-seed range
+        (["7", "3"], [7, 3]),  # order is kept
+        (["3,5", "8-9"], [3, 5, 8, 9]),
+        ("100-102 7", [100, 101, 102, 7]),
+    ],
+)
+def test_parse_seeds_reads_counts_seeds_and_ranges(tokens: Any, seeds: list[int]) -> None:
+    assert parse_seeds(tokens) == seeds
+
+
+@pytest.mark.parametrize(
+    ("tokens", "match"),
+    [
+        (["0"], "count of seeds must be >= 1, got '0'"),
+        (["abc"], "'abc' is not a seed or a range"),
+        (["3", "x7"], "'x7' is not a seed"),
+        (["-5"], "'-5' is not a seed"),
+        (["1.5", "2"], "'1.5' is not a seed"),
+        (["119-100"], "range '119-100' is empty"),
+        (["1-2-3", "4"], "'1-2-3' is not a seed"),
+        (["3", "3"], "seeds named more than once: 3"),
+        (["1-5", "4"], "seeds named more than once: 4"),
+        ([], "got nothing"),
+    ],
+)
+def test_parse_seeds_names_the_bad_value(tokens: list[str], match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        parse_seeds(tokens)
+
+
+@pytest.mark.parametrize(
+    ("argv", "named"),
+    [(["119-100"], "'119-100'"), (["3", "nope"], "'nope'"), (["0"], "'0'")],
+)
+def test_cli_seeds_errors_are_argparse_errors_naming_the_value(
+    argv: list[str], named: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    with pytest.raises(SystemExit) as exit_info:
+        cli_main(["evaluate", "--controller", "zero", "--seeds", *argv])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "argument --seeds" in err and named in err
+
+
+def test_default_seeds_are_held_out_from_training_and_validation() -> None:
+    held_out = resolve_seeds(None)
+    assert held_out == report_seeds() == list(range(REPORT_SEED_BASE,
+                                                    REPORT_SEED_BASE + REPORT_SEED_COUNT))
+    assert len(held_out) >= 20
+    args = TrainArgs()
+    validation = set(range(args.eval_seed_offset, args.eval_seed_offset + args.eval_seeds))
+    assert not validation & set(held_out)
+    assert max(held_out) < TRAIN_SEED_BASE and max(validation) < TRAIN_SEED_BASE
+    # The count form keeps its old meaning, and is disjoint from both too.
+    assert not set(resolve_seeds(10)) & (validation | set(held_out))
+
+
+def test_resolve_seeds_accepts_every_form_and_rejects_bad_ones() -> None:
+    assert resolve_seeds(3) == [0, 1, 2]
+    assert resolve_seeds("100-101 5") == [100, 101, 5]
+    assert resolve_seeds([9, np.int64(4)]) == [9, 4]
+    assert resolve_seeds(range(5, 7)) == [5, 6]
+    for bad, match in ((0, ">= 1"), ([], "at least one"), ([1, 1], "more than once"),
+                       ([-1], "non-negative"), ([True], "non-negative")):
+        with pytest.raises(ValueError, match=match):
+            resolve_seeds(bad)  # type: ignore[arg-type]
+    with pytest.warns(UserWarning, match="training seeds"):
+        resolve_seeds([TRAIN_SEED_BASE + 3])
+
+
+# -- statistics ------------------------------------------------------------------------------------
+def test_mean_ci_matches_a_hand_computed_student_t_interval() -> None:
+    # Values 1, 2, 3: mean 2, s = 1, half-width t_{0.975, 2} * 1 / sqrt(3).
+    cell = mean_ci([1.0, 2.0, 3.0])
+    assert cell["mean"] == pytest.approx(2.0)
+    assert cell["ci"] == pytest.approx(T_975_DF2 / math.sqrt(3.0), rel=1e-9)
+    assert cell["n"] == 3
+    # Two values 0 and 1: s = 1/sqrt(2), half-width t_{0.975, 1} * s / sqrt(2) = t / 2.
+    assert mean_ci([0.0, 1.0])["ci"] == pytest.approx(T_975_DF1 / 2.0, rel=1e-9)
+    # A 90 % interval is narrower: t_{0.95, 2} = 2.919986.
+    assert mean_ci([1.0, 2.0, 3.0], confidence=0.9)["ci"] == pytest.approx(
+        2.919986 / math.sqrt(3.0), rel=1e-6
+    )
+    # Constant values: zero width.
+    assert mean_ci([4.0, 4.0, 4.0]) == {"mean": 4.0, "ci": 0.0, "n": 3}
+
+
+def test_mean_ci_skips_missing_values_and_says_how_many_it_used() -> None:
+    cell = mean_ci([1.0, math.nan, 3.0, None, math.inf, 2.0])  # type: ignore[list-item]
+    assert cell["n"] == 3 and cell["mean"] == pytest.approx(2.0)
+    one = mean_ci([5.0, math.nan])
+    assert one["mean"] == 5.0 and math.isnan(one["ci"]) and one["n"] == 1
+    none = mean_ci([math.nan])
+    assert math.isnan(none["mean"]) and math.isnan(none["ci"]) and none["n"] == 0
+    assert mean_ci([])["n"] == 0
+
+
+def _summary(**means: float) -> dict[str, dict[str, float]]:
+    return {k: {"mean": v, "ci": 0.0, "n": 4} for k, v in means.items()}
+
+
+def test_validation_score_rewards_compactness_and_in_g_and_penalises_lost_links() -> None:
+    summary = {
+        4: _summary(compactness=0.8, in_G=0.5, links_lost=0.25),
+        7: _summary(compactness=1.0, in_G=1.0, links_lost=0.0),
+    }
+    assert validation_score(summary) == pytest.approx(
+        ((0.8 + 0.5 - 3 * 0.25) + (1.0 + 1.0 - 0.0)) / 2
+    )
+    # One protected link lost per episode outweighs a perfect lattice.
+    perfect_but_lossy = {4: _summary(compactness=1.0, in_G=1.0, links_lost=1.0)}
+    loose_but_intact = {4: _summary(compactness=0.0, in_G=0.0, links_lost=0.0)}
+    assert validation_score(perfect_but_lossy) < validation_score(loose_but_intact)
+    # Other things equal, more compact and more often in G score higher.
+    assert validation_score({4: _summary(compactness=0.9, in_G=0.5, links_lost=0.0)}) > (
+        validation_score({4: _summary(compactness=0.8, in_G=0.5, links_lost=0.0)})
+    )
+    assert validation_score({4: _summary(compactness=0.8, in_G=0.6, links_lost=0.0)}) > (
+        validation_score({4: _summary(compactness=0.8, in_G=0.5, links_lost=0.0)})
+    )
+    with pytest.raises(ValueError, match="at least one N"):
+        validation_score({})
+
+
+def test_every_metric_has_a_direction_and_a_range() -> None:
+    assert set(HIGHER_IS_BETTER) == set(EPISODE_METRICS) == set(METRIC_RANGE)
+    for retired in ("fraction_in_triangle", "max_angle_error_deg", "links"):
+        assert retired not in EPISODE_METRICS
+
+
+# -- one episode -----------------------------------------------------------------------------------
+def _rollout(converged_step: int | None, band_triangles: Sequence[int]) -> Rollout:
+    t = len(band_triangles)
+    metrics = {
+        "compactness": np.linspace(0.2, 0.8, t),
+        "in_G": np.r_[np.zeros(t - 1), 1.0],
+        "fraction_in_band_triangle": np.linspace(0.0, 1.0, t),
+        "band_links": np.arange(t, dtype=float),
+        "band_triangles": np.asarray(band_triangles, dtype=float),
+        "triangle_angle_error_deg": np.zeros(t),  # the metric reads 0 without triangles
+        "links_lost": np.r_[np.zeros(t - 1), 1.0],
+        "new_links_dropped": np.r_[np.zeros(t - 1), 2.0],
+        "min_distance": np.array([0.9, 0.5, 0.95][:t]),
+    }
+    if band_triangles[-1]:
+        metrics["triangle_angle_error_deg"][-1] = 3.5
+    return Rollout(
+        steps=np.arange(t), positions=np.zeros((t, 3, 2)), metrics=metrics,
+        degrees=np.zeros((t, 3)), rewards=np.zeros((t, 3)), speeds=np.zeros((t - 1, 3)),
+        confined_min=np.full(t, np.nan), confined_max=np.full(t, np.nan), n_steps=t - 1,
+        dispersion_step=None, converged_step=converged_step, terminated=False, truncated=False,
+    )
+
+
+def test_episode_metrics_reads_the_final_step_and_the_run() -> None:
+    episode = episode_metrics(_rollout(converged_step=40, band_triangles=[0, 0, 1]), dt=0.05)
+    assert set(episode) == set(EPISODE_METRICS)
+    assert episode["compactness"] == pytest.approx(0.8)
+    assert episode["in_G"] == 1.0 and episode["fraction_in_band_triangle"] == 1.0
+    assert episode["band_links"] == 2.0
+    assert episode["triangle_angle_error_deg"] == 3.5
+    assert episode["links_lost"] == 1.0 and episode["new_links_dropped"] == 2.0
+    assert episode["converged"] == 1.0 and episode["time_to_converge_s"] == pytest.approx(2.0)
+    assert episode["min_distance"] == 0.95 and episode["closest_approach"] == 0.5
+
+
+def test_episode_metrics_leaves_out_what_did_not_happen() -> None:
+    episode = episode_metrics(_rollout(converged_step=None, band_triangles=[1, 1, 0]), dt=0.05)
+    assert episode["converged"] == 0.0
+    assert math.isnan(episode["time_to_converge_s"])
+    # No in-band triangle at the end: no angle to score, not a perfect 0.
+    assert math.isnan(episode["triangle_angle_error_deg"])
+
+
+# -- the report ------------------------------------------------------------------------------------
+def _episode(**values: float) -> dict[str, float]:
+    base = {m: 0.0 for m in EPISODE_METRICS}
+    base.update(values)
+    return base
+
+
+HAND_EPISODES: dict[tuple[str, int], list[dict[str, float]]] = {
+    ("zero", 4): [
+        _episode(compactness=0.2, converged=1.0, time_to_converge_s=0.0),
+        _episode(compactness=0.4, converged=1.0, time_to_converge_s=0.0),
+        _episode(compactness=0.6, converged=1.0, time_to_converge_s=0.0),
+    ],
+    ("random", 4): [
+        _episode(compactness=1.0, in_G=1.0, links_lost=1.0, converged=0.0,
+                 time_to_converge_s=math.nan, triangle_angle_error_deg=2.0),
+        _episode(compactness=2.0, in_G=0.0, links_lost=2.0, converged=1.0,
+                 time_to_converge_s=5.0, triangle_angle_error_deg=math.nan),
+        _episode(compactness=3.0, in_G=1.0, links_lost=3.0, converged=0.0,
+                 time_to_converge_s=math.nan, triangle_angle_error_deg=4.0),
+    ],
+}
+"""Made-up episodes (not physical values) whose means and intervals are known by hand."""
+
+
+@pytest.fixture
+def hand_made_scores(monkeypatch: pytest.MonkeyPatch) -> list[tuple[Any, ...]]:
+    """``training.evaluate.score`` replaced by :data:`HAND_EPISODES`; records its calls."""
+    calls: list[tuple[Any, ...]] = []
+
+    def fake_score(factory: Any, n_agents: int, seeds: Sequence[int], **kwargs: Any) -> Any:
+        spec = next(s for s, f in factories.items() if f is factory)
+        calls.append((spec, n_agents, list(seeds)))
+        print("a stray line a controller printed")  # must not reach stdout under --json
+        episodes = HAND_EPISODES[(spec, n_agents)]
+        assert len(episodes) == len(seeds)
+        return [dict(e) for e in episodes]
+
+    factories: dict[str, Any] = {}
+
+    def fake_factory(spec: str) -> Any:
+        factories[spec] = object()
+        return factories[spec]
+
+    monkeypatch.setattr(evaluate_module, "score", fake_score)
+    monkeypatch.setattr(evaluate_module, "controller_factory", fake_factory)
+    return calls
+
+
+def test_json_output_is_the_whole_report_and_nothing_else(
+    hand_made_scores: list[tuple[Any, ...]], capsys: pytest.CaptureFixture[str]
+) -> None:
+    code = cli_main([
+        "evaluate", "--controller", "zero", "--controller", "random", "--n-agents", "4",
+        "--seeds", "100-101", "7", "--json", "--no-plot", "--verbose",
+    ])
+    assert code == 0
+    captured = capsys.readouterr()
+    data = json.loads(captured.out)  # stdout is one JSON document
+    assert "a stray line" in captured.err and "zero N=4" in captured.err
+    assert hand_made_scores == [("zero", 4, [100, 101, 7]), ("random", 4, [100, 101, 7])]
+    assert {"controllers", "n_agents", "seeds", "max_steps", "scenario", "confidence",
+            "metrics", "higher_is_better", "summary", "episodes"} <= set(data)
+    assert data["controllers"] == ["zero", "random"] and data["n_agents"] == [4]
+    assert data["seeds"] == [100, 101, 7] and data["confidence"] == 0.95
+    assert data["metrics"] == list(EPISODE_METRICS)
+    assert set(data["summary"]["zero"]["4"]) == set(EPISODE_METRICS)
+    assert len(data["episodes"]["random"]["4"]) == 3
+
+    zero, rand = data["summary"]["zero"]["4"], data["summary"]["random"]["4"]
+    half = T_975_DF2 * 0.2 / math.sqrt(3.0)  # values 0.2, 0.4, 0.6: s = 0.2
+    assert zero["compactness"]["mean"] == pytest.approx(0.4)
+    assert zero["compactness"]["ci"] == pytest.approx(half, rel=1e-9)
+    assert zero["links_lost"] == {"mean": 0.0, "ci": 0.0, "n": 3}
+    assert rand["compactness"]["mean"] == pytest.approx(2.0)
+    assert rand["compactness"]["ci"] == pytest.approx(T_975_DF2 / math.sqrt(3.0), rel=1e-9)
+    assert rand["links_lost"]["mean"] == pytest.approx(2.0)
+    assert rand["in_G"]["mean"] == pytest.approx(2.0 / 3.0)
+    # Means over the finite values only; a single value has no interval (null in JSON).
+    assert rand["time_to_converge_s"] == {"mean": 5.0, "ci": None, "n": 1}
+    angle = rand["triangle_angle_error_deg"]
+    assert angle["n"] == 2 and angle["mean"] == pytest.approx(3.0)
+    assert angle["ci"] == pytest.approx(T_975_DF1, rel=1e-9)  # values 2, 4: s / sqrt(2) = 1
+    assert data["episodes"]["random"]["4"][0]["time_to_converge_s"] is None
+
+    report = EvalReport.from_json(data)
+    assert report.seeds == [100, 101, 7]
+    assert math.isnan(report.summary["random"][4]["time_to_converge_s"]["ci"])
+    assert math.isnan(report.episodes["random"][4][1]["triangle_angle_error_deg"])
+
+
+def test_table_output_and_files(
+    hand_made_scores: list[tuple[Any, ...]], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "eval"
+    code = cli_main([
+        "evaluate", "--controller", "zero", "--controller", "random", "--n-agents", "4",
+        "--seeds", "3", "--no-plot", "--out", str(out),
+    ])
+    assert code == 0
+    stdout = capsys.readouterr().out
+    assert hand_made_scores[0] == ("zero", 4, [0, 1, 2])  # a count: seeds 0 .. M-1
+    assert "| 4 | `random` |" in stdout and "wrote" in stdout
+    saved = json.loads((out / "eval.json").read_text())
+    assert saved["summary"]["random"]["4"]["compactness"]["mean"] == pytest.approx(2.0)
+    note = (out / "eval.md").read_text()
+    assert "seeds 0..2 (3 per cell)" in note and "held out" not in note
+
+
+def test_table_says_how_many_episodes_a_cell_averages(
+    hand_made_scores: list[tuple[Any, ...]]
+) -> None:
+    report = evaluate(["zero", "random"], n_agents=(4,), seeds=3, plot=False)
+    table = format_table(report)
+    header, _, zero_row, random_row = table.splitlines()
+    cols = [c.strip() for c in header.strip("|").split("|")]
+    cells = dict(zip(cols, (c.strip() for c in random_row.strip("|").split("|")), strict=True))
+    assert cells["time_to_converge_s (s)"] == "5.000 (1/3)"
+    assert cells["triangle_angle_error_deg (deg)"].endswith("(2/3)")
+    assert cells["compactness"].startswith("2.000 ± ")
+    zero_cells = dict(zip(cols, (c.strip() for c in zero_row.strip("|").split("|")), strict=True))
+    assert zero_cells["triangle_angle_error_deg (deg)"] == "0.000 ± 0.000"
+
+
+def test_report_on_the_held_out_seeds_says_so(
+    hand_made_scores: list[tuple[Any, ...]], monkeypatch: pytest.MonkeyPatch, tmp_path: Path
+) -> None:
+    monkeypatch.setattr(evaluate_module, "report_seeds", lambda: [20_000, 20_001, 20_002])
+    evaluate(["zero"], n_agents=(4,), out_dir=tmp_path, plot=False)
+    assert hand_made_scores == [("zero", 4, [20_000, 20_001, 20_002])]
+    assert "seeds 20000..20002 (3 per cell, held out)" in (tmp_path / "eval.md").read_text()
+
+
+def test_json_cli_end_to_end_with_scripted_controllers(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    code = cli_main([
+        "evaluate", "--controller", "zero", "--controller", "dispersion", "--n-agents", "3",
+        "--seeds", "3", "5", "--max-steps", "25", "--json", "--no-plot",
+    ])
+    assert code == 0
+    data = json.loads(capsys.readouterr().out)
+    assert data["seeds"] == [3, 5] and data["max_steps"] == 25
+    for spec in ("zero", "dispersion"):
+        episodes = data["episodes"][spec]["3"]
+        assert len(episodes) == 2 and all(set(e) == set(EPISODE_METRICS) for e in episodes)
+        cell = data["summary"][spec]["3"]["compactness"]
+        values = [e["compactness"] for e in episodes]
+        assert cell["n"] == 2 and cell["mean"] == pytest.approx(np.mean(values))
+    # zero never moves: no link lost or dropped, settled from the first step.
+    zero = data["summary"]["zero"]["3"]
+    assert zero["links_lost"]["mean"] == 0.0 and zero["new_links_dropped"]["mean"] == 0.0
+    assert zero["converged"]["mean"] == 1.0
+
+
+def test_a_checkpoint_on_the_wrong_observation_kind_is_named() -> None:
+    pytest.importorskip("stable_baselines3")
+    shipped = Path(__file__).resolve().parents[1] / "training" / "checkpoints" / "ppo_bc_n4.zip"
+    if not shipped.is_file():
+        pytest.skip("no shipped checkpoint")
+    with pytest.raises(ValueError, match=r"observation='local'.*--env observation="):
+        evaluate([f"ppo:{shipped}"], n_agents=(3,), seeds=1, max_steps=2, plot=False,
+                 env_overrides={"observation": "local"})
