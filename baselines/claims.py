@@ -20,9 +20,10 @@ reached CONFINED), and the NEW links that appear and break again are reported be
 ``new_links_dropped``. "Every final link inside the band" (F(d1, eta)) is stricter than G and
 stays a separate check.
 
-Claim functions take keyword arguments only: the seeds or budgets they sweep, ``runs`` (a
-:class:`Runs` memo shared by the claims of one report, so a rollout used by two claims runs once)
-and ``figure`` (a PNG path for the claim's paper-style figure; ``None`` draws nothing).
+Claim functions take keyword arguments only: the seeds or budgets they sweep and ``runs`` (a
+:class:`Runs` memo shared by the claims of one report, so a rollout used by two claims runs once).
+They return data and draw nothing: :mod:`baselines.figures` draws the paper-style figures from
+the same memo, and :mod:`baselines.reproduce` writes the report.
 """
 
 from __future__ import annotations
@@ -52,7 +53,8 @@ D1, D2, ETA = CONFIG.d1, CONFIG.d2, CONFIG.eta
 
 TRIANGLE_SIDE_TOL = 1e-3
 """(m) At rest (speed < 1e-3 m/s) a triangle held by psi alone has every side within ~3e-4 m of
-d1: psi's slope near d1 gives a robot speed of about 3.1 |side - d1| m/s at psi's default gain."""
+d1: psi's slope near d1 gives a robot speed of about 3.1 |side - d1| m/s at the controllers' psi
+gain (:data:`baselines.dispersion.DEFAULT_PSI_SCALE`)."""
 TRIANGLE_ANGLE_TOL_DEG = 0.2
 """(deg) Sides within TRIANGLE_SIDE_TOL of d1 keep every angle within ~0.13 deg of 60."""
 STAR_ANGLE_TOL_DEG = 1.5
@@ -82,20 +84,6 @@ TABLE_1_HOP_LIMIT = 2
 TABLE_1_MIN_NEIGHBOURS = 2
 """Section 6.1: after compaction every agent has at least two neighbours."""
 
-FIGURE_MAX_COLUMNS = 3
-PANEL_WIDTH_IN = 4.5
-"""Width of one figure panel (in)."""
-PANEL_AXES_FRACTION = 0.8
-"""Share of a panel's width left to the axes box after the tick labels (dimensionless)."""
-PANEL_TITLE_IN = 0.7
-"""Height added to a panel for its title and axis labels (in)."""
-PANEL_MIN_ASPECT = 0.45
-"""Flattest panel (height / width) drawn: keeps axis labels readable for very wide views."""
-PANEL_MAX_TICKS = 6
-"""Most x ticks per panel."""
-FIGURE_DPI = 110
-"""Resolution of the report's PNGs; a six-panel figure stays well under 500 kB."""
-
 CLUSTER_SEEDS: tuple[int, ...] = tuple(range(10))
 CLUSTER_AGENTS = 7
 CLUSTER_BUDGET = 800
@@ -109,6 +97,8 @@ INVARIANCE_CASES: tuple[tuple[str, str], ...] = (
     ("paper_case_4", "sequential-variable"),
 )
 
+TABLE_1_SCENARIOS: tuple[str, ...] = ("paper_case_1", "paper_case_2")
+"""The cases of Table 1 and Fig. 9, with the base station and the operator."""
 TABLE_1_WATCHED_LINKS: dict[str, tuple[tuple[int, int], ...]] = {
     # Case 2's A2-A3 link (robots 1 and 2) is 1.044 m at the start: outside I(d1) (d1 = 1 m),
     # so the env starts it NEW, under psi^h, which is flat beyond d1 + eta. The report says
@@ -138,7 +128,8 @@ class ClaimResult:
         measured: the measured numbers (JSON-friendly), ``checks`` among them.
         summary: the measured numbers in one line, for the report.
         verdict: ``reproduced``, ``partial`` or ``not reproduced``.
-        figure: the claim's figure, when one was drawn.
+        figure: the claim's figure, when one was drawn (:mod:`baselines.reproduce` sets it from
+            :mod:`baselines.figures`; a claim function leaves it ``None``).
         why: why the claim did not fully reproduce; required unless ``reproduced``.
     """
 
@@ -365,53 +356,6 @@ def format_seeds(seeds: Sequence[int]) -> str:
 
 
 # ---------------------------------------------------------------------------------------------
-# Figures (matplotlib is imported lazily by swarm_env.render).
-
-
-def _frame(run: Run, positions: np.ndarray, title: str, trails: np.ndarray | None = None) -> Any:
-    from swarm_env.render import frame_from_env
-
-    return frame_from_env(run.env, positions, title=title, trails=trails)
-
-
-def _save(frames: list[Any], path: Path | None, *, ncols: int | None = None) -> Path | None:
-    """Panels in reading order on shared limits, each panel sized to the limits' aspect.
-
-    :func:`swarm_env.render.save_figure` uses square panels, which leaves wide blank bands
-    between rows when the relays stretch the view sideways (Fig. 9); here the row height follows
-    the aspect and only the last panel carries the legend.
-    """
-    if path is None:
-        return None
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-    from matplotlib.ticker import MaxNLocator
-
-    from swarm_env.render import BACKGROUND_COLOR, draw, fit_limits
-
-    ncols = min(len(frames), FIGURE_MAX_COLUMNS) if ncols is None else ncols
-    nrows = math.ceil(len(frames) / ncols)
-    limits = fit_limits(frames)
-    aspect = (limits[3] - limits[2]) / (limits[1] - limits[0])
-    axes_width = PANEL_WIDTH_IN * PANEL_AXES_FRACTION
-    panel_h = axes_width * min(max(aspect, PANEL_MIN_ASPECT), 1.0) + PANEL_TITLE_IN
-    fig = Figure(figsize=(PANEL_WIDTH_IN * ncols, panel_h * nrows), dpi=FIGURE_DPI)
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(nrows, ncols, squeeze=False).ravel()
-    for k, ax in enumerate(axes):
-        if k >= len(frames):
-            ax.set_axis_off()
-            continue
-        draw(ax, frames[k], limits=limits, show_legend=k == len(frames) - 1)
-        # Tall views leave narrow axes, where matplotlib's default tick density overlaps.
-        ax.xaxis.set_major_locator(MaxNLocator(nbins=PANEL_MAX_TICKS))
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, format="png", facecolor=BACKGROUND_COLOR, bbox_inches="tight")
-    return path
-
-
-# ---------------------------------------------------------------------------------------------
 # Theorem 3.2: dispersion from I(d1).
 
 
@@ -467,32 +411,15 @@ def thm_3_2_random_clusters(
     """
     seeds = _seeds(seeds, "seeds")
     memo = _runs(runs)
-    per_seed = []
-    for seed in seeds:
-        r = memo.get(
-            "random_cluster", "dispersion", seed=seed, n_agents=n_agents, max_steps=max_steps
-        ).result
-        facts = _run_facts(r)
-        pairs, lengths = robot_links(r.final_positions)
-        start = {tuple(p) for p in robot_links(r.positions[0])[0].tolist()}
-        outside = ~lengths_in_band(lengths)
-        parked = all(
-            D1 + ETA <= d <= D2 and tuple(p) not in start
-            for p, d in zip(pairs[outside].tolist(), lengths[outside], strict=True)
+    per_seed = [
+        _cluster_seed(
+            seed,
+            memo.get(
+                "random_cluster", "dispersion", seed=seed, n_agents=n_agents, max_steps=max_steps
+            ).result,
         )
-        per_seed.append(
-            {
-                "seed": seed,
-                **facts,
-                "in_f": not outside.any(),
-                "outside": {
-                    f"{a}-{b}": float(d)
-                    for (a, b), d in zip(pairs[outside].tolist(), lengths[outside], strict=True)
-                },
-                "has_k4": has_k4(r.positions[0]),
-                "parked": bool(outside.any() and parked),
-            }
-        )
+        for seed in seeds
+    ]
     in_f = [s["seed"] for s in per_seed if s["in_f"]]
     k4 = [s["seed"] for s in per_seed if not s["in_f"] and s["has_k4"]]
     parked_seeds = [s["seed"] for s in per_seed if not s["in_f"] and s["parked"]]
@@ -516,28 +443,7 @@ def thm_3_2_random_clusters(
         "explained": explained,
         "checks": checks,
     }
-    why = ""
-    if verdict != "reproduced":
-        notes = [_failed(checks)]
-        for seed in parked_seeds:
-            far = ", ".join(f"{d:.3f} m" for d in per_seed[seeds.index(seed)]["outside"].values())
-            notes.append(
-                f"Seed {seed}: a link that formed during dispersion stays at {far}, in "
-                f"(d1 + eta, d2] = ({D1 + ETA:g}, {D2:g}] m, where psi^h is constant: nothing "
-                "pulls a new link in there (the proof confines the links that come within "
-                "d1 + eta; one that first appears further out is under no potential's slope)."
-            )
-        for seed in k4:
-            off = per_seed[seeds.index(seed)]["outside"].values()
-            notes.append(
-                f"Seed {seed}: the start holds four mutually linked robots (K4), and "
-                f"{len(off)} links end off d1 ({_span(off)} m); no planar "
-                "configuration keeps six links at d1, so the theorem's conclusion is impossible "
-                "(its proof needs every potential's slope to vanish at rest, not only their sum)."
-            )
-        if not explained:
-            notes.append("Some seeds end outside F for a reason not measured before.")
-        why = " ".join(n for n in notes if n)
+    why = "" if verdict == "reproduced" else _clusters_why(checks, per_seed, explained)
     return ClaimResult(
         claim_id="thm-3.2-random",
         claim=f"Thm 3.2 on random_cluster, N = {n_agents}, {format_seeds(seeds)} "
@@ -554,14 +460,67 @@ def thm_3_2_random_clusters(
     )
 
 
+def _cluster_seed(seed: int, r: Rollout) -> dict[str, Any]:
+    """One random_cluster run of the Thm 3.2 claim: its facts, whether it ends in F, and why not.
+
+    ``outside`` holds the final links outside the band (``"a-b"`` -> length, m); ``parked`` is
+    True when every one of them appeared during the run and sits in (d1 + eta, d2].
+    """
+    pairs, lengths = robot_links(r.final_positions)
+    start = {tuple(p) for p in robot_links(r.positions[0])[0].tolist()}
+    outside = ~lengths_in_band(lengths)
+    parked = all(
+        D1 + ETA <= d <= D2 and tuple(p) not in start
+        for p, d in zip(pairs[outside].tolist(), lengths[outside], strict=True)
+    )
+    return {
+        "seed": seed,
+        **_run_facts(r),
+        "in_f": not outside.any(),
+        "outside": {
+            f"{a}-{b}": float(d)
+            for (a, b), d in zip(pairs[outside].tolist(), lengths[outside], strict=True)
+        },
+        "has_k4": has_k4(r.positions[0]),
+        "parked": bool(outside.any() and parked),
+    }
+
+
+def _clusters_why(
+    checks: dict[str, bool], per_seed: Sequence[dict[str, Any]], explained: bool
+) -> str:
+    """The why note of the Thm 3.2 random-cluster claim: one sentence per seed outside F."""
+    notes = [_failed(checks)]
+    for s in per_seed:
+        if not s["in_f"] and s["parked"]:
+            far = ", ".join(f"{d:.3f} m" for d in s["outside"].values())
+            notes.append(
+                f"Seed {s['seed']}: a link that formed during dispersion stays at {far}, in "
+                f"(d1 + eta, d2] = ({D1 + ETA:g}, {D2:g}] m, where psi^h is constant: nothing "
+                "pulls a new link in there (the proof confines the links that come within "
+                "d1 + eta; one that first appears further out is under no potential's slope)."
+            )
+    for s in per_seed:
+        if not s["in_f"] and s["has_k4"]:
+            off = s["outside"].values()
+            notes.append(
+                f"Seed {s['seed']}: the start holds four mutually linked robots (K4), and "
+                f"{len(off)} links end off d1 ({_span(off)} m); no planar "
+                "configuration keeps six links at d1, so the theorem's conclusion is impossible "
+                "(its proof needs every potential's slope to vanish at rest, not only their sum)."
+            )
+    if not explained:
+        notes.append("Some seeds end outside F for a reason not measured before.")
+    return " ".join(n for n in notes if n)
+
+
 # ---------------------------------------------------------------------------------------------
 # Section 4: compactness (Theorems 4.1-4.4) through the sequential controller.
 
 
-def thm_4_3_case_3(*, runs: Runs | None = None, figure: Path | None = None) -> ClaimResult:
+def thm_4_3_case_3(*, runs: Runs | None = None) -> ClaimResult:
     """Thm 4.3 / Case 3: the three-robot chain ends as an equilateral Complete Triplet (Fig. 10)."""
-    run = _runs(runs).get("paper_case_3", "sequential")
-    r = run.result
+    r = _runs(runs).get("paper_case_3", "sequential").result
     facts = _run_facts(r)
     p = r.final_positions
     _, lengths = robot_links(p)
@@ -577,11 +536,6 @@ def thm_4_3_case_3(*, runs: Runs | None = None, figure: Path | None = None) -> C
         ),
     }
     measured = {**facts, "link_lengths": lengths.tolist(), "angles_deg": angles, "checks": checks}
-    path = None
-    if figure is not None:
-        from baselines.cli import frames_of
-
-        path = _save(frames_of(run.env, r, "Case 3 (Fig. 10), sequential"), figure)
     verdict = _judge(checks)
     return ClaimResult(
         claim_id="thm-4.3",
@@ -595,7 +549,6 @@ def thm_4_3_case_3(*, runs: Runs | None = None, figure: Path | None = None) -> C
         + ", ".join(f"{a:.2f}" for a in angles)
         + f" deg; in G: {facts['in_G']}; {_links(facts)}",
         verdict=verdict,
-        figure=path,
         why="" if verdict == "reproduced" else _unexpected(checks),
     )
 
@@ -645,11 +598,9 @@ def thm_4_2_case_4_constant(*, runs: Runs | None = None) -> ClaimResult:
     )
 
 
-def thm_4_4_case_4_variable(*, runs: Runs | None = None, figure: Path | None = None) -> ClaimResult:
+def thm_4_4_case_4_variable(*, runs: Runs | None = None) -> ClaimResult:
     """Thm 4.4 / Case 4, variable gain: escapes the star to G(d1, d2) (Fig. 11 with Thm 4.2)."""
-    memo = _runs(runs)
-    run = memo.get("paper_case_4", "sequential-variable")
-    r = run.result
+    r = _runs(runs).get("paper_case_4", "sequential-variable").result
     facts = _run_facts(r)
     p = r.final_positions
     in_triangle = in_band_triangle(p)
@@ -670,15 +621,6 @@ def thm_4_4_case_4_variable(*, runs: Runs | None = None, figure: Path | None = N
         "triangle_angle_error_deg": float(r.final_metrics["triangle_angle_error_deg"]),
         "checks": checks,
     }
-    path = None
-    if figure is not None:
-        constant = memo.get("paper_case_4", "sequential").result
-        frames = [
-            _frame(run, r.positions[0], "Case 4 (Fig. 11): initial"),
-            _frame(run, constant.final_positions, "constant gain (4.2): final", constant.positions),
-            _frame(run, p, "variable gain (4.4)-(4.5): final", r.positions),
-        ]
-        path = _save(frames, figure)
     verdict = _judge(checks)
     return ClaimResult(
         claim_id="thm-4.4",
@@ -691,7 +633,6 @@ def thm_4_4_case_4_variable(*, runs: Runs | None = None, figure: Path | None = N
         f"{facts['compactness']:.2f}; links {lengths.min():.3f}-{lengths.max():.3f} m; "
         f"{_links(facts)}",
         verdict=verdict,
-        figure=path,
         why="" if verdict == "reproduced" else _unexpected(checks),
     )
 
@@ -753,7 +694,8 @@ def table_1_row(env: swarm_env.CompactFormationEnv, positions: np.ndarray) -> di
     }
 
 
-def _case_number(scenario: str) -> str:
+def case_number(scenario: str) -> str:
+    """``paper_case_2`` -> ``2``: the paper's case number of a scenario."""
     return scenario.rsplit("_", 1)[-1]
 
 
@@ -939,7 +881,7 @@ def _table_1_checks(scenario: str, m: dict[str, Any]) -> dict[str, bool]:
     n, op = m["n_agents"], m["operator"]
     start, disp, after = m["start"], m["after_dispersion"], m["after_compaction"]
     paper = TABLE_1_PAPER_START[scenario]
-    case = f"Case {_case_number(scenario)}"
+    case = f"Case {case_number(scenario)}"
     as_paper = {k: start[k] for k in paper} == paper
     two_neighbours = min(after["robot_neighbours"]) >= TABLE_1_MIN_NEIGHBOURS
     agents_near = all(0 < h <= TABLE_1_HOP_LIMIT for h in after["hops"][:n])
@@ -968,7 +910,7 @@ def _table_1_why(scenario: str, m: dict[str, Any], checks: dict[str, bool]) -> s
         k for k, d in enumerate(m["operator_start_distances"]) if d <= m["operator_range"]
     ]
     notes = [
-        f"Case {_case_number(scenario)} failed: "
+        f"Case {case_number(scenario)} failed: "
         + "; ".join(c.split(": ", 1)[1] for c in failed)
         + "."
     ]
@@ -997,9 +939,8 @@ def _table_1_why(scenario: str, m: dict[str, Any], checks: dict[str, bool]) -> s
 
 def table_1(
     *,
-    scenarios: Sequence[str] = ("paper_case_1", "paper_case_2"),
+    scenarios: Sequence[str] = TABLE_1_SCENARIOS,
     runs: Runs | None = None,
-    figure: Path | None = None,
 ) -> ClaimResult:
     """Cases 1 and 2 (Table 1, Fig. 9): links, neighbours and hops at the three stages.
 
@@ -1022,7 +963,7 @@ def table_1(
         op, n = m["operator"], m["n_agents"]
         stages = (m["start"], m["after_dispersion"], m["after_compaction"])
         parts.append(
-            f"Case {_case_number(s)}: links "
+            f"Case {case_number(s)}: links "
             + "→".join(map(str, m["links"]))
             + "; max hops base→agents "
             + "→".join(
@@ -1034,24 +975,6 @@ def table_1(
             + f"; min robot neighbours after compaction {min(stages[2]['robot_neighbours'])}"
             + _table_1_links_text(m)
         )
-    path = None
-    if figure is not None:
-        frames = []
-        for stage in ("initial", "after dispersion (u1 only)", "after compaction (sequential)"):
-            for s in scenarios:
-                disp, seq = memo.get(s, "dispersion"), memo.get(s, "sequential")
-                title = f"Case {_case_number(s)}: {stage}"
-                if stage == "initial":
-                    frames.append(_frame(disp, disp.result.positions[0], title))
-                elif stage.startswith("after dispersion"):
-                    frames.append(
-                        _frame(disp, disp.result.final_positions, title, disp.result.positions)
-                    )
-                else:
-                    frames.append(
-                        _frame(seq, seq.result.final_positions, title, seq.result.positions)
-                    )
-        path = _save(frames, figure, ncols=len(scenarios))
     return ClaimResult(
         claim_id="table-1",
         claim="Cases 1 and 2 (Table 1, Fig. 9): links, neighbours, hops",
@@ -1062,7 +985,6 @@ def table_1(
         measured=measured,
         summary="; ".join(parts),
         verdict=verdict,
-        figure=path,
         why=" ".join(_table_1_why(s, measured[s], per_case[s]) for s in scenarios).strip(),
     )
 
@@ -1071,11 +993,11 @@ def table_1(
 # Section 6.3 / Fig. 12: Case 5, sequential vs Bishop (2011a).
 
 
-def case_5(*, runs: Runs | None = None, figure: Path | None = None) -> ClaimResult:
+def case_5(*, runs: Runs | None = None) -> ClaimResult:
     """Case 5 (Fig. 12): sequential ends equilateral at d1; Bishop's law does not keep d1."""
     memo = _runs(runs)
-    seq_run, bishop_run = memo.get("paper_case_5", "sequential"), memo.get("paper_case_5", "bishop")
-    seq, bishop = seq_run.result, bishop_run.result
+    seq = memo.get("paper_case_5", "sequential").result
+    bishop = memo.get("paper_case_5", "bishop").result
     seq_facts = _run_facts(seq)
     _, seq_lengths = robot_links(seq.final_positions)
     p = bishop.final_positions
@@ -1120,14 +1042,6 @@ def case_5(*, runs: Runs | None = None, figure: Path | None = None) -> ClaimResu
             "view and they stop. What both share, and what we reproduce, is that nothing fixes "
             "the scale."
         )
-    path = None
-    if figure is not None:
-        frames = [
-            _frame(seq_run, seq.positions[0], "Case 5 (Fig. 12): initial"),
-            _frame(seq_run, seq.final_positions, "sequential: final", seq.positions),
-            _frame(bishop_run, p, "Bishop (2011a)-style: final", bishop.positions),
-        ]
-        path = _save(frames, figure)
     return ClaimResult(
         claim_id="case-5",
         claim="Case 5 (Fig. 12): sequential vs Bishop (2011a)",
@@ -1143,7 +1057,6 @@ def case_5(*, runs: Runs | None = None, figure: Path | None = None) -> ClaimResu
         + f" m = {sides.mean() / D2:.2f} d2 "
         f"(paper: ~{PAPER_BISHOP_SCALE:g} d2)",
         verdict=verdict,
-        figure=path,
         why=why,
     )
 

@@ -13,6 +13,7 @@ from typing import Any
 
 import numpy as np
 
+from baselines.figures import frames_of
 from baselines.protocol import controller_names, make_controller
 from baselines.rollout import Rollout, rollout
 from swarm_env.cli import add_config_arguments, config_overrides
@@ -90,25 +91,6 @@ def format_table(rows: list[tuple[str, int, dict[str, Any]]], relay_names: tuple
             cells += [str(int(h)) if h >= 0 else "unreachable" for h in hops[n_robots:]]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)
-
-
-def frames_of(env: Any, result: Rollout, title: str) -> list[Any]:
-    """Fig. 9-style panels: initial, after dispersion (when reached) and final with trajectories."""
-    from swarm_env.render import frame_from_env
-
-    panels = [frame_from_env(env, result.positions[0], title=f"{title}: initial")]
-    if result.dispersion_positions is not None and result.dispersion_step:
-        label = f"after dispersion (step {result.dispersion_step})"
-        panels.append(frame_from_env(env, result.dispersion_positions, title=f"{title}: {label}"))
-    panels.append(
-        frame_from_env(
-            env,
-            result.final_positions,
-            title=f"{title}: final (step {result.n_steps})",
-            trails=result.positions,
-        )
-    )
-    return panels
 
 
 def run_command(args: argparse.Namespace) -> int:

@@ -46,9 +46,13 @@ from swarm_env.observations import ObservationLayout
 DEFAULT_ALPHA: float = 1.0
 """alpha of eq. (5.2): weight of u1 (dimensionless)."""
 DEFAULT_GAMMA_SCALE: float = 0.3
-"""Gain of gamma (m^2/s); see the module docstring for why it is not larger."""
+"""Gain of gamma (m^2/s) of every controller built on u1 (``dispersion``, ``sequential``,
+``sequential-variable``, ``extended``); see the module docstring for why it is not larger. Not
+:data:`baselines.potentials.UNIT_SCALE`, the potentials' normalised form, which no controller
+uses."""
 DEFAULT_PSI_SCALE: float = 0.01
-"""Gain of psi and psi^h (m^2/s); see the module docstring for why it is small."""
+"""Gain of psi and psi^h (m^2/s) of every controller built on u1; see the module docstring for
+why it is small (and :data:`DEFAULT_GAMMA_SCALE` for what it is not)."""
 MIN_BETA: float = 1.0e-12
 """Floor on squared link lengths (m^2): coincident robots have no repulsion direction, and the
 floor keeps gamma's slope finite so the force there is exactly zero instead of NaN."""

@@ -3,7 +3,8 @@
 Every function takes ``beta``, the squared inter-robot distance (m^2), as a scalar or an array of
 any shape, and works elementwise in float64. The potentials are written in the normalised squared
 distance ``b = beta / d1**2`` and ``e = eta / d1``, so their shape does not depend on the length
-unit, and are multiplied by a gain ``scale``. With ``scale`` in m^2/s the potentials are in m^2/s
+unit, and are multiplied by a gain ``scale`` (by default :data:`UNIT_SCALE`, the normalised form;
+the controllers pass their own gains). With ``scale`` in m^2/s the potentials are in m^2/s
 and eq. (3.2), ``u_i1 = -sum_j 2 dV/dbeta_ij (q_i - q_j)``, returns a velocity in m/s.
 
 Closed forms, with ``x = b - 1``, ``A = 1 - (1 - e)**2 = e (2 - e)`` and
@@ -30,10 +31,16 @@ from numpy.typing import ArrayLike
 
 from swarm_env.links import CONFINED, DISPERSING, NEW, NONE
 
-DEFAULT_GAMMA_SCALE: float = 1.0
-"""Default gain of gamma (m^2/s)."""
-DEFAULT_PSI_SCALE: float = 1.0
-"""Default gain of psi, and of psi^h through its peak (m^2/s)."""
+UNIT_SCALE: float = 1.0
+"""Gain (m^2/s) at which every potential here is its normalised form of Section 3.1.
+
+The default ``scale`` (and ``gamma_scale``, ``psi_scale``) of the functions of this module, for
+studying the shapes: with it, ``gamma``, ``psi`` and ``psi_h`` are the paper's formulas in ``b``
+and ``e`` with no gain. It is not what the controllers use: a gain that keeps the sampled loop
+stable at the env's ``dt`` is a property of the controller, defined once in
+:mod:`baselines.dispersion` (``DEFAULT_GAMMA_SCALE``, ``DEFAULT_PSI_SCALE``), which explains
+its values and passes them here explicitly.
+"""
 PSI_SLOPE_CAP: float = 1.0e6
 """Cap on the dimensionless slope ``d1**2 |dpsi/dbeta| / scale``.
 
@@ -88,7 +95,7 @@ def _barriers(d1: float, eta: float) -> tuple[float, float]:
     return (d1 - eta) ** 2, (d1 + eta) ** 2
 
 
-def gamma(beta: ArrayLike, d1: float, scale: float = DEFAULT_GAMMA_SCALE) -> np.ndarray:
+def gamma(beta: ArrayLike, d1: float, scale: float = UNIT_SCALE) -> np.ndarray:
     """Dispersion potential gamma_ij (Section 3.1): ``scale (1 - b)**3 / b`` for ``b < 1``, else 0.
 
     With ``f(b) = (1 - b)**3 / b = 1/b - 3 + 3 b - b**2``: ``f' = -(1 - b)**2 (1 + 2 b) / b**2 < 0``
@@ -116,7 +123,7 @@ def gamma(beta: ArrayLike, d1: float, scale: float = DEFAULT_GAMMA_SCALE) -> np.
     return np.where(inside, value, 0.0)
 
 
-def dgamma_dbeta(beta: ArrayLike, d1: float, scale: float = DEFAULT_GAMMA_SCALE) -> np.ndarray:
+def dgamma_dbeta(beta: ArrayLike, d1: float, scale: float = UNIT_SCALE) -> np.ndarray:
     """``dgamma/dbeta = -(scale / d1**2) (1 - b)**2 (1 + 2 b) / b**2`` for ``b < 1``, else 0.
 
     Strictly negative on ``(0, d1**2)``; ``-inf`` at ``beta = 0`` (coincident robots, where the
@@ -159,7 +166,7 @@ def in_psi_domain(beta: ArrayLike, d1: float, eta: float) -> np.ndarray:
     return (b > inner) & (b < outer)
 
 
-def psi(beta: ArrayLike, d1: float, eta: float, scale: float = DEFAULT_PSI_SCALE) -> np.ndarray:
+def psi(beta: ArrayLike, d1: float, eta: float, scale: float = UNIT_SCALE) -> np.ndarray:
     """Connectivity-maintenance barrier psi_ij (Section 3.1): ``scale x**2 / ((x + A) (C - x))``.
 
     Zero with zero slope at ``d1**2`` (the double root ``x = 0``), non-negative, ``+inf`` at both
@@ -191,9 +198,7 @@ def psi(beta: ArrayLike, d1: float, eta: float, scale: float = DEFAULT_PSI_SCALE
     return np.where(inside, value, np.inf)
 
 
-def dpsi_dbeta(
-    beta: ArrayLike, d1: float, eta: float, scale: float = DEFAULT_PSI_SCALE
-) -> np.ndarray:
+def dpsi_dbeta(beta: ArrayLike, d1: float, eta: float, scale: float = UNIT_SCALE) -> np.ndarray:
     """``dpsi/dbeta = (scale / d1**2) x (2 A C + (C - A) x) / ((x + A) (C - x))**2``, capped.
 
     The factor ``2 A C + (C - A) x`` is linear in ``x`` and positive at ``x = -A`` (where it is
@@ -232,7 +237,7 @@ def dpsi_dbeta(
     return (scale / m) * slope
 
 
-def psi_h_peak(d1: float, eta: float, scale: float = DEFAULT_PSI_SCALE) -> float:
+def psi_h_peak(d1: float, eta: float, scale: float = UNIT_SCALE) -> float:
     """Value ``P = scale C / (3 A)`` that psi^h reaches at ``(d1 + eta)**2`` and keeps beyond.
 
     Chosen so that psi^h has the same curvature at ``d1**2`` as psi (``6 P / C**2 = 2 / (A C)`` in
@@ -255,7 +260,7 @@ def psi_h_peak(d1: float, eta: float, scale: float = DEFAULT_PSI_SCALE) -> float
     return scale * (2.0 + e) / (3.0 * (2.0 - e))  # C / A = e (2 + e) / (e (2 - e))
 
 
-def psi_h(beta: ArrayLike, d1: float, eta: float, scale: float = DEFAULT_PSI_SCALE) -> np.ndarray:
+def psi_h(beta: ArrayLike, d1: float, eta: float, scale: float = UNIT_SCALE) -> np.ndarray:
     """New-edge potential psi^h_ij (Section 3.1): ``P (3 t**2 - 2 t**3)``, ``t = clip(x/C, 0, 1)``.
 
     0 for ``beta <= d1**2``: a new edge is only pulled in, gamma (active in the NEW phase too)
@@ -280,9 +285,7 @@ def psi_h(beta: ArrayLike, d1: float, eta: float, scale: float = DEFAULT_PSI_SCA
     return np.asarray(peak * t**2 * (3.0 - 2.0 * t))
 
 
-def dpsi_h_dbeta(
-    beta: ArrayLike, d1: float, eta: float, scale: float = DEFAULT_PSI_SCALE
-) -> np.ndarray:
+def dpsi_h_dbeta(beta: ArrayLike, d1: float, eta: float, scale: float = UNIT_SCALE) -> np.ndarray:
     """``dpsi^h/dbeta = P 6 t (1 - t) / (C d1**2)``: 0 outside ``(d1**2, (d1 + eta)**2)``.
 
     Args:
@@ -306,8 +309,8 @@ def pair_force_coefficient(
     phase: ArrayLike,
     d1: float,
     eta: float,
-    gamma_scale: float = DEFAULT_GAMMA_SCALE,
-    psi_scale: float = DEFAULT_PSI_SCALE,
+    gamma_scale: float = UNIT_SCALE,
+    psi_scale: float = UNIT_SCALE,
 ) -> np.ndarray:
     """``dV/dbeta`` of the potential active on each link, by its phase (eq. 3.2, Section 3.2).
 

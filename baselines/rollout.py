@@ -132,19 +132,10 @@ def rollout(
             ``NONE`` where i does not hold it: O(N^2) memory per recorded step, hence off by
             default.
     """
-    for name, value, minimum in (
-        ("convergence_window", convergence_window, 1),
-        ("record_every", record_every, 1),
-        ("max_steps", 1 if max_steps is None else max_steps, 0),
-    ):
-        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-            raise ValueError(f"{name} must be an int >= {minimum}, got {value!r}")
     config = env.config
-    tolerance = config.convergence_speed if convergence_speed is None else convergence_speed
-    if not tolerance > 0:
-        raise ValueError(f"convergence_speed must be > 0 m/s, got {convergence_speed!r}")
-    budget = config.max_steps if max_steps is None else int(max_steps)
-
+    tolerance, budget = _loop_limits(
+        config, max_steps, convergence_speed, convergence_window, record_every
+    )
     obs, infos = env.reset(seed=seed, options=options)
     reset = getattr(controller, "reset", None)
     if callable(reset):
@@ -152,40 +143,23 @@ def rollout(
     agents = list(env.possible_agents)
     recorder = _Recorder(agents, record_links)
     recorder.record(0, env, infos, np.zeros(len(agents)))
-    settled, lo, hi = link_phase_summary(obs, env.layout)
-    confined_min, confined_max = [lo], [hi]
-    dispersion_step = 0 if settled else None
-    dispersion_positions = recorder.last_positions() if settled else None
-    quiet_since: int | None = None
-    converged_step: int | None = None
+    links = _LinkWatch()
+    links.observe(0, obs, env)
+    quiet = _QuietWindow(agents, config.max_speed, tolerance, convergence_window)
     terminated = truncated = False
     step = 0
-    speeds: list[np.ndarray] = []
     while step < budget and env.agents:
         actions = dict(controller(obs))
         # The env validates the actions (with clear errors) before they are measured here.
-        obs, rewards, terms, truncs, infos = env.step(actions)
-        speed = _speeds(actions, agents, config.max_speed)
-        speeds.append(speed)
-        if (speed < tolerance).all():
-            quiet_since = step if quiet_since is None else quiet_since
-        else:
-            quiet_since = None
+        obs, rewards, terminations, truncations, infos = env.step(actions)
+        window_done = quiet.update(step, actions)
         step += 1
-        terminated = any(terms.values())
-        truncated = any(truncs.values())
-        window_done = quiet_since is not None and step - quiet_since >= convergence_window
-        if window_done and converged_step is None:
-            converged_step = quiet_since
+        terminated = any(terminations.values())
+        truncated = any(truncations.values())
         last = terminated or truncated or step >= budget or (window_done and stop_when_converged)
         if step % record_every == 0 or last:
             recorder.record(step, env, infos, np.array([rewards.get(a, 0.0) for a in agents]))
-        settled, lo, hi = link_phase_summary(obs, env.layout)
-        confined_min.append(lo)
-        confined_max.append(hi)
-        if settled and dispersion_step is None:
-            dispersion_step = step
-            dispersion_positions = env.swarm_state.positions[0].copy()
+        links.observe(step, obs, env)
         if last:
             break
     return Rollout(
@@ -194,18 +168,91 @@ def rollout(
         metrics={k: np.array(v) for k, v in recorder.metrics.items()},
         degrees=np.array(recorder.degrees),
         rewards=np.array(recorder.rewards),
-        speeds=np.array(speeds).reshape(-1, len(agents)),
-        confined_min=np.array(confined_min),
-        confined_max=np.array(confined_max),
+        speeds=np.array(quiet.speeds).reshape(-1, len(agents)),
+        confined_min=np.array(links.confined_min),
+        confined_max=np.array(links.confined_max),
         n_steps=step,
-        dispersion_step=dispersion_step,
-        converged_step=converged_step,
+        dispersion_step=links.dispersion_step,
+        converged_step=quiet.converged_step,
         terminated=terminated,
         truncated=truncated,
         final_metrics=env.metrics(),
-        dispersion_positions=dispersion_positions,
+        dispersion_positions=links.dispersion_positions,
         link_phases=np.array(recorder.link_phases, np.int8) if record_links else None,
     )
+
+
+def _loop_limits(
+    config: Any,
+    max_steps: int | None,
+    convergence_speed: float | None,
+    convergence_window: int,
+    record_every: int,
+) -> tuple[float, int]:
+    """The loop's arguments checked: (speed tolerance in m/s, step budget)."""
+    for name, value, minimum in (
+        ("convergence_window", convergence_window, 1),
+        ("record_every", record_every, 1),
+        ("max_steps", 1 if max_steps is None else max_steps, 0),
+    ):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+            raise ValueError(f"{name} must be an int >= {minimum}, got {value!r}")
+    tolerance = config.convergence_speed if convergence_speed is None else convergence_speed
+    if not tolerance > 0:
+        raise ValueError(f"convergence_speed must be > 0 m/s, got {convergence_speed!r}")
+    return tolerance, config.max_steps if max_steps is None else int(max_steps)
+
+
+class _QuietWindow:
+    """The commanded speeds of every step, and the first window in which all stayed quiet.
+
+    Args:
+        agents: the robots, in the order of the speed columns.
+        max_speed: the env's speed at a unit action (m/s).
+        tolerance: the speed below which a robot is quiet (m/s).
+        window: consecutive quiet steps that make a run converged.
+    """
+
+    def __init__(self, agents: list[str], max_speed: float, tolerance: float, window: int) -> None:
+        self.agents = agents
+        self.max_speed = max_speed
+        self.tolerance = tolerance
+        self.window = window
+        self.speeds: list[np.ndarray] = []
+        self.quiet_since: int | None = None
+        self.converged_step: int | None = None
+
+    def update(self, step: int, actions: Mapping[str, Any]) -> bool:
+        """Take the actions of env step ``step`` (0-based); True when a quiet window ends there."""
+        speed = _speeds(actions, self.agents, self.max_speed)
+        self.speeds.append(speed)
+        if (speed < self.tolerance).all():
+            self.quiet_since = step if self.quiet_since is None else self.quiet_since
+        else:
+            self.quiet_since = None
+        done = self.quiet_since is not None and step + 1 - self.quiet_since >= self.window
+        if done and self.converged_step is None:
+            self.converged_step = self.quiet_since
+        return done
+
+
+class _LinkWatch:
+    """The CONFINED extremes of every step and the first step with no DISPERSING/NEW link."""
+
+    def __init__(self) -> None:
+        self.confined_min: list[float] = []
+        self.confined_max: list[float] = []
+        self.dispersion_step: int | None = None
+        self.dispersion_positions: np.ndarray | None = None
+
+    def observe(self, step: int, obs: Mapping[str, np.ndarray], env: Any) -> None:
+        """Read the observations of env step ``step`` (0: the reset)."""
+        settled, lo, hi = link_phase_summary(obs, env.layout)
+        self.confined_min.append(lo)
+        self.confined_max.append(hi)
+        if settled and self.dispersion_step is None:
+            self.dispersion_step = step
+            self.dispersion_positions = env.swarm_state.positions[0].copy()
 
 
 def _speeds(actions: Mapping[str, Any], agents: list[str], max_speed: float) -> np.ndarray:
@@ -243,6 +290,3 @@ class _Recorder:
         self.rewards.append(rewards)
         if self.record_links:
             self.link_phases.append(link_matrix(env.swarm_state, len(self.agents)))
-
-    def last_positions(self) -> np.ndarray:
-        return self.positions[-1].copy()

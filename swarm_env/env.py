@@ -263,6 +263,7 @@ class CompactFormationEnv(ParallelEnv):
             self.relay_names,
             self.config.d1,
             self.config.d2,
+            eta=self.config.eta,
             title=f"step {int(st.steps[0])}",
         )
         if self.render_mode == "rgb_array":

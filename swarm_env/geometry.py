@@ -1,4 +1,4 @@
-"""Pure geometry on batched arrays: pairwise vectors, neighbour tables, signed angles, triplets.
+"""Pure geometry on batched arrays: neighbour tables, signed angles, triplets and the 2-hop view.
 
 Every function takes arrays with a leading batch dimension ``B`` (one environment copy per row),
 so the ParallelEnv (B = 1) and the batch engine share them unchanged. Nodes are numbered robots
@@ -24,21 +24,6 @@ TARGET_ANGLE: float = math.pi / 3
 """Inter-agent angle of an equilateral triangle (rad), the compactness reference (Section 4)."""
 CONSTANT_CACHE_SIZE: int = 64
 """Configurations whose constant masks and radii are kept (they cost more to build than to use)."""
-
-
-def pairwise(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Pairwise vectors and squared distances (eq. 2.2).
-
-    Args:
-        positions: (B, N, 2) robot positions (m).
-
-    Returns:
-        ``q`` (B, N, N, 2) with ``q[b, i, j] = q_j - q_i`` (the paper's ``q_ij``) and
-        ``beta`` (B, N, N) squared distances (m^2).
-    """
-    q = positions[:, None, :, :] - positions[:, :, None, :]
-    beta = np.einsum("...k,...k->...", q, q)
-    return q, beta
 
 
 def angle_error(theta: np.ndarray) -> np.ndarray:
@@ -159,34 +144,6 @@ def neighbor_table(
     )
 
 
-def pad_table(table: NeighborTable, max_neighbors: int) -> NeighborTable:
-    """Pad a table with fewer than ``max_neighbors`` slots (fewer nodes than K) with empty slots."""
-    missing = max_neighbors - table.ids.shape[-1]
-    if missing <= 0:
-        return table
-
-    width = table.ids.shape[-1]
-
-    def pad(a: np.ndarray, value: float | int | bool, extra: int = 0) -> np.ndarray:
-        # A filled array and one slice copy: np.pad costs ~40 us a call, a third of a small step.
-        axis = a.ndim - 1 - extra
-        shape = a.shape[:axis] + (max_neighbors,) + a.shape[axis + 1 :]
-        out = np.full(shape, value, dtype=a.dtype)
-        out[(slice(None),) * axis + (slice(0, width),)] = a
-        return out
-
-    return NeighborTable(
-        ids=pad(table.ids, EMPTY),
-        rel=pad(table.rel, 0.0, extra=1),
-        beta=pad(table.beta, 0.0),
-        valid=pad(table.valid, False),
-        is_relay=pad(table.is_relay, False),
-        degree=table.degree,
-        n_in_range=table.n_in_range,
-        nearest=table.nearest,
-    )
-
-
 def gather_rows(values: np.ndarray, ids: np.ndarray) -> np.ndarray:
     """Rows of a per-robot array for the robots named by ``ids``.
 
@@ -199,31 +156,6 @@ def gather_rows(values: np.ndarray, ids: np.ndarray) -> np.ndarray:
     """
     batch = np.arange(values.shape[0]).reshape((-1,) + (1,) * (ids.ndim - 1))
     return values[batch, ids]
-
-
-def adjacent(
-    positions: np.ndarray,
-    nodes: np.ndarray,
-    relay_ranges: np.ndarray,
-    i: np.ndarray,
-    k: np.ndarray,
-    d2: float,
-) -> np.ndarray:
-    """Whether robot ``i`` and node ``k`` are linked, by the link rule of the architecture notes.
-
-    Args:
-        positions: (B, N, 2) robot positions.
-        nodes: (B, N + R, 2) node positions.
-        relay_ranges: (R,) relay ranges (m).
-        i: (B, ...) robot ids.
-        k: (B, ...) node ids (robots or relays), same shape as ``i``, ``i != k``.
-        d2: sensing radius (m).
-    """
-    n = positions.shape[1]
-    diff = gather_rows(nodes, k) - gather_rows(positions, i)
-    beta = np.einsum("...k,...k->...", diff, diff)
-    radius_sq = np.concatenate([np.full(n, d2 * d2), np.asarray(relay_ranges, float) ** 2])
-    return beta <= radius_sq[k]
 
 
 def _radius_sq(n: int, relay_ranges: np.ndarray, d2: float) -> np.ndarray:
@@ -247,7 +179,7 @@ def _off_self(n: int, n_nodes: int) -> np.ndarray:
     return mask
 
 
-def neighbour_rows(table: NeighborTable) -> np.ndarray:
+def neighbor_rows(table: NeighborTable) -> np.ndarray:
     """(B, N, K) flat row ``b * N + j`` of the robot in each slot; ``B * N`` (a sentinel) elsewhere.
 
     Rows index arrays of shape (B * N + 1, ...) built by :func:`take_rows`.
@@ -257,7 +189,7 @@ def neighbour_rows(table: NeighborTable) -> np.ndarray:
 
 
 def take_rows(values: np.ndarray, rows: np.ndarray, fill: float | int | bool) -> np.ndarray:
-    """Per-robot ``values`` (B, N, ...) at flat ``rows`` (from :func:`neighbour_rows`).
+    """Per-robot ``values`` (B, N, ...) at flat ``rows`` (from :func:`neighbor_rows`).
 
     The sentinel row ``B * N`` reads ``fill``, so masked slots need no ``np.where`` pass.
     """
@@ -320,13 +252,13 @@ def pair_slots(table: NeighborTable) -> tuple[np.ndarray, np.ndarray]:
         table: the neighbour table.
 
     Returns:
-        ``rows`` (B, N, K), from :func:`neighbour_rows`, and ``slots`` (B, N, K, K + 1) uint8:
+        ``rows`` (B, N, K), from :func:`neighbor_rows`, and ``slots`` (B, N, K, K + 1) uint8:
         entry ``[s, t]`` for ``t < K`` is slot + 1 of the node in this robot's slot ``t`` within
         the table of the robot in its slot ``s``, entry ``[s, K]`` is slot + 1 of this robot
         itself there; 0 where the node is absent, slot ``s`` holds no robot or slot ``t`` is empty.
     """
     batch, n, k_slots = table.ids.shape
-    rows = neighbour_rows(table)
+    rows = neighbor_rows(table)
     nodes = np.empty((batch, n, 1, k_slots + 1), np.int64)
     nodes[..., 0, :k_slots] = np.where(table.valid, table.ids, _absent_node(table))
     nodes[..., 0, k_slots] = np.arange(n)
@@ -509,27 +441,6 @@ class HopTable:
         return phase_of[self.rows[..., :, None], self.pair_slot].astype(np.int8, copy=False)
 
 
-def hop_table(
-    positions: np.ndarray,
-    relay_positions: np.ndarray,
-    relay_ranges: np.ndarray,
-    table: NeighborTable,
-    phase: np.ndarray,
-    d2: float,
-) -> HopTable:
-    """Build the 2-hop view of every robot from the neighbour tables, O(N K^2).
-
-    Args:
-        positions: (B, N, 2) robot positions (m).
-        relay_positions: (B, R, 2) relay positions (m).
-        relay_ranges: (R,) relay ranges (m).
-        table: the neighbour table.
-        phase: (B, N, K) int8 link phases of the table's slots.
-        d2: sensing radius (m).
-    """
-    return two_hop(positions, relay_positions, relay_ranges, table, phase, d2)[1]
-
-
 def two_hop(
     positions: np.ndarray,
     relay_positions: np.ndarray,
@@ -538,15 +449,26 @@ def two_hop(
     phase: np.ndarray,
     d2: float,
 ) -> tuple[Triplets, HopTable]:
-    """:func:`central_triplets` and :func:`hop_table` at once, sharing their lookups and angles.
+    """The triplets centred on every robot and its 2-hop view, sharing their lookups and angles.
 
-    Args: as :func:`hop_table`.
+    The 2-hop view is built from the neighbour tables in O(N K^2).
+
+    Args:
+        positions: (B, N, 2) robot positions (m).
+        relay_positions: (B, R, 2) relay positions (m).
+        relay_ranges: (R,) relay ranges (m).
+        table: the neighbour table.
+        phase: (B, N, K) int8 link phases of the table's slots.
+        d2: sensing radius (m).
+
+    Returns:
+        The :class:`Triplets` (as :func:`central_triplets`) and the :class:`HopTable`.
     """
     rows, slots = pair_slots(table)
     angles = slot_angles(table)
     triplets = _triplets(positions, table, d2, rows, slots, angles)
-    return triplets, _hop(positions, relay_positions, relay_ranges, table, phase, d2, rows, slots,
-                          angles)
+    hop = _hop(positions, relay_positions, relay_ranges, table, phase, d2, rows, slots, angles)
+    return triplets, hop
 
 
 def _hop(
@@ -560,7 +482,8 @@ def _hop(
     slots: np.ndarray,
     angles: np.ndarray,
 ) -> HopTable:
-    """:func:`hop_table` from the shared lookups of :func:`pair_slots` and the slot angles."""
+    """The 2-hop view of :func:`two_hop` from the shared lookups of :func:`pair_slots` and the
+    slot angles."""
     robot = table.robot
     batch, n, k_slots = table.ids.shape
     self_slot = np.ascontiguousarray(slots[..., k_slots])

@@ -34,33 +34,30 @@ import scipy.sparse.csgraph
 import scipy.sparse.linalg
 from scipy.spatial import ConvexHull, QhullError, cKDTree
 
-# Robot-robot pair search: all pairs (dense) up to this many robots, k-d tree above. Measured
-# (2-CPU container under load, numpy 2.4 / scipy 1.17, uniform robots at mean degree ~6, best of
-# 9 repeats, pair search alone): dense 23 us vs k-d 23 us at N = 16, 28 vs 25 us at N = 24,
-# 33 vs 28 us at N = 32, 71 vs 42 us at N = 64, 22 ms vs 0.8 ms at N = 1024. The paths tie up
-# to N ~ 20 and the k-d tree wins from N ~ 24 on.
 DENSE_PAIRS_MAX_ROBOTS: int = 24
+"""Largest N whose robot-robot pairs :func:`node_edges` finds by testing all pairs (``"auto"``);
+larger swarms use a k-d tree. The cross-over of the two paths at mean degree ~6, measured by hand
+(no benchmark derives it yet): ``benchmarks/results/graph_thresholds.md``."""
 
-# Fiedler value: dense `numpy.linalg.eigvalsh` up to this many nodes, sparse shift-invert `eigsh`
-# above. Measured on connected random geometric graphs at mean degree ~8 (same machine, best of 9,
-# BLAS single- and multi-threaded alike): dense 0.1 ms vs sparse 0.8 ms at n = 60, 1.0 vs 1.3 ms
-# at n = 180, 2-3 ms vs 1.4-3 ms at n = 220, 6.4 vs 1.8 ms at n = 300, 0.8 s vs 15 ms at n = 2000.
-# The cross-over lies near n = 200.
 DENSE_EIG_MAX_NODES: int = 200
+"""Largest node count whose Fiedler value :func:`algebraic_connectivity` takes from a dense
+``numpy.linalg.eigvalsh`` (``"auto"``); larger graphs use the sparse shift-invert ``eigsh``. The
+cross-over on connected random geometric graphs at mean degree ~8, measured by hand (no benchmark
+derives it yet): ``benchmarks/results/graph_thresholds.md``."""
 
-# The k-d tree is queried at a radius inflated by this relative amount and its candidates are
-# re-tested with the exact ``beta <= d2 * d2`` formula, so that float rounding inside the tree
-# (which need not evaluate the distance in the same order) can never change a boundary decision.
-# 1e-9 is many orders of magnitude above double-precision rounding (~1e-16 relative).
 KD_RADIUS_RELATIVE_SLACK: float = 1e-9
+"""Relative inflation of the k-d tree's query radius. Its candidates are re-tested with the exact
+``beta <= d2 * d2`` formula, so float rounding inside the tree (which need not evaluate the
+distance in the same order) can never change a boundary decision; 1e-9 is many orders of
+magnitude above double-precision rounding (~1e-16 relative)."""
 
-# Shift-invert pole for the sparse eigen-solve, in Laplacian eigenvalue units. Any negative pole
-# makes ``L - sigma I`` positive definite (L is positive semi-definite), hence factorisable; a
-# pole close to 0 separates the two wanted eigenvalues (0 and lambda_2) from lambda_3 in the
-# inverted spectrum, so ARPACK converges fast. Measured on paths P_n (lambda_2 ~ pi**2 / n**2):
-# with 1e-6, n = 10_000 (lambda_2 ~ 1e-7) takes 12 ms at relative error 2e-9, whereas a pole at
-# -1e-2 takes 7 s; poles down to -1e-10 behave like -1e-6.
 SPARSE_EIG_SHIFT: float = 1e-6
+"""Shift-invert pole of the sparse eigen-solve, in Laplacian eigenvalue units (the pole is at
+``-SPARSE_EIG_SHIFT``). Any negative pole makes ``L - sigma I`` positive definite (L is positive
+semi-definite), hence factorisable; a pole close to 0 separates the two wanted eigenvalues (0 and
+lambda_2) from lambda_3 in the inverted spectrum, so ARPACK converges fast even on long paths,
+where lambda_2 ~ pi^2 / n^2 is tiny. Chosen by hand on paths P_n:
+``benchmarks/results/graph_thresholds.md``."""
 
 # Number of Laplacian eigenpairs requested from ARPACK: the null pair (0, ones) and the Fiedler
 # pair.
@@ -190,10 +187,10 @@ def node_edges(
     human operator).
 
     Args:
-        robot_positions: ``(N, 2)`` robot positions [m].
-        relay_positions: ``(R, 2)`` relay positions [m] (``R`` may be 0).
-        relay_ranges: ``(R,)`` relay radio ranges [m], ``>= 0``.
-        d2: robot sensing/communication radius ``d2`` [m], ``> 0``.
+        robot_positions: ``(N, 2)`` robot positions (m).
+        relay_positions: ``(R, 2)`` relay positions (m) (``R`` may be 0).
+        relay_ranges: ``(R,)`` relay communication ranges (m), ``>= 0``.
+        d2: sensing radius (m), ``> 0``.
         method: robot-robot pair search: ``"dense"`` (all pairs), ``"kdtree"``
             (``scipy.spatial.cKDTree``) or ``"auto"`` (dense up to `DENSE_PAIRS_MAX_ROBOTS`
             robots). All methods return identical arrays.
@@ -462,14 +459,14 @@ def hops_from(source: int, n_nodes: int, edges: np.ndarray) -> np.ndarray:
 
 
 def convex_hull_area(points: np.ndarray) -> float:
-    """Area of the convex hull of ``points``: the ``coverage`` metric [m^2].
+    """Area of the convex hull of ``points``: the ``coverage`` metric (m^2).
 
     The paper's objective is "a configuration maximizing the coverage of the environment"
     (abstract) and dispersion is credited with "increased area coverage" (Section 6.1); the hull of
     the robot positions measures the area the swarm spans, independently of sensor models.
 
     Args:
-        points: ``(M, 2)`` positions [m].
+        points: ``(M, 2)`` positions (m).
 
     Returns:
         The hull area; 0.0 for fewer than 3 points or collinear / coincident points (where Qhull

@@ -6,10 +6,14 @@ id, bit-identical floats) in O(N log N + N deg) time and O(N deg) memory per cop
 O(N^2): robot pairs within ``d2`` come from ``scipy.spatial.cKDTree.query_pairs`` and every
 value is then recomputed from the positions with the dense path's formulas, so the tree only
 proposes candidates and never decides a boundary case. Relays are few (R ~ 2) and are handled
-densely. :func:`neighbor_table_auto` switches between the two paths at a measured cross-over.
+densely. :func:`neighbor_table_auto` switches between the two paths at the cross-over that
+``benchmarks/run.py`` measures (its ``bench_crossover``; the timings are in
+``benchmarks/results/results.md``, "Neighbour tables: dense vs k-d tree").
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.spatial import cKDTree
@@ -25,12 +29,13 @@ KDTREE_MIN_ROBOTS_BY_BATCH: tuple[tuple[int, int], ...] = (
     (32, 28),
 )
 """(copies B from, robots N from) at which :func:`neighbor_table_auto` takes the k-d tree path.
-Measured (2-CPU Xeon container, numpy 2.4, scipy 1.17, random_cluster starts, K = 8, medians,
-per copy): at B = 1 dense 152 us vs k-d 150 us at N = 64 and 215 vs 175 us at N = 80; at B = 4
-83 vs 79 us at N = 48; at B = 16 57 vs 48 us at N = 32; at B = 32 39 vs 45 us at N = 24 and 60
-vs 49 us at N = 32, the same at B = 1024 (55 vs 65 us at N = 24, 89 vs 68 us at N = 32). The
-tree's fixed cost per call (~100 us) is shared by the copies, while the dense (B, N, N + R)
-arrays fall out of cache as B grows, so the cross-over falls with B and settles near N = 28."""
+
+Each row is the smallest N at which the tree path is faster at that many copies (medians per
+copy on ``random_cluster`` starts at K = 8). ``benchmarks/run.py``'s ``bench_crossover`` derives
+the B = 1 row (its timings are in ``benchmarks/results/results.md``); it does not sweep B, so the
+rows for B > 1 come from the same measurement at that many copies, run by hand. The tree's fixed
+cost per call is shared by the copies, while the dense (B, N, N + R) arrays fall out of cache as
+B grows, so the cross-over falls with B and then settles."""
 
 KD_RADIUS_RELATIVE_SLACK: float = 1e-9
 """Relative inflation of every radius handed to the tree. Its candidates are re-tested with the
@@ -70,6 +75,122 @@ def _isolated_nearest_beta(tree: cKDTree, points: np.ndarray, rows: np.ndarray) 
     return out
 
 
+@dataclass(frozen=True)
+class _Entries:
+    """Every (robot row, node) pair in range, in (row, node id) order: the dense path's columns.
+
+    Rows are flat, ``b * N + i``; node ids are the copy's own, robots then relays.
+    """
+
+    rows: np.ndarray  # (M,) int64 flat robot row
+    cols: np.ndarray  # (M,) int64 node id
+    q: np.ndarray  # (M, 2) q_node - q_robot (m)
+    beta: np.ndarray  # (M,) squared distance (m^2)
+    is_robot: np.ndarray  # (M,) bool, the node is a robot
+
+
+def _entries_in_range(
+    positions: np.ndarray,
+    relay_positions: np.ndarray,
+    relay_ranges: np.ndarray,
+    d2: float,
+    trees: list[cKDTree],
+) -> _Entries:
+    """The tree's candidates plus every relay in range, re-tested by the dense path's formulas."""
+    batch, n, _ = positions.shape
+    nodes = node_positions(positions, relay_positions)  # (B, N + R, 2)
+    n_nodes = nodes.shape[1]
+    # Candidates as sorted keys row * (N + R) + node id: one integer sort puts them in
+    # (row, node id) order.
+    keys = []
+    for b, tree in enumerate(trees):
+        pairs = _robot_pairs(tree, d2) + b * n
+        keys.append(pairs[:, 0] * n_nodes + (pairs[:, 1] - b * n))
+        keys.append(pairs[:, 1] * n_nodes + (pairs[:, 0] - b * n))
+    # Relays: a dense (B, N, R) test, R being small; the same formulas as the dense path.
+    relay_q = relay_positions[:, None, :, :] - positions[:, :, None, :]
+    relay_beta = np.einsum("...k,...k->...", relay_q, relay_q)
+    rb, ri, rr = np.nonzero(relay_beta <= np.asarray(relay_ranges, float) ** 2)
+    keys.append((rb * n + ri) * n_nodes + n + rr)
+    key = np.sort(np.concatenate(keys))
+    rows, cols = key // n_nodes, key % n_nodes
+
+    q = nodes[rows // n, cols] - positions.reshape(-1, 2)[rows]
+    beta = np.einsum("...k,...k->...", q, q)
+    is_robot = cols < n
+    keep = ~is_robot | (beta <= d2 * d2)
+    return _Entries(rows[keep], cols[keep], q[keep], beta[keep], is_robot[keep])
+
+
+def _padded(entries: _Entries, n_in_range: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Each row's entries in node-id order, padded to the widest row.
+
+    Returns:
+        (B * N, W) squared distances, inf in the padding; (B * N, W) int64 entry indices; and
+        (M,) int64 column of each entry.
+    """
+    n_rows = n_in_range.shape[0]
+    width = max(int(n_in_range.max(initial=0)), 1)
+    start = np.cumsum(n_in_range) - n_in_range
+    column = np.arange(entries.rows.shape[0]) - start[entries.rows]
+    padded_beta = np.full((n_rows, width), np.inf)
+    padded_beta[entries.rows, column] = entries.beta
+    padded_index = np.zeros((n_rows, width), dtype=np.int64)
+    padded_index[entries.rows, column] = np.arange(entries.rows.shape[0])
+    return padded_beta, padded_index, column
+
+
+def _closest_first(
+    entries: _Entries, padded_beta: np.ndarray, padded_index: np.ndarray, k_slots: int
+) -> dict[str, np.ndarray]:
+    """The (B * N, K) slot fields of the table: a stable sort by beta of the node-id-ordered rows
+    gives closest first with ties by node id, as in the dense path."""
+    n_rows, width = padded_beta.shape
+    k = min(k_slots, width) if entries.rows.size else 0  # no candidate anywhere: every slot empty
+    order = np.argsort(padded_beta, axis=-1, kind="stable")[:, :k]
+    valid_k = np.take_along_axis(padded_beta, order, axis=-1) < np.inf
+    pick = np.take_along_axis(padded_index, order, axis=-1)
+
+    valid = np.zeros((n_rows, k_slots), dtype=bool)
+    valid[:, :k] = valid_k
+    ids = np.full((n_rows, k_slots), EMPTY, dtype=np.int64)
+    ids[:, :k] = np.where(valid_k, entries.cols[pick], EMPTY)
+    rel = np.zeros((n_rows, k_slots, 2))
+    rel[:, :k] = np.where(valid_k[..., None], entries.q[pick], 0.0)
+    beta = np.zeros((n_rows, k_slots))
+    beta[:, :k] = np.where(valid_k, entries.beta[pick], 0.0)
+    is_relay = np.zeros((n_rows, k_slots), dtype=bool)
+    is_relay[:, :k] = valid_k & ~entries.is_robot[pick]
+    return {"ids": ids, "rel": rel, "beta": beta, "valid": valid, "is_relay": is_relay}
+
+
+def _nearest(
+    entries: _Entries,
+    padded_beta: np.ndarray,
+    column: np.ndarray,
+    degree: np.ndarray,
+    positions: np.ndarray,
+    trees: list[cKDTree],
+) -> np.ndarray:
+    """(B * N,) distance from each robot to its closest other robot (m), inf when N == 1.
+
+    Robots beyond d2 are farther than any robot within it, so a row's nearest robot is its
+    closest robot entry whenever it has one; isolated robots ask the tree.
+    """
+    n = positions.shape[1]
+    robot_beta = padded_beta.copy()
+    relay = ~entries.is_robot
+    robot_beta[entries.rows[relay], column[relay]] = np.inf
+    nearest_beta = robot_beta.min(axis=-1)
+    if n == 1:
+        return nearest_beta
+    isolated = np.flatnonzero(degree == 0)
+    for b in np.unique(isolated // n):
+        here = isolated[isolated // n == b]
+        nearest_beta[here] = _isolated_nearest_beta(trees[b], positions[b], here - b * n)
+    return np.sqrt(nearest_beta)
+
+
 def neighbor_table_kdtree(
     positions: np.ndarray,
     relay_positions: np.ndarray,
@@ -93,79 +214,20 @@ def neighbor_table_kdtree(
     positions = np.asarray(positions, dtype=float)
     relay_positions = np.asarray(relay_positions, dtype=float)
     batch, n, _ = positions.shape
-    k_slots = max_neighbors
-    nodes = node_positions(positions, relay_positions)  # (B, N + R, 2)
-
-    n_nodes = nodes.shape[1]
-    n_rows = batch * n
-    # Candidates as sorted keys row * (N + R) + node id, row = b * N + i: one integer sort puts
-    # them in (row, node id) order, the order of the dense path's columns.
     trees = [cKDTree(positions[b]) for b in range(batch)]
-    keys = []
-    for b, tree in enumerate(trees):
-        pairs = _robot_pairs(tree, d2) + b * n
-        keys.append(pairs[:, 0] * n_nodes + (pairs[:, 1] - b * n))
-        keys.append(pairs[:, 1] * n_nodes + (pairs[:, 0] - b * n))
-    # Relays: a dense (B, N, R) test, R being small; the same formulas as the dense path.
-    relay_q = relay_positions[:, None, :, :] - positions[:, :, None, :]
-    relay_beta = np.einsum("...k,...k->...", relay_q, relay_q)
-    rb, ri, rr = np.nonzero(relay_beta <= np.asarray(relay_ranges, float) ** 2)
-    keys.append((rb * n + ri) * n_nodes + n + rr)
-    key = np.sort(np.concatenate(keys))
-    rows, cols = key // n_nodes, key % n_nodes
-
-    q = nodes[rows // n, cols] - positions.reshape(-1, 2)[rows]
-    beta = np.einsum("...k,...k->...", q, q)
-    is_robot = cols < n
-    keep = ~is_robot | (beta <= d2 * d2)
-    rows, cols, q, beta, is_robot = rows[keep], cols[keep], q[keep], beta[keep], is_robot[keep]
-    n_in_range = np.bincount(rows, minlength=n_rows)
-    degree = np.bincount(rows[is_robot], minlength=n_rows)
-
-    # Each row's candidates, in node-id order, padded to the widest row; a stable sort by beta
-    # then gives closest first with ties by node id, as in the dense path.
-    width = max(int(n_in_range.max(initial=0)), 1)
-    start = np.cumsum(n_in_range) - n_in_range
-    column = np.arange(rows.shape[0]) - start[rows]
-    padded_beta = np.full((n_rows, width), np.inf)
-    padded_beta[rows, column] = beta
-    padded_index = np.zeros((n_rows, width), dtype=np.int64)
-    padded_index[rows, column] = np.arange(rows.shape[0])
-    k = min(k_slots, width) if rows.size else 0  # no candidate anywhere: every slot empty
-    order = np.argsort(padded_beta, axis=-1, kind="stable")[:, :k]
-    valid_k = np.take_along_axis(padded_beta, order, axis=-1) < np.inf
-    pick = np.take_along_axis(padded_index, order, axis=-1)
-
-    valid = np.zeros((n_rows, k_slots), dtype=bool)
-    valid[:, :k] = valid_k
-    ids = np.full((n_rows, k_slots), EMPTY, dtype=np.int64)
-    ids[:, :k] = np.where(valid_k, cols[pick], EMPTY)
-    rel = np.zeros((n_rows, k_slots, 2))
-    rel[:, :k] = np.where(valid_k[..., None], q[pick], 0.0)
-    beta_table = np.zeros((n_rows, k_slots))
-    beta_table[:, :k] = np.where(valid_k, beta[pick], 0.0)
-    is_relay = np.zeros((n_rows, k_slots), dtype=bool)
-    is_relay[:, :k] = valid_k & ~is_robot[pick]
-
-    # Robots beyond d2 are farther than any robot within it, so a row's nearest robot is its
-    # closest robot candidate whenever it has one.
-    relay_entry = ~is_robot
-    padded_beta[rows[relay_entry], column[relay_entry]] = np.inf
-    nearest_beta = padded_beta.min(axis=-1)
-    if n > 1:
-        isolated = np.flatnonzero(degree == 0)
-        for b in np.unique(isolated // n):
-            here = isolated[isolated // n == b]
-            nearest_beta[here] = _isolated_nearest_beta(trees[b], positions[b], here - b * n)
-    nearest = np.sqrt(nearest_beta) if n > 1 else nearest_beta
-
-    shape = (batch, n, k_slots)
+    entries = _entries_in_range(positions, relay_positions, relay_ranges, d2, trees)
+    n_in_range = np.bincount(entries.rows, minlength=batch * n)
+    degree = np.bincount(entries.rows[entries.is_robot], minlength=batch * n)
+    padded_beta, padded_index, column = _padded(entries, n_in_range)
+    slots = _closest_first(entries, padded_beta, padded_index, max_neighbors)
+    nearest = _nearest(entries, padded_beta, column, degree, positions, trees)
+    shape = (batch, n, max_neighbors)
     return NeighborTable(
-        ids=ids.reshape(shape),
-        rel=rel.reshape(shape + (2,)),
-        beta=beta_table.reshape(shape),
-        valid=valid.reshape(shape),
-        is_relay=is_relay.reshape(shape),
+        ids=slots["ids"].reshape(shape),
+        rel=slots["rel"].reshape(shape + (2,)),
+        beta=slots["beta"].reshape(shape),
+        valid=slots["valid"].reshape(shape),
+        is_relay=slots["is_relay"].reshape(shape),
         degree=degree.astype(np.int64).reshape(batch, n),
         n_in_range=n_in_range.astype(np.int64).reshape(batch, n),
         nearest=nearest.reshape(batch, n),

@@ -11,14 +11,18 @@ from swarm_env.vector import BatchEnv
 D1, D2 = 1.0, 1.1
 
 
-@pytest.mark.parametrize("n_agents", [1, 2, 7, 20])
-def test_random_clusters_equal_per_copy_generation(n_agents: int) -> None:
+@pytest.mark.parametrize(
+    ("n_agents", "d2"),
+    # 1.5 m: some growths dead-end and restart together; 1.7 m: most fall back to the lattice.
+    [(1, D2), (2, D2), (7, D2), (20, D2), (20, 1.5), (30, 1.7)],
+)
+def test_random_clusters_equal_per_copy_generation(n_agents: int, d2: float) -> None:
     seeds = list(range(40))
     batched_rngs = [np.random.default_rng(s) for s in seeds]
     single_rngs = [np.random.default_rng(s) for s in seeds]
-    batched = scenarios.random_clusters(n_agents, batched_rngs, d1=D1, d2=D2)
+    batched = scenarios.random_clusters(n_agents, batched_rngs, d1=D1, d2=d2)
     for b, rng in enumerate(single_rngs):
-        single = scenarios.random_cluster(n_agents, rng, d1=D1, d2=D2).positions
+        single = scenarios.random_cluster(n_agents, rng, d1=D1, d2=d2).positions
         np.testing.assert_array_equal(batched[b], single)
         # Both generators must end in the same state, so later draws agree too.
         assert batched_rngs[b].random() == rng.random()

@@ -17,6 +17,7 @@ import pytest
 
 import swarm_env
 from baselines import compactness as cp
+from baselines import dispersion
 from baselines import potentials as pot
 from baselines.bishop import BishopController
 from baselines.extended import adjacent
@@ -213,6 +214,16 @@ def test_controllers_need_only_the_public_layout_and_config(name: str) -> None:
         assert action.dtype == np.float32 and action.shape == (2,)
         assert np.all(np.abs(action) <= 1.0)
         np.testing.assert_array_equal(action, out_b[agent])
+
+
+@pytest.mark.parametrize("name", LAW_CONTROLLERS)
+def test_u1_controllers_use_the_dispersion_gains_not_the_unit_scale(name: str) -> None:
+    params = make_controller(name, swarm_env.parallel_env()).params()
+    assert params["gamma_scale"] == dispersion.DEFAULT_GAMMA_SCALE == 0.3
+    assert params["psi_scale"] == dispersion.DEFAULT_PSI_SCALE == 0.01
+    # The potentials' default is their normalised form, a different concept with its own name.
+    assert pot.UNIT_SCALE == 1.0
+    assert not hasattr(pot, "DEFAULT_GAMMA_SCALE") and not hasattr(pot, "DEFAULT_PSI_SCALE")
 
 
 # ---------------------------------------------------------------------------------------------

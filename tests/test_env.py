@@ -654,23 +654,33 @@ def test_import_does_not_load_heavy_modules() -> None:
 
 
 def _render_module() -> Any:
+    pytest.importorskip("matplotlib")
     from swarm_env import render
 
-    if not hasattr(render, "frame_from_state"):
-        pytest.skip("swarm_env.render.frame_from_state does not exist yet (the lead is adding it)")
-    pytest.importorskip("matplotlib")
     return render
 
 
 def test_render_rgb_array_frame() -> None:
-    _render_module()
+    render = _render_module()
+    from swarm_env.render.style import DEFAULT_HEIGHT_PX, DEFAULT_WIDTH_PX
+
     env = swarm_env.parallel_env(render_mode="rgb_array", scenario="paper_case_2")
     env.reset(seed=0)
     frame = env.render()
-    assert isinstance(frame, np.ndarray)
-    assert frame.ndim == 3 and frame.shape[2] == 3
-    assert frame.shape[0] > 0 and frame.shape[1] > 0
-    assert frame.dtype == np.uint8
-    # Not a blank canvas.
-    assert len(np.unique(frame.reshape(-1, 3), axis=0)) > 1
+    assert isinstance(frame, np.ndarray) and frame.dtype == np.uint8
+    assert frame.shape == (DEFAULT_HEIGHT_PX, DEFAULT_WIDTH_PX, 3)
+    # Drawn from the state alone: the same picture as a frame built from the state arrays.
+    st = env.swarm_state
+    expected = render.frame_from_state(
+        st.positions[0],
+        st.relay_positions[0],
+        env.relay_ranges,
+        env.relay_names,
+        env.config.d1,
+        env.config.d2,
+        title=f"step {int(st.steps[0])}",
+    )
+    np.testing.assert_array_equal(frame, render.render_rgb(expected))
+    env.step({agent: np.ones(2, np.float32) for agent in env.agents})
+    assert not np.array_equal(env.render(), frame)  # the robots moved
     env.close()

@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+import swarm_env
 import training.evaluate as evaluate_module
 from baselines.rollout import Rollout
 from training.args import (
@@ -387,3 +388,28 @@ def test_a_checkpoint_on_the_wrong_observation_kind_is_named() -> None:
     with pytest.raises(ValueError, match=r"observation='local'.*--env observation="):
         evaluate([f"ppo:{shipped}"], n_agents=(3,), seeds=1, max_steps=2, plot=False,
                  env_overrides={"observation": "local"})
+
+
+# -- evaluation ----------------------------------------------------------------------------------
+def test_evaluate_rejects_unknown_controllers() -> None:
+    with pytest.raises(ValueError, match="unknown controller 'seqential'"):
+        evaluate(["seqential"], n_agents=(3,), seeds=1)
+    with pytest.raises(ValueError, match="ALGO='dqn'"):
+        evaluate(["dqn:model.zip"], n_agents=(3,), seeds=1)
+    with pytest.raises(FileNotFoundError, match="no checkpoint"):
+        evaluate(["ppo:missing.zip"], n_agents=(3,), seeds=1)
+
+
+def test_evaluation_uses_the_shared_rollout_loop_metrics() -> None:
+    from baselines import make_controller, rollout
+
+    report = evaluate(["dispersion"], n_agents=(4,), seeds=[3], max_steps=40, plot=False)
+    env = swarm_env.parallel_env(scenario="random_cluster", n_agents=4, max_steps=40)
+    run = rollout(env, make_controller("dispersion", env), seed=3, max_steps=40)
+    episode = report.episodes["dispersion"][4][0]
+    for metric in ("compactness", "in_G", "fraction_in_band_triangle", "band_links",
+                   "links_lost", "new_links_dropped", "min_distance"):
+        assert episode[metric] == run.metrics[metric][-1], metric
+    assert episode["closest_approach"] == np.min(run.metrics["min_distance"])
+    assert episode["converged"] == float(run.converged)
+    assert set(episode) == set(EPISODE_METRICS)

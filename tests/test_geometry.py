@@ -1,4 +1,4 @@
-"""Tests of swarm_env.geometry: pairwise vectors, neighbour tables, signed angles, triplets, 2 hops.
+"""Tests of swarm_env.geometry: neighbour tables, signed angles, triplets, 2 hops.
 
 The vectorised functions are compared with the loop oracle of ``tests/oracle.py`` on random scenes
 (ties and collinear triplets included), then checked on hand-computed cases and for invariance
@@ -17,16 +17,14 @@ from hypothesis import strategies as st
 
 from swarm_env.geometry import (
     EMPTY,
-    adjacent,
     central_triplets,
     cross2,
     gather_rows,
-    hop_table,
     neighbor_table,
     node_positions,
-    pairwise,
     rot_cw,
     signed_angle,
+    two_hop,
 )
 
 D2 = 1.1
@@ -67,23 +65,13 @@ def compute(scene: oracle.Scene, positions=None, relay_positions=None, phase=Non
     trip = central_triplets(pos, table, scene.d2)
     if phase is None:
         phase = oracle.random_phases(table.robot, scene.rng())
-    hop = hop_table(pos, rel, scene.relay_ranges, table, phase, scene.d2)
+    _, hop = two_hop(pos, rel, scene.relay_ranges, table, phase, scene.d2)
     return table, trip, hop
 
 
 # ----------------------------------------------------------------------------------------------
 # Small helpers
 # ----------------------------------------------------------------------------------------------
-
-
-def test_pairwise_vectors_point_from_i_to_j() -> None:
-    positions = np.array([[[0.0, 0.0], [3.0, 4.0], [-1.0, 2.0]]])
-    q, beta = pairwise(positions)
-    assert q.shape == (1, 3, 3, 2) and beta.shape == (1, 3, 3)
-    np.testing.assert_array_equal(q[0, 0, 1], [3.0, 4.0])  # q_01 = q_1 - q_0
-    np.testing.assert_array_equal(q[0, 1, 0], [-3.0, -4.0])
-    np.testing.assert_array_equal(q[0, 1, 2], [-4.0, -2.0])
-    np.testing.assert_array_equal(beta[0], [[0.0, 25.0, 5.0], [25.0, 0.0, 20.0], [5.0, 20.0, 0.0]])
 
 
 @pytest.mark.parametrize(
@@ -149,15 +137,14 @@ def test_gather_rows_and_node_positions() -> None:
     np.testing.assert_array_equal(nodes[:, 3], 1.0)
 
 
-def test_adjacent_uses_the_link_rule() -> None:
-    positions = np.array([[[0.0, 0.0], [1.1, 0.0], [2.0, 0.0]]])
-    relays = np.array([[[0.0, 1.5]]])
-    nodes = node_positions(positions, relays)
-    i = np.array([[0, 0, 0, 2]])
-    k = np.array([[1, 2, 3, 3]])
-    # Robot 1 sits exactly at d2; robot 2 beyond; relay 3 within its 1.5 m range of robot 0 only.
-    got = adjacent(positions, nodes, np.array([1.5]), i, k, D2)
-    np.testing.assert_array_equal(got, [[True, False, True, False]])
+def test_table_holds_the_nodes_the_link_rule_links() -> None:
+    pos, rel, ranges, table = table_of(
+        [[0.0, 0.0], [1.1, 0.0], [2.0, 0.0]], relays=[[0.0, 1.5]], ranges=[1.5]
+    )
+    # Robot 1 sits exactly at d2 from robot 0; robot 2 beyond; relay 3 within its 1.5 m range of
+    # robot 0 only.
+    held = [set(table.ids[0, i][table.valid[0, i]].tolist()) for i in range(3)]
+    assert held == [{1, 3}, {0, 2}, {1}]
 
 
 # ----------------------------------------------------------------------------------------------
@@ -273,7 +260,7 @@ def test_paper_case_3_angle_and_hop_view() -> None:
     assert trip.theta[0, 1, 1, 0] == pytest.approx(-expected, abs=1e-5)
     assert trip.connected[0, 1, 0, 1]
     phase = np.zeros(table.ids.shape, np.int8)
-    hop = hop_table(pos, rel, ranges, table, phase, D2)
+    _, hop = two_hop(pos, rel, ranges, table, phase, D2)
     # Robot 0 hears, through robot 1 (its slot 0), of itself (slot 0 of 1) and of robot 2.
     np.testing.assert_array_equal(hop.ids[0, 0, 0, :2], [0, 2])
     assert hop.is_self[0, 0, 0, 0] and not hop.is_self[0, 0, 0, 1]
@@ -314,7 +301,7 @@ def test_relay_in_and_out_of_range() -> None:
     assert not weak.valid.any() and weak.n_in_range[0, 0] == 0
 
 
-def test_neighbour_exactly_at_d2_is_in_range() -> None:
+def test_neighbor_exactly_at_d2_is_in_range() -> None:
     _, _, _, table = table_of([(0.0, 0.0), (D2, 0.0), (0.0, 1.25)])
     np.testing.assert_array_equal(table.ids[0, 0, :2], [1, EMPTY])
     assert table.beta[0, 0, 0] == D2 * D2
@@ -339,13 +326,13 @@ def test_single_robot() -> None:
     assert table.overflow[0, 0] == 0
     trip = central_triplets(pos, table, D2)
     assert trip.theta.shape == (1, 1, 3, 3) and not trip.pair.any()
-    hop = hop_table(pos, rel, ranges, table, np.zeros((1, 1, 3), np.int8), D2)
+    _, hop = two_hop(pos, rel, ranges, table, np.zeros((1, 1, 3), np.int8), D2)
     assert not hop.valid.any()
     np.testing.assert_array_equal(hop.ids, EMPTY)
     # With a relay in range the only slot is the relay, which reports nothing.
     pos, rel, ranges, table = table_of([(0.0, 0.0)], k=3, relays=[(1.0, 1.0)], ranges=[2.0])
     np.testing.assert_array_equal(table.ids[0, 0], [1, EMPTY, EMPTY])
-    hop = hop_table(pos, rel, ranges, table, np.zeros((1, 1, 3), np.int8), D2)
+    _, hop = two_hop(pos, rel, ranges, table, np.zeros((1, 1, 3), np.int8), D2)
     assert not hop.valid.any()
 
 
@@ -357,7 +344,7 @@ def test_two_robots() -> None:
     np.testing.assert_allclose(table.nearest[0], [1.0, 1.0])
     assert not central_triplets(pos, table, D2).pair.any()
     phase = np.array([[[2, 0], [3, 0]]], np.int8)
-    hop = hop_table(pos, rel, ranges, table, phase, D2)
+    _, hop = two_hop(pos, rel, ranges, table, phase, D2)
     # Each hears back only of itself; the link's phase is read from the other end's table.
     assert hop.is_self[0, 0, 0, 0] and hop.is_self[0, 1, 0, 0]
     assert hop.valid[0].sum() == 2

@@ -14,7 +14,7 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from swarm_env.geometry import central_triplets, hop_table, neighbor_table
+from swarm_env.geometry import central_triplets, neighbor_table, two_hop
 from swarm_env.links import CONFINED, DISPERSING, NEW, NONE
 from swarm_env.observations import PHASES, ObservationLayout, build_observations, one_hot_phase
 
@@ -37,7 +37,7 @@ def observe(scene: oracle.Scene, positions=None, relay_positions=None, phase=Non
     if phase is None:
         phase = oracle.random_phases(table.robot, scene.rng())
     trip = central_triplets(pos, table, scene.d2)
-    hop = hop_table(pos, rel, scene.relay_ranges, table, phase, scene.d2)
+    _, hop = two_hop(pos, rel, scene.relay_ranges, table, phase, scene.d2)
     return build_observations(layout_for(scene), table, phase, trip, hop), phase
 
 
@@ -166,7 +166,7 @@ def test_observation_at_the_bounds_is_in_the_space() -> None:
     table = neighbor_table(positions, relays, ranges, D2, 2)
     phase = np.where(table.robot, CONFINED, NONE).astype(np.int8)
     trip = central_triplets(positions, table, D2)
-    hop = hop_table(positions, relays, ranges, table, phase, D2)
+    _, hop = two_hop(positions, relays, ranges, table, phase, D2)
     obs = build_observations(layout, table, phase, trip, hop)
     assert layout.get(obs, "nbr_rel_pos")[0, 0, 0, 0] == np.float32(D2)
     assert layout.get(obs, "nbr_rel_pos")[0, 2, 0, 0] == np.float32(-D2)
@@ -186,7 +186,7 @@ def test_relay_neighbour_fields() -> None:
     table = neighbor_table(positions, relays, ranges, D2, 3)
     phase = np.where(table.robot, DISPERSING, NONE).astype(np.int8)
     trip = central_triplets(positions, table, D2)
-    hop = hop_table(positions, relays, ranges, table, phase, D2)
+    _, hop = two_hop(positions, relays, ranges, table, phase, D2)
     obs = build_observations(layout, table, phase, trip, hop)
     np.testing.assert_array_equal(layout.get(obs, "nbr_valid")[0, 0], [1, 1, 0])
     np.testing.assert_array_equal(layout.get(obs, "nbr_is_relay")[0, 0], [0, 1, 0])

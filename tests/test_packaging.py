@@ -156,8 +156,6 @@ def _run_python(code: str) -> subprocess.CompletedProcess[str]:
 
 
 def test_import_does_not_load_heavy_modules() -> None:
-    if not (REPO_ROOT / "swarm_env" / "__init__.py").exists():
-        pytest.skip("swarm_env package not written yet")
     result = _run_python(
         "import sys, swarm_env\n"
         f"loaded = [m for m in {HEAVY_MODULES!r} if m in sys.modules]\n"
@@ -167,8 +165,6 @@ def test_import_does_not_load_heavy_modules() -> None:
 
 
 def test_console_script_target_is_callable() -> None:
-    if not (REPO_ROOT / "swarm_env" / "cli.py").exists():
-        pytest.skip("swarm_env/cli.py not written yet")
     module, func = CONSOLE_TARGET.split(":")
     result = _run_python(f"import {module}\nassert callable({module}.{func})\n")
     assert result.returncode == 0, result.stderr

@@ -1,7 +1,9 @@
-"""Tests for swarm_env.render: shapes, colours, lazy imports, files, validation."""
+"""Tests for swarm_env.render: what is drawn where (pixels, patches), triangles from swarm_env's
+own tables, shapes, lazy imports, files, validation."""
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 import textwrap
@@ -11,22 +13,28 @@ import numpy as np
 import pytest
 
 from swarm_env.render import (
+    BAND_TRIANGLE_FACE_COLOR,
     BASE_COLOR,
     INSTALL_HINT,
+    OPERATOR_COLOR,
+    ROBOT_COLOR,
     TRIANGLE_FACE_COLOR,
     DependencyNotInstalled,
     Frame,
     draw,
     fit_limits,
+    frame_from_state,
     render_rgb,
     save_figure,
     save_gif,
 )
+from swarm_env.render.style import BAND_TRIANGLE_GID, TRIANGLE_GID
 
 pytest.importorskip("matplotlib")
 from matplotlib.colors import to_rgb  # noqa: E402  (after the skip: matplotlib is optional)
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
+SQRT3_2 = math.sqrt(3.0) / 2.0
 SMALL = {"width": 320, "height": 260, "dpi": 80}  # keeps the colour tests fast
 # Per-channel tolerance for "this pixel is that colour". Antialiased blends of two other colours
 # in the palette (e.g. orange over white) stay farther than this from the yellow fill.
@@ -34,6 +42,14 @@ COLOR_TOL = 12
 # The two test triplets cover ~0.87 m^2, several hundred pixels at SMALL size less the lines on top.
 MIN_FILL_PIXELS = 100
 MIN_MARKER_PIXELS = 20  # a relay marker at SMALL size covers about 40 pixels
+D1, D2, ETA = 1.0, 1.1, 0.08
+"""The config's default radii (m): in-band sides lie in (0.92, 1.08) m."""
+SQUEEZED_SIDE = 0.85
+"""Two sides (m) of the hand formation's third triangle: within d2, below the band."""
+PIXEL_TOL = 1
+GRID_GROWTH = 1.8
+"""Least growth of a figure's side from one panel to two along it."""
+"""Pixels around a point's pixel searched for its colour (antialiased edges, rounding)."""
 
 
 def _rgb255(color: str) -> np.ndarray:
@@ -54,9 +70,11 @@ def _frame(
     *,
     relays: tuple[str, ...] = ("base", "operator", "drone"),
     triangles: bool = True,
+    band: bool = False,
     trails: bool = False,
 ) -> Frame:
-    """Five robots (two triplets), up to three relays, links to the relays."""
+    """Five robots (two triplets, both in band when ``band``), up to three relays, links to the
+    relays."""
     pos = np.array([[0.0, 0.0], [1.0, 0.0], [0.5, 0.87], [1.5, 0.87], [2.2, 0.3]])
     all_relays = {"base": [-1.5, -0.5], "operator": [4.0, 1.5], "drone": [2.0, -1.5]}
     rel = np.array([all_relays[name] for name in relays]).reshape(-1, 2)
@@ -64,6 +82,7 @@ def _frame(
     robot_edges = [[0, 1], [1, 2], [0, 2], [1, 3], [2, 3], [3, 4]]
     relay_edges = [[0, n + k] for k in range(len(relays))]
     tris = np.array([[0, 1, 2], [1, 2, 3]]) if triangles else np.empty((0, 3), dtype=int)
+    band_tris = tris if band else np.empty((0, 3), dtype=int)
     trail = np.stack([pos * s for s in np.linspace(0.5, 1.0, 6)]) if trails else None
     return Frame(
         positions=pos,
@@ -72,11 +91,56 @@ def _frame(
         relay_names=relays,
         edges=np.array(robot_edges + relay_edges),
         triangles=tris,
+        band_triangles=band_tris,
         d1=1.0,
         d2=1.1,
         trails=trail,
         title="test",
     )
+
+
+def _hand_formation() -> np.ndarray:
+    """A unit rhombus (robots 0-3: two in-band triangles) and robot 4 at SQUEEZED_SIDE from robots
+    1 and 3 (a third Complete Triplet, not in band); robot 4 is beyond d2 of robots 0 and 2."""
+    rhombus = np.array([[0.0, 0.0], [1.0, 0.0], [0.5, SQRT3_2], [1.5, SQRT3_2]])
+    side = rhombus[3] - rhombus[1]
+    outward = np.array([side[1], -side[0]])  # unit normal of side 1-3, away from robot 2
+    apex = 0.5 * (rhombus[1] + rhombus[3]) + math.sqrt(SQUEEZED_SIDE**2 - 0.25) * outward
+    return np.vstack([rhombus, apex])
+
+
+def _hand_frame(relays: bool = True) -> Frame:
+    relay_positions, ranges, names = ([[-1.0, 0.0]], [1.2], ("base",)) if relays else ([], [], ())
+    return frame_from_state(
+        _hand_formation(), relay_positions, ranges, names, D1, D2, eta=ETA, title="hand"
+    )
+
+
+def _drawn(frame: Frame, **kwargs: object):
+    """(axes, (H, W, 3) image) of ``frame`` drawn into a fresh Agg figure."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(4.0, 4.0), dpi=100)
+    canvas = FigureCanvasAgg(fig)
+    ax = fig.add_subplot()
+    draw(ax, frame, **kwargs)
+    canvas.draw()
+    return ax, np.asarray(canvas.buffer_rgba())[..., :3].copy()
+
+
+def _color_at(ax, img: np.ndarray, xy, color: str) -> bool:
+    """Whether a pixel within PIXEL_TOL of data point ``xy`` has ``color``."""
+    x, y = ax.transData.transform(np.asarray(xy, float))
+    row, col = int(img.shape[0] - y), int(x)
+    patch = img[row - PIXEL_TOL : row + PIXEL_TOL + 1, col - PIXEL_TOL : col + PIXEL_TOL + 1]
+    return bool(np.all(np.abs(patch.astype(int) - _rgb255(color)) <= COLOR_TOL, axis=-1).any())
+
+
+def _collection(ax, gid: str):
+    found = [c for c in ax.collections if c.get_gid() == gid]
+    assert len(found) <= 1
+    return found[0] if found else None
 
 
 def _run_python(code: str) -> subprocess.CompletedProcess[str]:
@@ -168,6 +232,81 @@ def test_render_rgb_rejects_bad_size(bad: object) -> None:
         render_rgb(_frame(), width=bad)  # type: ignore[arg-type]
 
 
+# ------------------------------------------------------------------- triangles from the tables
+
+
+def test_frame_from_state_finds_complete_and_in_band_triangles_by_hand() -> None:
+    frame = _hand_frame()
+    assert frame.triangles.tolist() == [[0, 1, 2], [1, 2, 3], [1, 3, 4]]
+    assert frame.band_triangles.tolist() == [[0, 1, 2], [1, 2, 3]]
+    robot_links = {(0, 1), (0, 2), (1, 2), (1, 3), (2, 3), (1, 4), (3, 4)}
+    assert {tuple(e) for e in frame.edges.tolist()} == robot_links | {(0, 5)}  # base reaches 0
+
+
+def test_a_squeezed_rhombus_keeps_its_triplets_but_leaves_the_band() -> None:
+    squeezed = frame_from_state(0.85 * _hand_formation()[:4], [], [], (), D1, D2, eta=ETA)
+    assert squeezed.triangles.tolist() == [[0, 1, 2], [1, 2, 3]]
+    assert squeezed.band_triangles.shape == (0, 3)
+    # eta wide enough to take in 0.85 m sides brings them back.
+    wide = frame_from_state(0.85 * _hand_formation()[:4], [], [], (), D1, 1.3, eta=0.2)
+    assert wide.band_triangles.tolist() == [[0, 1, 2], [1, 2, 3]]
+
+
+def test_frame_from_state_of_fewer_than_three_robots_has_no_triangles() -> None:
+    frame = frame_from_state([[0.0, 0.0], [0.5, 0.0]], [], [], (), D1, D2)
+    assert frame.triangles.shape == frame.band_triangles.shape == (0, 3)
+    assert frame.edges.tolist() == [[0, 1]]
+
+
+def test_frame_from_state_rejects_a_bad_shape_by_name() -> None:
+    with pytest.raises(ValueError, match=r"positions must have shape \(N, 2\)"):
+        frame_from_state(np.zeros((4, 3)), [], [], (), D1, D2)
+
+
+# ------------------------------------------------------------------------ what is drawn where
+
+
+def test_one_patch_per_triangle_of_each_kind() -> None:
+    ax, _ = _drawn(_hand_frame())
+    assert len(_collection(ax, TRIANGLE_GID).get_paths()) == 3
+    assert len(_collection(ax, BAND_TRIANGLE_GID).get_paths()) == 2
+    ax, _ = _drawn(frame_from_state(0.85 * _hand_formation()[:4], [], [], (), D1, D2, eta=ETA))
+    assert len(_collection(ax, TRIANGLE_GID).get_paths()) == 2
+    assert _collection(ax, BAND_TRIANGLE_GID) is None
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert "Complete Triplet" in labels and not any("G(" in t for t in labels)
+
+
+def test_pixels_show_robots_relays_and_both_kinds_of_triangle() -> None:
+    frame = _hand_frame()
+    ax, img = _drawn(frame, show_ranges=False, show_relay_ranges=False, show_legend=False)
+    for xy in frame.positions:
+        assert _color_at(ax, img, xy, ROBOT_COLOR), xy
+    assert _color_at(ax, img, frame.relay_positions[0], BASE_COLOR)
+    pos = frame.positions
+    for tri in frame.band_triangles:
+        assert _color_at(ax, img, pos[tri].mean(axis=0), BAND_TRIANGLE_FACE_COLOR), tri
+    assert _color_at(ax, img, pos[[1, 3, 4]].mean(axis=0), TRIANGLE_FACE_COLOR)
+    assert not _color_at(ax, img, pos[[1, 3, 4]].mean(axis=0), BAND_TRIANGLE_FACE_COLOR)
+    # Off the formation: background, and neither face colour anywhere near.
+    empty = pos[[0, 4]].mean(axis=0) + [0.0, -0.3]
+    assert _color_at(ax, img, empty, "white")
+
+
+def test_green_present_iff_band_triangles_given() -> None:
+    banded = render_rgb(_frame(band=True), **SMALL)
+    plain = render_rgb(_frame(band=False), **SMALL)
+    assert _count_near(banded, BAND_TRIANGLE_FACE_COLOR) >= MIN_FILL_PIXELS
+    assert _count_near(plain, BAND_TRIANGLE_FACE_COLOR) == 0
+
+
+def test_operator_marker_drawn_in_orange_only_with_an_operator() -> None:
+    with_op = render_rgb(_frame(relays=("operator",)), show_ranges=False, **SMALL)
+    without = render_rgb(_frame(relays=("base",)), show_ranges=False, **SMALL)
+    assert _count_near(with_op, OPERATOR_COLOR) >= MIN_MARKER_PIXELS
+    assert _count_near(without, OPERATOR_COLOR) == 0
+
+
 # ----------------------------------------------------------------------------------- draw
 
 
@@ -234,8 +373,16 @@ def test_save_figure_writes_readable_png(tmp_path: Path) -> None:
 def test_save_figure_grid_and_bad_titles(tmp_path: Path) -> None:
     import imageio.v3 as iio
 
-    out = save_figure([_frame()] * 4, tmp_path / "grid", ncols=2, same_limits=True)
-    assert iio.improps(out, extension=".png").shape[0] > 0
+    def shape(n: int, ncols: int) -> tuple[int, int]:
+        out = save_figure([_frame()] * n, tmp_path / f"{n}x{ncols}", ncols=ncols, same_limits=True)
+        return iio.improps(out, extension=".png").shape[:2]
+
+    one_h, one_w = shape(1, 1)
+    row_h, row_w = shape(2, 2)
+    grid_h, grid_w = shape(4, 2)
+    # Two columns, then two rows: each doubles its side ("tight" trims only blank bands).
+    assert row_w > GRID_GROWTH * one_w and abs(grid_w - row_w) <= PIXEL_TOL
+    assert grid_h > GRID_GROWTH * row_h
     with pytest.raises(ValueError, match="titles"):
         save_figure([_frame()] * 2, tmp_path / "x.png", titles=["only one"])
     with pytest.raises(ValueError, match="at least one frame"):
@@ -363,6 +510,8 @@ def _kwargs() -> dict[str, object]:
         ("edges", [[0, 1], [2]], "edges must be an integer array"),
         ("triangles", np.zeros((2, 2), dtype=int), r"triangles must have shape \(T, 3\)"),
         ("triangles", np.array([[0, 1, 5]]), r"triangles indices must lie in \[0, 5\)"),
+        ("band_triangles", np.zeros((2, 4), dtype=int), r"band_triangles must have shape"),
+        ("band_triangles", np.array([[0, 1, 5]]), r"band_triangles indices must lie in \[0, 5\)"),
         ("d1", 0.0, "d1 must be a finite positive"),
         ("d2", float("inf"), "d2 must be a finite positive"),
         ("d2", "far", "d2"),

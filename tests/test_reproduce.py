@@ -89,7 +89,7 @@ def test_quick_report_has_one_row_per_claim(quick_report: tuple[Path, str]) -> N
     text = (out / reproduce.REPORT_NAME).read_text(encoding="utf-8")
     rows = table_rows(text, "| # | claim |")
     payload = json.loads((out / reproduce.JSON_NAME).read_text(encoding="utf-8"))
-    n_claims = len(reproduce.claim_tasks(reproduce.QUICK_PLAN, out))
+    n_claims = len(reproduce.claim_tasks(reproduce.QUICK_PLAN))
     assert len(rows) == len(payload["claims"]) == n_claims
     for row, claim in zip(rows, payload["claims"], strict=True):
         assert len(row) == 5

@@ -564,3 +564,28 @@ def test_shaped_return_telescopes_when_a_table_overflows() -> None:
         effort += sum(info["reward/effort"] for info in infos.values())
     assert env.metrics()["links_lost"] == 1
     assert total == pytest.approx(env.formation_value() - start + effort, abs=ROLLOUT_ATOL)
+
+
+def test_angle_potential_is_continuous_when_an_edge_robot_moves_inward() -> None:
+    # Robot 2 of a strip sits on the straight lower edge: its widest gap is exactly pi. Moving
+    # it inward by a hair must change its angle potential by a hair, not by (2 pi / 3)^2.
+    strip = formations.strip(7)
+    base = potentials_of(strip)["angle"]
+    for shift in (1e-6, -1e-6):
+        moved = strip.copy()
+        moved[2, 1] += shift
+        assert np.abs(potentials_of(moved)["angle"] - base).max() < 1e-4, shift
+
+
+def test_widest_gap_fades_between_two_thirds_and_one_half_turn() -> None:
+    # Three neighbours at 0, a and -a (a in [pi/3, 2 pi/3]): gaps a, a, 2 pi - 2a (the widest).
+    for a, weight in ((2 * math.pi / 3, 1.0), (math.pi / 2, 0.0)):
+        positions = [(0.0, 0.0), (1.0, 0.0), (math.cos(a), math.sin(a)),
+                     (math.cos(a), -math.sin(a))]
+        gaps, w = adjacent_gaps(table_of(positions))
+        widest = int(np.argmax(gaps[0, 0]))
+        assert w[0, 0, widest] == pytest.approx(weight, abs=1e-12)
+    a = 7 * math.pi / 12  # widest gap 5 pi / 6: half-way, smoothstep 1/2
+    positions = [(0.0, 0.0), (1.0, 0.0), (math.cos(a), math.sin(a)), (math.cos(a), -math.sin(a))]
+    gaps, w = adjacent_gaps(table_of(positions))
+    assert w[0, 0, int(np.argmax(gaps[0, 0]))] == pytest.approx(0.5, abs=1e-12)

@@ -67,7 +67,7 @@ def _dist(p, q) -> float:
     return math.hypot(p[0] - q[0], p[1] - q[1])
 
 
-def _neighbour_counts(positions, relays, d2):
+def _neighbor_counts(positions, relays, d2):
     """Per robot (robot neighbours, relay neighbours); per relay, all its neighbours."""
     n = len(positions)
     robots = []
@@ -149,9 +149,9 @@ def test_cases_3_to_5_have_no_relays(name):
 
 
 @pytest.mark.parametrize("name", sorted(TABLE_1_COUNTS))
-def test_table_1_neighbour_counts_exact(name):
+def test_table_1_neighbor_counts_exact(name):
     scenario = _make(name)
-    robots, relays = _neighbour_counts(scenario.positions.tolist(), scenario.relays, D2)
+    robots, relays = _neighbor_counts(scenario.positions.tolist(), scenario.relays, D2)
     assert (robots, relays) == TABLE_1_COUNTS[name]
 
 
@@ -164,7 +164,7 @@ def _counts_hold(d2: float, base_range: float = BASE_RANGE, operator_range: floa
             dataclasses.replace(base, range=base_range),
             dataclasses.replace(operator, range=operator_range),
         )
-        if _neighbour_counts(scenario.positions.tolist(), relays, d2) != expected:
+        if _neighbor_counts(scenario.positions.tolist(), relays, d2) != expected:
             return False
     return True
 
@@ -231,6 +231,16 @@ def test_paper_case_accepts_none_or_its_own_n(name):
     assert _make(name, n).n_agents == n
     with pytest.raises(ValueError, match=rf"{name}.*exactly {n} robots.*n_agents={n + 1}"):
         _make(name, n + 1)
+
+
+def test_paper_case_builder_equals_make_scenario_and_names_unknown_cases():
+    for name in PAPER_POSITIONS:
+        built = scenarios.paper_case(name)
+        made = _make(name)
+        np.testing.assert_array_equal(built.positions, made.positions)
+        assert built.relays == made.relays
+    with pytest.raises(ValueError, match="unknown paper case 'paper_case_9'.*paper_case_1"):
+        scenarios.paper_case("paper_case_9")
 
 
 # ---------------------------------------------------------------------------------------------

@@ -207,12 +207,12 @@ def test_two_hop_tables_do_not_depend_on_the_slot_lookup_path(config) -> None:
     phase = (np.random.default_rng(k).integers(0, 4, table.ids.shape) * table.robot)
     phase = phase.astype(np.int8)
     args = (positions, relay_positions, relay_ranges, table, phase, d2)
-    dense_hop = geometry.hop_table(*args)
+    _, dense_hop = geometry.two_hop(*args)
     dense_trip = geometry.central_triplets(positions, table, d2)
     real = geometry.slot_of
     with pytest.MonkeyPatch.context() as patch:
         patch.setattr(geometry, "slot_of", lambda *a, **_: real(*a, dense=False))
-        loop_hop = geometry.hop_table(*args)
+        _, loop_hop = geometry.two_hop(*args)
         loop_trip = geometry.central_triplets(positions, table, d2)
     for a, b in ((dense_hop, loop_hop), (dense_trip, loop_trip)):
         for f in fields(a):

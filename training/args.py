@@ -126,6 +126,9 @@ class TrainArgs:
     velocity fields far better in our tests)."""
     log_std_init: float = -1.0
     """PPO: initial log standard deviation of the Gaussian actions (normalised units)."""
+    deadband: float = 0.0
+    """PPO: norm (normalised units) below which the mean action is shrunk to exactly zero
+    (training.policy.SettlingPolicy), in training and evaluation alike; 0 is SB3's policy."""
     buffer_size: int = 50_000
     """SAC: replay buffer size (samples); each holds two observations."""
     learning_starts: int = 5_000
@@ -223,6 +226,8 @@ class TrainArgs:
             if not 0.0 < getattr(self, name) <= 1.0:
                 raise ValueError(f"{name} must lie in (0, 1], got {getattr(self, name)!r}")
         _check_validation_seeds(self.eval_seed_offset, self.eval_seeds)
+        if not self.deadband >= 0:
+            raise ValueError(f"deadband must be >= 0, got {self.deadband!r}")
         if self.bc_noise < 0:
             raise ValueError(f"bc_noise must be >= 0, got {self.bc_noise!r}")
         if self.curriculum:

@@ -17,7 +17,7 @@ import numpy as np
 import torch
 from stable_baselines3 import PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
-from stable_baselines3.common.policies import BasePolicy
+from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
 from swarm_env.config import OBSERVATION_KINDS
@@ -104,6 +104,40 @@ class PolicyController:
 
     def __repr__(self) -> str:
         return f"PolicyController({self.name!r}, deterministic={self.deterministic})"
+
+
+class SettlingPolicy(ActorCriticPolicy):
+    """SB3's actor-critic policy whose mean velocity is shrunk towards zero by ``deadband``.
+
+    The mean action vector m becomes ``m * max(1 - deadband / |m|, 0)`` (soft thresholding of
+    its norm) before the Gaussian noise: a robot whose desired motion is below ``deadband``
+    (normalised units) stands exactly still. A network whose outputs only approach zero near an
+    equilibrium would otherwise keep every robot creeping above the env's convergence speed
+    (1e-3 m/s, 0.005 in normalised units); the shrinkage lets the learned law settle the way a
+    scripted one does, and it acts in training as in evaluation, so the policy learns with it.
+
+    Args:
+        *args, **kwargs: those of :class:`stable_baselines3.common.policies.ActorCriticPolicy`.
+        deadband: the norm (normalised action units) below which the mean action is zero.
+    """
+
+    def __init__(self, *args: Any, deadband: float = 0.0, **kwargs: Any) -> None:
+        if not deadband >= 0.0:
+            raise ValueError(f"deadband must be >= 0, got {deadband!r}")
+        self.deadband = float(deadband)
+        super().__init__(*args, **kwargs)
+
+    def _get_action_dist_from_latent(self, latent_pi: torch.Tensor) -> Any:
+        mean = self.action_net(latent_pi)
+        if self.deadband > 0.0:
+            norm = torch.linalg.vector_norm(mean, dim=-1, keepdim=True)
+            mean = mean * torch.clamp(1.0 - self.deadband / norm.clamp_min(EPS), min=0.0)
+        return self.action_dist.proba_distribution(mean, self.log_std)
+
+    def _get_constructor_parameters(self) -> dict[str, Any]:
+        data = super()._get_constructor_parameters()
+        data["deadband"] = self.deadband
+        return data
 
 
 class NeighbourhoodExtractor(BaseFeaturesExtractor):

@@ -45,6 +45,7 @@ from training.policy import (
     LocalNeighbourhoodExtractor,
     NeighbourhoodExtractor,
     PolicyController,
+    SettlingPolicy,
 )
 from training.vec_env import SwarmVecEnv
 
@@ -92,6 +93,7 @@ def policy_kwargs(args: TrainArgs) -> dict[str, Any]:
         out["net_arch"] = net_arch
     if args.algo == "ppo":
         out["log_std_init"] = args.log_std_init
+        out["deadband"] = args.deadband
     return out
 
 
@@ -108,7 +110,7 @@ def build_model(args: TrainArgs, venv: VecEnv) -> BaseAlgorithm:
     }
     if args.algo == "ppo":
         return ALGORITHMS["ppo"](
-            "MlpPolicy",
+            SettlingPolicy,
             venv,
             n_steps=args.n_steps,
             n_epochs=args.n_epochs,

@@ -1,12 +1,6 @@
-"""Initial conditions: the paper's cases (Tables 1 and 2) and random feasible generators.
+"""Random feasible starts (``random_cluster``, ``chain``, ``star``) and a user's own start.
 
-A scenario is a pure value: the robots' start positions and the static relays (Section 6.1's base
-station and human operator). Nothing here knows about the environment; every generator takes an
-explicit ``np.random.Generator`` and is deterministic given it.
-
-Link rule (docs/architecture.md): two robots are linked when their distance is ``<= d2``; a relay
-and any node when their distance is ``<= range`` of that relay; two relays when it is ``<=`` the
-larger of their ranges.
+Every generator takes an explicit ``np.random.Generator`` and is deterministic given it.
 
 Sets of the paper used below (Sections 3.1 and 4.1), with ``N_{i,d2}`` the robots within ``d2``:
 
@@ -21,21 +15,18 @@ Sets of the paper used below (Sections 3.1 and 4.1), with ``N_{i,d2}`` the robot
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-# Table 1's neighbour counts pin the relay ranges (d2 = 1.1 m). Case 1: the base station reaches
-# agent 3 at 4.798 m but not agent 4 at 5.142 m; the operator reaches agent 1 at 1.697 m. Case 2:
-# the operator must not reach agent 2 at 1.836 m. So base range in [4.798, 5.142) m and operator
-# range in [1.697, 1.836) m; we take round values inside both intervals. Likewise Case 2's robot
-# counts hold only for d2 in [1.044, 1.118) m (its 2-3 link must exist, its 3-4 link must not).
-BASE_RANGE: float = 5.0
-"""Communication range of the base station (m), inside Table 1's interval [4.798, 5.142)."""
-OPERATOR_RANGE: float = 1.75
-"""Communication range of the human operator (m), inside Table 1's interval [1.697, 1.836)."""
+from swarm_env.scenarios.types import (
+    Relay,
+    Scenario,
+    check_n_agents,
+    check_radii,
+    check_rng,
+)
 
 MIN_SEPARATION_FRACTION: float = 0.5
 """Minimum robot-robot distance of ``random_cluster`` as a fraction of ``d1``. Half of ``d1``
@@ -87,79 +78,13 @@ _SQRT3 = math.sqrt(3.0)
 _FULL_TURN = 2.0 * math.pi
 
 
-@dataclass(frozen=True)
-class Relay:
-    """A static relay node (Section 6.1): the base station or a human operator.
-
-    Attributes:
-        name: label, e.g. ``"base"`` or ``"operator"``.
-        position: ``(x, y)`` in metres.
-        range: communication range in metres (> 0); see the module's link rule.
-    """
-
-    name: str
-    position: tuple[float, float]
-    range: float
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.name, str) or not self.name:
-            raise ValueError(f"Relay name must be a non-empty string, got {self.name!r}")
-        try:
-            x, y = (float(v) for v in self.position)
-        except (TypeError, ValueError):
-            raise ValueError(
-                f"Relay {self.name!r}: position must be a pair (x, y) of numbers in metres, "
-                f"got {self.position!r}"
-            ) from None
-        if not (math.isfinite(x) and math.isfinite(y)):
-            raise ValueError(f"Relay {self.name!r}: position must be finite, got {self.position!r}")
-        object.__setattr__(self, "position", (x, y))
-        if isinstance(self.range, bool) or not isinstance(self.range, (int, float, np.floating)):
-            raise TypeError(f"Relay {self.name!r}: range must be a number, got {self.range!r}")
-        if not (math.isfinite(self.range) and self.range > 0.0):
-            raise ValueError(
-                f"Relay {self.name!r}: range must be a finite distance > 0 m, got {self.range!r}"
-            )
-        object.__setattr__(self, "range", float(self.range))
-
-
-@dataclass(frozen=True, eq=False)
-class Scenario:
-    """Initial conditions of one episode.
-
-    Attributes:
-        name: scenario name (one of :data:`SCENARIO_NAMES`, or a user's label).
-        positions: (N, 2) float64 robot positions in metres, read-only; robot ``i`` is node ``i``.
-        relays: static relays, nodes ``N .. N + R - 1`` in this order.
-    """
-
-    name: str
-    positions: np.ndarray  # (N, 2) float64, m
-    relays: tuple[Relay, ...] = ()
-
-    def __post_init__(self) -> None:
-        positions = _validated_positions(self.positions, "positions")
-        positions.flags.writeable = False
-        object.__setattr__(self, "positions", positions)
-        relays = tuple(self.relays)
-        for k, relay in enumerate(relays):
-            if not isinstance(relay, Relay):
-                raise TypeError(f"relays[{k}] must be a Relay, got {type(relay).__name__}")
-        object.__setattr__(self, "relays", relays)
-
-    @property
-    def n_agents(self) -> int:
-        """Number of robots N."""
-        return int(self.positions.shape[0])
-
-
 def custom_scenario(
     positions: ArrayLike, relays: Sequence[Relay] = (), *, name: str = "custom"
 ) -> Scenario:
     """A user's own start.
 
     Args:
-        positions: (N, 2) robot positions in metres, finite, no two robots at the same point.
+        positions: (N, 2) robot positions (m), finite, no two robots at the same point.
         relays: static relays (base station, operators).
         name: label stored in the scenario.
 
@@ -170,65 +95,8 @@ def custom_scenario(
     return Scenario(name=name, positions=positions, relays=tuple(relays))
 
 
-def _validated_positions(positions: ArrayLike, arg: str) -> np.ndarray:
-    """Copy of ``positions`` as (N, 2) float64, checked finite and free of coincident robots."""
-    try:
-        array = np.array(positions, dtype=np.float64)
-    except (TypeError, ValueError) as err:
-        raise ValueError(f"{arg} must be an (N, 2) array of numbers in metres: {err}") from None
-    if array.ndim != 2 or array.shape[1] != 2 or array.shape[0] < 1:
-        raise ValueError(f"{arg} must have shape (N, 2) with N >= 1, got shape {array.shape}")
-    bad = np.flatnonzero(~np.isfinite(array).all(axis=1))
-    if bad.size:
-        raise ValueError(
-            f"{arg} must be finite; robots {bad.tolist()} have non-finite coordinates "
-            f"{array[bad].tolist()}"
-        )
-    order = np.lexsort((array[:, 1], array[:, 0]))
-    ordered = array[order]
-    same = np.flatnonzero((ordered[1:] == ordered[:-1]).all(axis=1))
-    if same.size:
-        pairs = np.sort(np.stack([order[same], order[same + 1]], axis=1), axis=1)
-        listed = ", ".join(f"({i}, {j}) at {tuple(array[i].tolist())}" for i, j in pairs)
-        raise ValueError(f"{arg} must not contain coincident robots; robot pairs {listed} coincide")
-    return array
-
-
 # ---------------------------------------------------------------------------------------------
-# The paper's cases (Tables 1 and 2), agents 1..N are robots 0..N-1.
-
-_PAPER_BASE = (-4.0, 1.5)
-_PAPER_OPERATOR = (2.4, -0.4)
-_PAPER_POSITIONS: dict[str, tuple[tuple[float, float], ...]] = {
-    "paper_case_1": ((1.2, 0.8), (1.3, 1.4), (0.78, 1.91), (1.0, 2.7)),
-    "paper_case_2": ((0.4, 1.5), (1.5, 1.2), (0.5, 1.5), (1.6, 1.3)),
-    "paper_case_3": ((0.0, 0.35), (0.4, 0.9), (0.2, 1.7)),
-    "paper_case_4": ((0.1, 2.1), (0.3, 0.9), (0.6, 1.4), (1.2, 1.8)),
-    "paper_case_5": ((1.1, 1.4), (1.35, 1.5), (1.25, 1.5)),
-}
-_PAPER_WITH_RELAYS = ("paper_case_1", "paper_case_2")
-
-
-def _paper_relays() -> tuple[Relay, ...]:
-    return (
-        Relay("base", _PAPER_BASE, BASE_RANGE),
-        Relay("operator", _PAPER_OPERATOR, OPERATOR_RANGE),
-    )
-
-
-def _paper_case(name: str, n_agents: int | None) -> Scenario:
-    positions = _PAPER_POSITIONS[name]
-    if n_agents is not None and n_agents != len(positions):
-        raise ValueError(
-            f"{name} has exactly {len(positions)} robots (Tables 1 and 2), got "
-            f"n_agents={n_agents}; pass n_agents=None, or use a generated scenario for other sizes"
-        )
-    relays = _paper_relays() if name in _PAPER_WITH_RELAYS else ()
-    return Scenario(name=name, positions=np.array(positions), relays=relays)
-
-
-# ---------------------------------------------------------------------------------------------
-# Generators.
+# random_cluster: one grower, batched over generators.
 
 
 def random_cluster(n_agents: int, rng: np.random.Generator, *, d1: float, d2: float) -> Scenario:
@@ -250,37 +118,16 @@ def random_cluster(n_agents: int, rng: np.random.Generator, *, d1: float, d2: fl
     every other pair stays beyond ``d2``, so the lattice lies in ``I(d1)``. This needs
     ``d2 < sqrt(3) d1``.
 
+    This is :func:`random_clusters` with one generator.
+
     Args:
         n_agents: N >= 1.
         rng: the only source of randomness.
         d1: dispersion radius (m), > 0.
         d2: sensing radius (m), >= d1.
     """
-    _check_n_agents(n_agents)
-    _check_radii(d1, d2)
-    min_sep = MIN_SEPARATION_FRACTION * d1
-    positions = _cluster_positions(
-        n_agents, rng, d1=d1, d2=d2, min_sep=min_sep, attempts=CLUSTER_MAX_RESTARTS + 1
-    )
-    return Scenario("random_cluster", positions - positions.mean(axis=0))
-
-
-def _cluster_positions(
-    n_agents: int,
-    rng: np.random.Generator,
-    *,
-    d1: float,
-    d2: float,
-    min_sep: float,
-    attempts: int,
-) -> np.ndarray:
-    """Uncentred :func:`random_cluster` positions: up to ``attempts`` growths, else the lattice."""
-    if n_agents <= CLUSTER_GROWTH_MAX_AGENTS:
-        for _ in range(attempts):
-            positions = _grown_cluster(n_agents, rng, d1=d1, d2=d2, min_sep=min_sep)
-            if positions is not None:
-                return positions
-    return _jittered_lattice(n_agents, rng, d1=d1, d2=d2)
+    check_rng(rng)
+    return Scenario("random_cluster", random_clusters(n_agents, [rng], d1=d1, d2=d2)[0])
 
 
 def random_clusters(
@@ -288,11 +135,11 @@ def random_clusters(
 ) -> np.ndarray:
     """:func:`random_cluster` for many generators at once: (B, N, 2) positions.
 
-    Copy b is ``random_cluster(n_agents, rngs[b], d1=d1, d2=d2).positions``, bit for bit, and
-    leaves ``rngs[b]`` in the same state: the first growth of every copy runs in lockstep on
-    arrays (one candidate per copy at a time, with the same draws and the same arithmetic), and
-    only copies that reach a dead end continue one by one. The batch engine draws its starts
-    here; at N = 20 this is about 10x faster than B separate calls.
+    Copy b depends on ``rngs[b]`` alone: every growth runs in lockstep on arrays over the copies
+    still growing (one candidate per copy at a time, each copy with its own draws), so copy b and
+    the state it leaves ``rngs[b]`` in are the same whatever the other copies are, bit for bit.
+    Copies that reach a dead end grow again together, up to ``CLUSTER_MAX_RESTARTS`` times; those
+    still stuck, and every copy of a swarm above ``CLUSTER_GROWTH_MAX_AGENTS``, take the lattice.
 
     Args:
         n_agents: N >= 1.
@@ -300,22 +147,37 @@ def random_clusters(
         d1: dispersion radius (m), > 0.
         d2: sensing radius (m), >= d1.
     """
-    _check_n_agents(n_agents)
-    _check_radii(d1, d2)
+    check_n_agents(n_agents)
+    check_radii(d1, d2)
     for b, rng in enumerate(rngs):
-        if not isinstance(rng, np.random.Generator):
-            raise TypeError(f"rngs[{b}] must be a numpy.random.Generator, got {type(rng).__name__}")
+        check_rng(rng, f"rngs[{b}]")
     min_sep = MIN_SEPARATION_FRACTION * d1
-    if n_agents > CLUSTER_GROWTH_MAX_AGENTS:
-        grown = np.stack([_jittered_lattice(n_agents, rng, d1=d1, d2=d2) for rng in rngs])
-    else:
-        grown, alive = _grown_clusters(n_agents, rngs, d1=d1, d2=d2, min_sep=min_sep)
-        for b in np.flatnonzero(~alive):
-            grown[b] = _cluster_positions(
-                n_agents, rngs[b], d1=d1, d2=d2, min_sep=min_sep, attempts=CLUSTER_MAX_RESTARTS
+    grown = np.zeros((len(rngs), n_agents, 2))
+    pending = np.arange(len(rngs))
+    if n_agents <= CLUSTER_GROWTH_MAX_AGENTS:
+        for _ in range(1 + CLUSTER_MAX_RESTARTS):
+            if not pending.size:
+                break
+            positions, alive = _grown_clusters(
+                n_agents, [rngs[b] for b in pending], d1=d1, d2=d2, min_sep=min_sep
             )
-    # Centred copy by copy, as random_cluster does (the same reduction over one (N, 2) array).
+            grown[pending[alive]] = positions[alive]
+            pending = pending[~alive]
+    for b in pending:
+        grown[b] = _jittered_lattice(n_agents, rngs[b], d1=d1, d2=d2)
+    # Centred copy by copy: the same reduction over each (N, 2) array whatever B is.
     return np.stack([p - p.mean(axis=0) for p in grown]).reshape(len(rngs), n_agents, 2)
+
+
+def _candidate_draws(
+    rng: np.random.Generator, *, d1: float, min_sep: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """One draw of ``CLUSTER_BATCH`` candidates: (CLUSTER_BATCH,) anchor uniforms in [0, 1) and
+    (CLUSTER_BATCH, 2) offsets (m) at distance ``U(min_sep, d1)`` and a uniform angle."""
+    anchor_u, radius, angle = rng.random((3, CLUSTER_BATCH))
+    radius = min_sep + (d1 - min_sep) * radius
+    angle *= _FULL_TURN
+    return anchor_u, radius[:, None] * np.stack([np.cos(angle), np.sin(angle)], axis=1)
 
 
 def _grown_clusters(
@@ -326,17 +188,20 @@ def _grown_clusters(
     d2: float,
     min_sep: float,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """One :func:`_grown_cluster` per generator, in lockstep.
+    """One growth of :func:`random_cluster` per generator, in lockstep.
+
+    Each step tries one candidate in every copy still growing; a candidate is checked only
+    against the placed robots in the 3 x 3 cells of side ``d2`` around it, which hold every robot
+    within ``d2``.
 
     Returns:
         (B, N, 2) positions and (B,) bool, False where that copy reached a dead end (its
-        positions are then meaningless and its generator is where ``_grown_cluster`` would have
-        returned ``None``).
+        positions are then meaningless; its generator has made every draw of that growth).
     """
     batch = len(rngs)
     positions = np.zeros((batch, n_agents, 2))
     cells = np.zeros((batch, n_agents, 2), np.int64)  # cell of each placed robot
-    active = np.zeros((batch, n_agents), np.int64)  # anchors, in the scalar list's order
+    active = np.zeros((batch, n_agents), np.int64)  # anchors; retiring moves the last one in
     n_active = np.ones(batch, np.int64)
     failures = np.zeros((batch, n_agents), np.int64)
     placed = np.ones(batch, np.int64)
@@ -350,20 +215,19 @@ def _grown_clusters(
         if not g.size:
             return positions, alive
         for b in g[used[g] == CLUSTER_BATCH]:
-            draw_u, radius, angle = rngs[b].random((3, CLUSTER_BATCH))
-            radius = min_sep + (d1 - min_sep) * radius
-            angle *= _FULL_TURN
-            anchor_u[b] = draw_u
-            offsets[b] = radius[:, None] * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+            anchor_u[b], offsets[b] = _candidate_draws(rngs[b], d1=d1, min_sep=min_sep)
             used[b] = 0
         k = used[g]
         slot = (anchor_u[g, k] * n_active[g]).astype(np.int64)  # int() of a value >= 0
         anchor = active[g, slot]
         candidate = positions[g, anchor] + offsets[g, k]
         cell = np.floor(candidate / d2).astype(np.int64)
-        # Robots in the 3 x 3 cells around the candidate, as the scalar cell lists hold them.
-        near = (robots < placed[g, None]) & (np.abs(cells[g] - cell[:, None, :]) <= 1).all(-1)
-        diff = positions[g] - candidate[:, None, :]
+        # Only the first max(placed) robots can be placed in any copy: the rest need no test.
+        width = int(placed[g].max())
+        near = (robots[:width] < placed[g, None]) & (
+            np.abs(cells[g, :width] - cell[:, None, :]) <= 1
+        ).all(-1)
+        diff = positions[g, :width] - candidate[:, None, :]
         dist = np.hypot(diff[..., 0], diff[..., 1])
         fits = (dist >= min_sep) & ((dist <= d1) | (dist > d2))
         accept = (fits | ~near).all(axis=1)
@@ -381,56 +245,6 @@ def _grown_clusters(
         active[r, slot_r] = active[r, n_active[r] - 1]
         n_active[r] -= 1
         alive[r[n_active[r] == 0]] = False
-
-
-def _grown_cluster(
-    n_agents: int, rng: np.random.Generator, *, d1: float, d2: float, min_sep: float
-) -> np.ndarray | None:
-    """Robot-by-robot growth of :func:`random_cluster`, or ``None`` at a dead end.
-
-    Candidates are checked only against robots in the 3 x 3 cells of side ``d2`` around them,
-    which hold every robot within ``d2``.
-    """
-    positions = np.zeros((n_agents, 2))
-    cells: dict[tuple[int, int], list[int]] = {(0, 0): [0]}
-    active = [0]
-    failures = [0] * n_agents
-    placed = 1
-    while placed < n_agents:
-        if not active:
-            return None
-        anchor_u, radius, angle = rng.random((3, CLUSTER_BATCH))
-        radius = min_sep + (d1 - min_sep) * radius
-        angle *= _FULL_TURN
-        offsets = radius[:, None] * np.stack([np.cos(angle), np.sin(angle)], axis=1)
-        for k in range(CLUSTER_BATCH):
-            slot = int(anchor_u[k] * len(active))
-            anchor = active[slot]
-            candidate = positions[anchor] + offsets[k]
-            cx = math.floor(candidate[0] / d2)
-            cy = math.floor(candidate[1] / d2)
-            near = [
-                i
-                for dx in (-1, 0, 1)
-                for dy in (-1, 0, 1)
-                for i in cells.get((cx + dx, cy + dy), ())
-            ]
-            dist = np.hypot(*(positions[near] - candidate).T)
-            if ((dist >= min_sep) & ((dist <= d1) | (dist > d2))).all():
-                positions[placed] = candidate
-                cells.setdefault((cx, cy), []).append(placed)
-                active.append(placed)
-                placed += 1
-                if placed == n_agents:
-                    break
-            else:
-                failures[anchor] += 1
-                if failures[anchor] >= CLUSTER_ATTEMPTS_PER_ANCHOR:
-                    active[slot] = active[-1]
-                    active.pop()
-                    if not active:
-                        break
-    return positions
 
 
 def _jittered_lattice(
@@ -465,6 +279,10 @@ def _jittered_lattice(
     return points + jitter_radius[:, None] * np.stack(
         [np.cos(jitter_angle), np.sin(jitter_angle)], axis=1
     )
+
+
+# ---------------------------------------------------------------------------------------------
+# chain and star: zig-zag paths.
 
 
 def _zigzag_headings(
@@ -508,8 +326,8 @@ def chain(n_agents: int, rng: np.random.Generator, *, d1: float, d2: float) -> S
     d2``; every inter-agent angle is at least ``2 * CHAIN_MIN_HALF_BEND`` away from pi (Assumption
     2.1). Needs ``s_min < d1``, i.e. ``d2 < 2 d1 cos(CHAIN_MAX_HALF_BEND)``. Centred on the origin.
     """
-    _check_n_agents(n_agents)
-    _check_radii(d1, d2)
+    check_n_agents(n_agents)
+    check_radii(d1, d2)
     min_spacing = chain_min_spacing(d2)
     if min_spacing >= d1:
         raise ValueError(
@@ -557,12 +375,11 @@ def star(n_agents: int, rng: np.random.Generator, *, d1: float, d2: float) -> Sc
     ``N > 4`` the arms continue outward as chains with spacing exactly ``d1`` (so ``E(d1)`` still
     holds) and zig-zag headings as in :func:`chain`. Robots 4 onwards continue the arm of robot 1,
     then that of robot 2, then that of robot 3; each arm gets ``(N - 4) // 3`` of them and the
-    first ``(N - 4) % 3`` arms one more. Needs ``d2 <
-    star_max_d2(d1)`` so that only consecutive robots of an arm, and the centre with the three
-    tips, are linked.
+    first ``(N - 4) % 3`` arms one more. Needs ``d2 < star_max_d2(d1)`` so that only consecutive
+    robots of an arm, and the centre with the three tips, are linked.
     """
-    _check_n_agents(n_agents)
-    _check_radii(d1, d2)
+    check_n_agents(n_agents)
+    check_radii(d1, d2)
     if n_agents < STAR_MIN_AGENTS:
         raise ValueError(f"star needs n_agents >= {STAR_MIN_AGENTS}, got n_agents={n_agents}")
     if d2 >= star_max_d2(d1):
@@ -581,101 +398,3 @@ def star(n_agents: int, rng: np.random.Generator, *, d1: float, d2: float) -> Sc
     ]
     positions = np.vstack([np.zeros((1, 2)), tips, *continuations])
     return Scenario("star", positions)
-
-
-def _check_n_agents(n_agents: int) -> None:
-    if isinstance(n_agents, bool) or not isinstance(n_agents, (int, np.integer)):
-        raise TypeError(f"n_agents must be an int, got {n_agents!r}")
-    if n_agents < 1:
-        raise ValueError(f"n_agents must be >= 1, got n_agents={n_agents}")
-
-
-def _check_radii(d1: float, d2: float) -> None:
-    for arg, value in (("d1", d1), ("d2", d2)):
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)):
-            raise TypeError(f"{arg} must be a number of metres, got {value!r}")
-        if not (math.isfinite(value) and value > 0.0):
-            raise ValueError(f"{arg} must be a finite distance > 0 m, got {value!r}")
-    if d1 > d2:
-        raise ValueError(f"need d1 <= d2 (d1 = xi * d2 with 0 < xi <= 1), got d1={d1}, d2={d2}")
-
-
-# ---------------------------------------------------------------------------------------------
-# Registry.
-
-_Generator = Callable[..., Scenario]
-_GENERATORS: dict[str, tuple[_Generator, int]] = {
-    "random_cluster": (random_cluster, DEFAULT_CLUSTER_AGENTS),
-    "chain": (chain, DEFAULT_CHAIN_AGENTS),
-    "star": (star, DEFAULT_STAR_AGENTS),
-}
-SCENARIO_NAMES: tuple[str, ...] = (*_PAPER_POSITIONS, *_GENERATORS)
-"""Valid names for :func:`make_scenario`."""
-
-
-def make_scenario(
-    name: str,
-    *,
-    n_agents: int | None,
-    rng: np.random.Generator,
-    d1: float,
-    d2: float,
-) -> Scenario:
-    """Build the named scenario.
-
-    Args:
-        name: one of :data:`SCENARIO_NAMES`.
-        n_agents: N, or ``None`` for the scenario's default. Paper cases fix N and accept only
-            ``None`` or their own N.
-        rng: source of randomness of the generated scenarios (unused by the paper cases).
-        d1: dispersion radius (m).
-        d2: sensing radius (m), ``>= d1``.
-
-    Raises:
-        ValueError: unknown name, N < 1, an N the case does not have, or radii the generator
-            cannot honour.
-    """
-    if name not in SCENARIO_NAMES:
-        raise ValueError(f"unknown scenario {name!r}; valid names: {', '.join(SCENARIO_NAMES)}")
-    if n_agents is not None:
-        _check_n_agents(n_agents)
-        n_agents = int(n_agents)
-    if not isinstance(rng, np.random.Generator):
-        raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
-    _check_radii(d1, d2)
-    if name in _PAPER_POSITIONS:
-        return _paper_case(name, n_agents)
-    generator, default_n = _GENERATORS[name]
-    return generator(default_n if n_agents is None else n_agents, rng, d1=d1, d2=d2)
-
-
-def make_scenarios(
-    name: str,
-    *,
-    n_agents: int | None,
-    rngs: Sequence[np.random.Generator],
-    d1: float,
-    d2: float,
-) -> tuple[np.ndarray, tuple[Relay, ...]]:
-    """:func:`make_scenario` for many generators: their start positions, stacked.
-
-    Copy b equals ``make_scenario(name, ..., rng=rngs[b])`` and leaves ``rngs[b]`` in the same
-    state; ``random_cluster`` grows every copy at once (:func:`random_clusters`).
-
-    Args:
-        name, n_agents, d1, d2: as :func:`make_scenario`.
-        rngs: one generator per copy (at least one).
-
-    Returns:
-        (B, N, 2) robot positions and the relays, which a named scenario fixes for every copy.
-    """
-    if name != "random_cluster":
-        scenarios = [
-            make_scenario(name, n_agents=n_agents, rng=rng, d1=d1, d2=d2) for rng in rngs
-        ]
-        return np.stack([s.positions for s in scenarios]), scenarios[0].relays
-    if n_agents is not None:
-        _check_n_agents(n_agents)
-    default_n = _GENERATORS[name][1]
-    n = default_n if n_agents is None else int(n_agents)
-    return random_clusters(n, rngs, d1=d1, d2=d2), ()

@@ -1,0 +1,210 @@
+"""Tests of training.policy: the feature extractors, the settling policy and the controller."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+import swarm_env
+from training.args import TrainArgs
+from training.policy import (
+    LocalNeighbourhoodExtractor,
+    NeighbourhoodExtractor,
+    PolicyController,
+    SettlingPolicy,
+    observation_kind,
+)
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+SHIPPED = REPO_ROOT / "training" / "checkpoints"
+SHIPPED_BUDGET_BYTES = 5 * 2**20
+"""The size cap on everything shipped under training/checkpoints/."""
+
+
+def _tiny_args(out_dir: Path, **overrides: object) -> TrainArgs:
+    fields: dict[str, object] = {
+        "out_dir": out_dir, "total_timesteps": 256, "n_envs": 2, "n_agents": (4,),
+        "max_steps": 20, "n_steps": 16, "batch_size": 64, "n_epochs": 1, "slot_hidden": 8,
+        "slot_channels": 2, "slot_pooled": 4, "net_arch": (16,), "eval_every": 0,
+        "checkpoint_every": 0, "progress_bar": False, "tensorboard": False,
+    }
+    fields.update(overrides)
+    return TrainArgs(**fields)  # type: ignore[arg-type]
+
+
+def test_shipped_checkpoint_is_small_loads_and_acts_at_any_n() -> None:
+    total = sum(f.stat().st_size for f in SHIPPED.rglob("*") if f.is_file())
+    assert total < SHIPPED_BUDGET_BYTES
+    card = json.loads((SHIPPED / "ppo_bc_n4.json").read_text())
+    assert card["command"].startswith("swarm-env train ")
+    controller = PolicyController.load(SHIPPED / "ppo_bc_n4.zip")
+    for n in (4, 10):
+        env = swarm_env.parallel_env(scenario="random_cluster", n_agents=n)
+        obs, _ = env.reset(seed=0)
+        actions = controller(obs)
+        assert set(actions) == set(env.possible_agents)
+        assert all(np.isfinite(a).all() and np.abs(a).max() <= 1.0 for a in actions.values())
+
+
+# -- the policy network ----------------------------------------------------------------------------
+def _extractor_and_obs(
+    n_agents: int = 6,
+) -> tuple[NeighbourhoodExtractor, swarm_env.ObservationLayout, np.ndarray]:
+    env = swarm_env.parallel_env(scenario="random_cluster", n_agents=n_agents)
+    obs, _ = env.reset(seed=0)
+    torch.manual_seed(0)
+    extractor = NeighbourhoodExtractor(env.observation_space(env.possible_agents[0]), 16, 3, 5)
+    return extractor, env.layout, np.stack(list(obs.values()))
+
+
+def _features(extractor: NeighbourhoodExtractor, obs: np.ndarray) -> np.ndarray:
+    with torch.no_grad():
+        return extractor(torch.as_tensor(obs, dtype=torch.float32)).numpy().astype(np.float64)
+
+
+def test_extractor_is_invariant_to_slot_order_and_ignores_empty_entries() -> None:
+    extractor, layout, obs = _extractor_and_obs()
+    k = layout.max_neighbors
+    base = _features(extractor, obs)
+    rng = np.random.default_rng(0)
+    perm_s, perm_t = rng.permutation(k), rng.permutation(k)
+    shuffled = obs.copy()
+    for f in layout.fields:
+        x = layout.get(obs, f.name).copy()
+        if f.name.startswith("nbr_pair"):
+            x = x[:, perm_s][:, :, perm_s]  # both axes are this robot's slots
+        elif f.name.startswith("nbr"):
+            x = x[:, perm_s]
+        else:
+            x = x[:, perm_s][:, :, perm_t]  # hop entries: slot s, then neighbour s's slot t
+        shuffled[:, layout.slices[f.name]] = x.reshape(obs.shape[0], -1)
+    assert np.allclose(_features(extractor, shuffled), base, atol=1e-5)
+    garbage = obs.copy()
+    empty = layout.get(obs, "hop_valid") < 0.5
+    theta = layout.get(garbage, "hop_theta").copy()
+    theta[empty] = 2.5
+    garbage[:, layout.slices["hop_theta"]] = theta.reshape(obs.shape[0], -1)
+    assert empty.any()
+    assert np.allclose(_features(extractor, garbage), base, atol=1e-6)
+
+
+def test_extractor_vectors_rotate_with_the_world() -> None:
+    extractor, layout, obs = _extractor_and_obs()
+    angle = 0.7
+    rot = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    turned = obs.copy()
+    for name in ("nbr_rel_pos", "hop_rel_pos"):
+        x = layout.get(obs, name).astype(np.float64) @ rot.T
+        turned[:, layout.slices[name]] = x.reshape(obs.shape[0], -1)
+    base, after = _features(extractor, obs), _features(extractor, turned)
+    c = extractor.channels
+    vectors = 2 * c
+    assert np.allclose(after[:, 2 * vectors :], base[:, 2 * vectors :], atol=1e-4)
+    expected = (base[:, : 2 * vectors].reshape(-1, vectors, 2) @ rot.T).reshape(-1, 2 * vectors)
+    assert np.allclose(after[:, : 2 * vectors], expected, atol=1e-4)
+
+
+def test_policy_controller_acts_on_the_observation_dict_deterministically(tmp_path: Path) -> None:
+    from training.train import build_model, make_vec_env
+
+    args = _tiny_args(tmp_path)
+    model = build_model(args, make_vec_env(args))
+    controller = PolicyController(model)
+    env = swarm_env.parallel_env(scenario="random_cluster", n_agents=7)
+    obs, _ = env.reset(seed=1)
+    first, second = controller(obs), controller(obs)
+    assert set(first) == set(obs)
+    for agent, action in first.items():
+        assert action.shape == (2,) and action.dtype == np.float32
+        assert np.all(np.abs(action) <= 1.0)
+        assert np.array_equal(action, second[agent])
+    with pytest.raises(ValueError, match="another max_neighbors"):
+        controller.act(np.zeros((2, 5), np.float32))
+    assert controller({}) == {}
+
+
+# -- the local observation's extractor -------------------------------------------------------
+def _local_extractor_and_obs(n_agents: int = 7):
+    env = swarm_env.parallel_env(scenario="random_cluster", n_agents=n_agents,
+                                 observation="local")
+    obs, _ = env.reset(seed=2)
+    torch.manual_seed(0)
+    space = env.observation_space(env.possible_agents[0])
+    return LocalNeighbourhoodExtractor(space, 16, 3, 5), env.layout, np.stack(list(obs.values()))
+
+
+def test_local_extractor_is_invariant_to_slot_order() -> None:
+    extractor, layout, obs = _local_extractor_and_obs()
+    perm = np.random.default_rng(1).permutation(layout.max_neighbors)
+    shuffled = obs.copy()
+    for f in layout.fields:
+        x = layout.get(obs, f.name)[:, perm]
+        shuffled[:, layout.slices[f.name]] = x.reshape(obs.shape[0], -1)
+    assert not np.array_equal(shuffled, obs)
+    assert np.allclose(_features(extractor, shuffled), _features(extractor, obs), atol=1e-5)
+
+
+def test_local_extractor_vectors_rotate_with_the_world() -> None:
+    extractor, layout, obs = _local_extractor_and_obs()
+    angle = -1.1
+    rot = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    turned = obs.copy()
+    x = layout.get(obs, "nbr_rel_pos").astype(np.float64) @ rot.T
+    turned[:, layout.slices["nbr_rel_pos"]] = x.reshape(obs.shape[0], -1)
+    base, after = _features(extractor, obs), _features(extractor, turned)
+    vectors = 2 * extractor.channels
+    assert np.allclose(after[:, 2 * vectors :], base[:, 2 * vectors :], atol=1e-4)
+    expected = (base[:, : 2 * vectors].reshape(-1, vectors, 2) @ rot.T).reshape(-1, 2 * vectors)
+    assert np.allclose(after[:, : 2 * vectors], expected, atol=1e-4)
+
+
+def test_observation_kind_is_read_from_the_size() -> None:
+    for kind in ("two_hop", "local"):
+        env = swarm_env.parallel_env(scenario="chain", n_agents=5, observation=kind)
+        assert observation_kind(env.layout.size) == kind
+    with pytest.raises(ValueError, match="matches the kinds"):
+        observation_kind(7)
+
+
+# -- the settling policy ---------------------------------------------------------------------------
+def _policy(tmp_path: Path, deadband: float):
+    from training.train import build_model, make_vec_env
+
+    args = _tiny_args(tmp_path, deadband=deadband)
+    return build_model(args, make_vec_env(args))
+
+
+def test_deadband_shrinks_the_mean_action_by_its_norm(tmp_path: Path) -> None:
+    plain = _policy(tmp_path / "plain", 0.0).policy
+    shrunk = _policy(tmp_path / "shrunk", 0.0).policy
+    assert isinstance(shrunk, SettlingPolicy)
+    shrunk.load_state_dict(plain.state_dict())
+    env = swarm_env.parallel_env(scenario="random_cluster", n_agents=4)
+    obs, _ = env.reset(seed=0)
+    x = torch.as_tensor(np.stack(list(obs.values())))
+    with torch.no_grad():
+        mean = plain.get_distribution(x).distribution.mean
+        norm = torch.linalg.vector_norm(mean, dim=-1, keepdim=True)
+        shrunk.deadband = float(norm.median())
+        got = shrunk.get_distribution(x).distribution.mean
+    expected = mean * torch.clamp(1.0 - shrunk.deadband / norm, min=0.0)
+    assert torch.allclose(got, expected, atol=1e-7)
+    assert (got[norm[:, 0] <= shrunk.deadband] == 0).all()
+    assert (got[norm[:, 0] > shrunk.deadband] != 0).any()
+
+
+def test_deadband_survives_save_and_load(tmp_path: Path) -> None:
+    model = _policy(tmp_path, 0.25)
+    model.save(tmp_path / "m.zip")
+    controller = PolicyController.load(tmp_path / "m.zip")
+    assert isinstance(controller.policy, SettlingPolicy)
+    assert controller.policy.deadband == 0.25
+
+
+def test_a_negative_deadband_is_rejected() -> None:
+    with pytest.raises(ValueError, match="deadband must be >= 0"):
+        TrainArgs(deadband=-0.1)

@@ -1,0 +1,167 @@
+"""Tests of training.train: training end to end on a tiny budget (PPO, SAC, BC, curriculum, CLI)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+
+import pytest
+import torch  # noqa: E402
+
+import swarm_env  # noqa: E402
+from training.args import TrainArgs  # noqa: E402
+from training.cli import main as cli_main  # noqa: E402
+from training.evaluate import (  # noqa: E402
+    evaluate,
+    format_table,
+)
+from training.policy import PolicyController  # noqa: E402
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+SUBPROCESS_TIMEOUT_S = 60
+SHIPPED = REPO_ROOT / "training" / "checkpoints"
+SHIPPED_BUDGET_BYTES = 5 * 2**20
+"""The issue's size cap on everything shipped under training/checkpoints/."""
+
+
+def _tiny_args(out_dir: Path, **overrides: object) -> TrainArgs:
+    """A run of a few hundred robot steps that still crosses every code path."""
+    fields: dict[str, object] = {
+        "out_dir": out_dir,
+        "total_timesteps": 384,
+        "n_envs": 2,
+        "n_agents": (4,),
+        "max_steps": 20,
+        "n_steps": 16,
+        "batch_size": 64,
+        "n_epochs": 1,
+        "slot_hidden": 8,
+        "slot_channels": 2,
+        "slot_pooled": 4,
+        "net_arch": (16,),
+        "eval_every": 128,
+        "eval_seeds": 1,
+        "eval_max_steps": 10,
+        "checkpoint_every": 256,
+        "progress_bar": False,
+        "tensorboard": False,
+        "torch_threads": 1,
+    }
+    fields.update(overrides)
+    return TrainArgs(**fields)  # type: ignore[arg-type]
+
+
+# -- end to end ------------------------------------------------------------------------------------
+@pytest.mark.smoke
+def test_train_with_bc_then_evaluate_the_checkpoint(tmp_path: Path) -> None:
+    from training.train import train
+
+    args = _tiny_args(tmp_path / "run", bc=True, bc_samples=128, bc_rounds=1, bc_epochs=1)
+    path = train(args)
+    assert path == tmp_path / "run" / "model.zip" and path.is_file()
+    assert (tmp_path / "run" / "bc_model.zip").is_file()
+    assert (tmp_path / "run" / "best_model.zip").is_file()
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["timesteps"] >= args.total_timesteps
+    assert summary["best"]["timesteps"] in {128, 256, 384}
+    assert {"bc/action_mse", "bc/value_mse", "bc/expert_agreement_mse"} <= set(summary["bc"])
+    assert list((tmp_path / "run" / "checkpoints").glob("model_*.zip"))
+    with (tmp_path / "run" / "logs" / "progress.csv").open() as fh:
+        columns = set(next(csv.reader(fh)))
+    config = swarm_env.EnvConfig()
+    for term in config.reward.term_names:
+        assert f"reward/{term}" in columns
+    for metric in ("compactness", "in_G", "fraction_in_band_triangle", "band_links",
+                   "links_lost", "new_links_dropped", "min_distance"):
+        assert f"metric/{metric}" in columns
+        assert f"eval/N4/{metric}" in columns
+    for metric in ("compactness", "in_G", "links_lost"):
+        assert f"episode_end/metric/{metric}" in columns
+    assert "eval/score" in columns
+
+    report = evaluate(
+        [f"ppo:{path}", "zero"], n_agents=(4, 5), seeds=2, max_steps=25,
+        out_dir=tmp_path / "eval", plot=True,
+    )
+    for name in ("eval.json", "eval.md", "eval.png"):
+        assert (tmp_path / "eval" / name).is_file()
+    table = format_table(report)
+    assert f"`ppo:{path}`" in table and "`zero`" in table
+    for n in (4, 5):
+        cell = report.summary[f"ppo:{path}"][n]
+        assert cell["compactness"]["n"] == 2 and math.isfinite(cell["compactness"]["mean"])
+    # zero never moves: no link is ever lost or dropped and it converges at once.
+    assert report.summary["zero"][4]["links_lost"]["mean"] == 0.0
+    assert report.summary["zero"][4]["new_links_dropped"]["mean"] == 0.0
+    assert report.summary["zero"][4]["time_to_converge_s"]["mean"] == 0.0
+
+
+@pytest.mark.smoke
+def test_training_is_seeded_and_resumable(tmp_path: Path) -> None:
+    from training.train import train
+
+    a = train(_tiny_args(tmp_path / "a", eval_every=0))
+    b = train(_tiny_args(tmp_path / "b", eval_every=0))
+    c = train(_tiny_args(tmp_path / "c", eval_every=0, seed=1))
+    pa, pb, pc = (PolicyController.load(p).policy.state_dict() for p in (a, b, c))
+    assert all(torch.equal(pa[k], pb[k]) for k in pa)
+    assert not all(torch.equal(pa[k], pc[k]) for k in pa)
+
+    resumed = train(
+        _tiny_args(tmp_path / "a", eval_every=0, total_timesteps=640, resume=a)
+    )
+    summary = json.loads((tmp_path / "a" / "summary_resumed.json").read_text())
+    assert summary["resumed_at"] == 384 and summary["timesteps"] >= 640
+    assert resumed.is_file()
+
+
+@pytest.mark.smoke
+def test_curriculum_trains_every_stage_on_its_n(tmp_path: Path) -> None:
+    from training.train import train
+
+    args = _tiny_args(tmp_path, curriculum=(2, 4), n_envs=2, total_timesteps=256,
+                      n_steps=8, batch_size=16, eval_every=0)
+    train(args)
+    with (tmp_path / "eval_during_training.jsonl").open() as fh:
+        final = json.loads(fh.readlines()[-1])
+    # The end-of-run evaluation covers every N trained on.
+    assert set(final["summary"]) == {"2", "4"}
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["timesteps"] >= 256
+
+
+@pytest.mark.smoke
+def test_sac_trains_and_loads_as_a_controller(tmp_path: Path) -> None:
+    from training.train import train
+
+    path = train(
+        _tiny_args(tmp_path, algo="sac", total_timesteps=160, learning_starts=64,
+                   buffer_size=256, batch_size=32, eval_every=0, bc=True, bc_samples=64,
+                   bc_rounds=1, bc_epochs=1)
+    )
+    report = evaluate([f"sac:{path}"], n_agents=(3,), seeds=1, max_steps=5, plot=False)
+    assert report.summary[f"sac:{path}"][3]["compactness"]["n"] == 1
+
+
+@pytest.mark.smoke
+def test_cli_train_and_evaluate(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    run = tmp_path / "run"
+    code = cli_main([
+        "train", "--out-dir", str(run), "--total-timesteps", "128", "--n-envs", "1",
+        "--max-steps", "10", "--n-steps", "16", "--batch-size", "32", "--n-epochs", "1",
+        "--slot-hidden", "8", "--net-arch", "8", "--eval-every", "0", "--eval-seeds", "1",
+        "--eval-max-steps", "5", "--no-progress-bar", "--no-tensorboard", "--torch-threads", "1",
+        "--reward", "angle=1.0", "--env", "d2=1.1",
+    ])
+    assert code == 0
+    saved = json.loads((run / "args.json").read_text())
+    assert saved["reward"] == {"angle": 1.0} and saved["env"] == {"d2": 1.1}
+    code = cli_main([
+        "evaluate", "--controller", f"ppo:{run / 'model.zip'}", "--controller", "random",
+        "--n-agents", "3", "--seeds", "1", "--max-steps", "5", "--no-plot",
+        "--out", str(tmp_path / "eval"),
+    ])
+    assert code == 0
+    assert "| 3 | `random` |" in capsys.readouterr().out
