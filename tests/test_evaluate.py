@@ -381,10 +381,7 @@ def test_json_cli_end_to_end_with_scripted_controllers(
 
 
 def test_a_checkpoint_on_the_wrong_observation_kind_is_named() -> None:
-    pytest.importorskip("stable_baselines3")
-    shipped = Path(__file__).resolve().parents[1] / "training" / "checkpoints" / "ppo_bc_n4.zip"
-    if not shipped.is_file():
-        pytest.skip("no shipped checkpoint")
+    shipped = Path(__file__).resolve().parents[1] / "training" / "checkpoints" / "ppo_scratch.zip"
     with pytest.raises(ValueError, match=r"observation='local'.*--env observation="):
         evaluate([f"ppo:{shipped}"], n_agents=(3,), seeds=1, max_steps=2, plot=False,
                  env_overrides={"observation": "local"})
@@ -413,3 +410,12 @@ def test_evaluation_uses_the_shared_rollout_loop_metrics() -> None:
     assert episode["closest_approach"] == np.min(run.metrics["min_distance"])
     assert episode["converged"] == float(run.converged)
     assert set(episode) == set(EPISODE_METRICS)
+
+
+def test_parallel_workers_give_the_same_report() -> None:
+    kwargs = {"n_agents": (3, 4), "seeds": [5, 6], "max_steps": 30, "plot": False}
+    serial = evaluate(["dispersion", "zero"], **kwargs)
+    parallel = evaluate(["dispersion", "zero"], workers=2, **kwargs)
+    assert parallel.to_json() == serial.to_json()
+    with pytest.raises(ValueError, match="workers must be an int >= 1"):
+        evaluate(["zero"], n_agents=(3,), seeds=[1], workers=0)

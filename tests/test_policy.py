@@ -39,9 +39,11 @@ def _tiny_args(out_dir: Path, **overrides: object) -> TrainArgs:
 def test_shipped_checkpoint_is_small_loads_and_acts_at_any_n() -> None:
     total = sum(f.stat().st_size for f in SHIPPED.rglob("*") if f.is_file())
     assert total < SHIPPED_BUDGET_BYTES
-    card = json.loads((SHIPPED / "ppo_bc_n4.json").read_text())
+    card = json.loads((SHIPPED / "ppo_scratch.json").read_text())
     assert card["command"].startswith("swarm-env train ")
-    controller = PolicyController.load(SHIPPED / "ppo_bc_n4.zip")
+    args = TrainArgs.from_json(card["args"])  # the card still describes a valid run
+    assert not args.bc  # the headline policy is learned from scratch
+    controller = PolicyController.load(SHIPPED / "ppo_scratch.zip")
     for n in (4, 10):
         env = swarm_env.parallel_env(scenario="random_cluster", n_agents=n)
         obs, _ = env.reset(seed=0)
@@ -208,3 +210,16 @@ def test_deadband_survives_save_and_load(tmp_path: Path) -> None:
 def test_a_negative_deadband_is_rejected() -> None:
     with pytest.raises(ValueError, match="deadband must be >= 0"):
         TrainArgs(deadband=-0.1)
+
+
+def test_a_mean_inside_the_deadband_still_gets_a_gradient(tmp_path: Path) -> None:
+    policy = _policy(tmp_path, 0.0).policy
+    policy.deadband = 1e3  # every mean is inside: the forward pass is all zeros
+    env = swarm_env.parallel_env(scenario="random_cluster", n_agents=4)
+    obs, _ = env.reset(seed=0)
+    x = torch.as_tensor(np.stack(list(obs.values())))
+    dist = policy.get_distribution(x)
+    assert torch.count_nonzero(dist.distribution.mean) == 0
+    dist.log_prob(torch.full((4, 2), 0.5)).sum().backward()
+    grad = policy.action_net.weight.grad
+    assert grad is not None and torch.count_nonzero(grad) > 0

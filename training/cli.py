@@ -53,6 +53,16 @@ def add_train_command(subparsers: Any) -> argparse.ArgumentParser:
     return parser
 
 
+def _positive_int(raw: str) -> int:
+    try:
+        value = int(raw)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an int >= 1, got {raw!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an int >= 1, got {value}")
+    return value
+
+
 def _evaluate(ns: argparse.Namespace) -> int:
     from training.evaluate import evaluate, format_table, plot_learning_curves
 
@@ -74,6 +84,7 @@ def _evaluate(ns: argparse.Namespace) -> int:
             out_dir=ns.out,
             plot=not ns.no_plot,
             progress=(lambda line: print(line, file=sys.stderr)) if ns.verbose else None,
+            workers=ns.workers,
         )
         curves = None
         if ns.learning_curves:
@@ -135,6 +146,9 @@ def add_evaluate_command(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument("--no-plot", action="store_true", help="skip eval.png")
     parser.add_argument("--learning-curves", nargs="*", default=[], metavar="LABEL=RUN_DIR",
                         help="also plot these training runs' curves into learning_curves.png")
+    parser.add_argument("--workers", type=_positive_int, default=1,
+                        help="processes scoring (controller, N) cells in parallel; the report "
+                        "does not depend on it (default: %(default)s)")
     parser.add_argument("--threads", type=int, default=1,
                         help="torch threads for checkpoints (default: %(default)s)")
     parser.add_argument("--verbose", action="store_true",

@@ -307,6 +307,7 @@ def evaluate(
     out_dir: str | Path | None = None,
     plot: bool = True,
     progress: Callable[[str], None] | None = None,
+    workers: int = 1,
 ) -> EvalReport:
     """Score every controller at every N over the same seeds.
 
@@ -321,11 +322,15 @@ def evaluate(
         out_dir: write ``eval.json``, ``eval.md`` and ``eval.png`` there.
         plot: write the plot (needs matplotlib).
         progress: called with a line per (controller, N) finished.
+        workers: processes scoring (controller, N) cells at once; every episode is seeded, so
+            the report is the same for any count.
     """
     seed_list = resolve_seeds(seeds)
     if not controllers:
         raise ValueError("controllers must name at least one controller")
-    factories = {spec: controller_factory(spec) for spec in controllers}
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers must be an int >= 1, got {workers!r}")
+    factories = {spec: controller_factory(spec) for spec in controllers}  # named errors first
     report = EvalReport(
         controllers=list(controllers),
         n_agents=[int(n) for n in n_agents],
@@ -334,20 +339,46 @@ def evaluate(
         scenario=scenario,
         episodes={},
     )
-    for spec, factory in factories.items():
+    cells = [(spec, n) for spec in factories for n in report.n_agents]
+    for spec in factories:
         report.episodes[spec], report.summary[spec] = {}, {}
-        for n in report.n_agents:
-            eps = score(
-                factory, n, seed_list, scenario=scenario, max_steps=max_steps,
-                env_overrides=env_overrides,
-            )
-            report.episodes[spec][n] = eps
-            report.summary[spec][n] = summarise(eps)
-            if progress is not None:
-                progress(f"{spec} N={n}: {_row_text(report.summary[spec][n])}")
+
+    def record(spec: str, n: int, eps: list[dict[str, float]]) -> None:
+        report.episodes[spec][n] = eps
+        report.summary[spec][n] = summarise(eps)
+        if progress is not None:
+            progress(f"{spec} N={n}: {_row_text(report.summary[spec][n])}")
+
+    options = {"scenario": scenario, "max_steps": max_steps, "env_overrides": env_overrides}
+    if workers == 1:
+        for spec, n in cells:
+            record(spec, n, score(factories[spec], n, seed_list, **options))
+    else:
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(max_workers=min(workers, len(cells))) as pool:
+            futures = {
+                cell: pool.submit(_score_cell, cell[0], cell[1], seed_list, options)
+                for cell in cells
+            }
+            for (spec, n), future in futures.items():
+                record(spec, n, future.result())
     if out_dir is not None:
         write_report(report, Path(out_dir), plot=plot)
     return report
+
+
+def _score_cell(
+    spec: str, n: int, seeds: list[int], options: dict[str, Any]
+) -> list[dict[str, float]]:
+    """:func:`score` of one (controller, N) cell in a worker process (a one-thread torch)."""
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:  # scripted controllers only
+        pass
+    return score(controller_factory(spec), n, seeds, **options)
 
 
 def _fmt(cell: Mapping[str, float], episodes: int | None = None) -> str:

@@ -115,6 +115,8 @@ class SettlingPolicy(ActorCriticPolicy):
     equilibrium would otherwise keep every robot creeping above the env's convergence speed
     (1e-3 m/s, 0.005 in normalised units); the shrinkage lets the learned law settle the way a
     scripted one does, and it acts in training as in evaluation, so the policy learns with it.
+    Its gradient is passed straight through (the identity's), so means inside the deadband keep
+    learning: with the exact gradient a policy whose means all start inside never moves.
 
     Args:
         *args, **kwargs: those of :class:`stable_baselines3.common.policies.ActorCriticPolicy`.
@@ -131,7 +133,11 @@ class SettlingPolicy(ActorCriticPolicy):
         mean = self.action_net(latent_pi)
         if self.deadband > 0.0:
             norm = torch.linalg.vector_norm(mean, dim=-1, keepdim=True)
-            mean = mean * torch.clamp(1.0 - self.deadband / norm.clamp_min(EPS), min=0.0)
+            shrunk = mean * torch.clamp(1.0 - self.deadband / norm.clamp_min(EPS), min=0.0)
+            # Straight-through: the forward pass is shrunk, the gradient is the identity's, so a
+            # mean inside the deadband still learns (an exact zero would pass no gradient, and a
+            # policy that starts still would never learn to move).
+            mean = mean + (shrunk - mean).detach()
         return self.action_dist.proba_distribution(mean, self.log_std)
 
     def _get_constructor_parameters(self) -> dict[str, Any]:

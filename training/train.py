@@ -58,6 +58,23 @@ BC_SEED_OFFSET: int = 7_919
 """Offset of the behaviour-cloning seeds from the training environments' (a prime)."""
 
 
+ROLLOUT_STATE: tuple[str, ...] = (
+    "_last_obs",
+    "_last_episode_starts",
+    "_last_original_obs",
+    "ep_info_buffer",
+    "ep_success_buffer",
+)
+"""SB3 attributes left out of saved models: the last rollout's observations of every sub-env
+(2 MB at 336 sub-envs of 1144 floats) and episode buffers. A resumed run restarts its episodes
+anyway (see the module docstring), and a policy needs none of them to act."""
+
+
+def save_model(model: BaseAlgorithm, path: Path) -> None:
+    """Save ``model`` (weights, optimiser, hyper-parameters) without :data:`ROLLOUT_STATE`."""
+    model.save(path, exclude=list(ROLLOUT_STATE))
+
+
 def _env_seed(args: TrainArgs, stage: int, timesteps: int) -> int:
     return TRAIN_SEED_BASE + SEED_STRIDE * (args.seed + stage) + timesteps
 
@@ -218,7 +235,7 @@ class _PeriodicEval(BaseCallback):
         # Strictly better only: on a tie the earlier (closer to the warm start) weights stay.
         if self.best is None or value > self.best["score"]:
             self.best = {"score": value, "timesteps": self.num_timesteps}
-            self.model.save(self.best_path)
+            save_model(self.model, self.best_path)
         with self.path.open("a") as fh:
             record = {"timesteps": self.num_timesteps, "score": value, "summary": out}
             fh.write(json.dumps(record, default=str) + "\n")
@@ -240,7 +257,7 @@ class _Checkpoints(BaseCallback):
     def _on_step(self) -> bool:
         if self.next is not None and self.num_timesteps >= self.next:
             self.folder.mkdir(parents=True, exist_ok=True)
-            self.model.save(self.folder / f"model_{self.num_timesteps}.zip")
+            save_model(self.model, self.folder / f"model_{self.num_timesteps}.zip")
             while self.next <= self.num_timesteps:
                 self.next += self.every
         return True
@@ -320,7 +337,7 @@ def train(args: TrainArgs) -> Path:
             # Cloning fitted the mean; exploration restarts from the configured spread.
             with torch.no_grad():
                 model.policy.log_std.fill_(args.log_std_init)
-        model.save(out_dir / BC_MODEL_FILE)
+        save_model(model, out_dir / BC_MODEL_FILE)
 
     progress = _ProgressBar(args.total_timesteps) if args.progress_bar else None
     evaluator = _PeriodicEval(args, out_dir)
@@ -353,7 +370,7 @@ def train(args: TrainArgs) -> Path:
         if progress is not None:
             progress.close()
     path = out_dir / MODEL_FILE
-    model.save(path)
+    save_model(model, path)
     final_eval = evaluator.run()
     model.logger.dump(int(model.num_timesteps))
     wall = time.perf_counter() - started
