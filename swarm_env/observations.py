@@ -149,11 +149,10 @@ def one_hot_phase(phase: np.ndarray) -> np.ndarray:
 
 
 OBS_BLOCK_ROWS: int = 128
-"""Robots whose observations are assembled at a time (speed only). A block's gathered fields
-(about 5 KiB per robot at K = 8, next to its 4.5 KiB observation row) then stay in the CPU
-cache between their gather and their copy into the observation rows. Measured (2-CPU Xeon,
-K = 8): at B * N = 32 768, 97 ms per call with blocks of 128 (about the same from 64 to 256)
-against 140 ms for whole-array passes; at N = 10 000, 30 ms against 50 ms."""
+"""Robots whose observations are assembled at a time (speed only): a block's gathered fields
+(about 5 KiB per robot at K = 8, next to its 4.5 KiB observation row) then stay in the CPU cache
+between their gather and their copy into the observation rows. Chosen by hand measurement (no
+benchmark measures it yet): ``benchmarks/results/observation_blocks.md``."""
 
 
 def _check_out(out: np.ndarray | None, expected: tuple[int, ...]) -> None:
