@@ -16,7 +16,13 @@ import numpy as np
 from baselines.figures import frames_of
 from baselines.protocol import controller_names, make_controller
 from baselines.rollout import Rollout, rollout
-from swarm_env.cli import add_config_arguments, config_overrides
+from swarm_env.cli import (
+    CommandLineError,
+    add_config_arguments,
+    check_output_path,
+    config_overrides,
+    user_input,
+)
 
 TABLE_METRICS: tuple[tuple[str, str], ...] = (
     ("links", "links"),
@@ -101,8 +107,16 @@ def run_command(args: argparse.Namespace) -> int:
     config["scenario"] = args.scenario
     if args.n_agents is not None:
         config["n_agents"] = args.n_agents
-    env = swarm_env.parallel_env(**config)
-    controller = make_controller(args.controller, env)
+    with user_input():
+        env = swarm_env.parallel_env(**config)
+        controller = make_controller(args.controller, env)
+    if args.gif_frames < 1:
+        raise CommandLineError(f"--gif-frames must be >= 1, got {args.gif_frames}")
+    figure = Path(args.figure or f"runs/{args.scenario}-{args.controller}.png")
+    if args.figure != "none":
+        check_output_path("--figure", figure)
+        if args.gif:
+            check_output_path("--gif", args.gif)
     result = rollout(env, controller, seed=args.seed)
     final = dict(result.final_metrics)
     rows = stage_table(env, result)
@@ -127,14 +141,12 @@ def run_command(args: argparse.Namespace) -> int:
 
         title = f"{args.scenario} / {args.controller}"
         panels = frames_of(env, result, title)
-        path = Path(args.figure or f"runs/{args.scenario}-{args.controller}.png")
-        path.parent.mkdir(parents=True, exist_ok=True)
+        path = figure
         save_figure(panels, path, same_limits=True)
         if not args.json:
             print(f"figure: {path}")
         if args.gif:
             gif = Path(args.gif)
-            gif.parent.mkdir(parents=True, exist_ok=True)
             stride = max(1, len(result.positions) // args.gif_frames)
             frames = [
                 frame_from_env(
@@ -187,6 +199,9 @@ def reproduce_command(args: argparse.Namespace) -> int:
     # Imported here: the report pulls in matplotlib, which `swarm-env run --figure none` avoids.
     from baselines.reproduce import reproduce
 
+    if args.workers < 1:
+        raise CommandLineError(f"--workers must be >= 1, got {args.workers}")
+    check_output_path("--out", Path(args.out) / "REPRODUCTION.md")
     report = reproduce(
         args.out, quick=args.quick, progress=not args.no_progress, workers=args.workers
     )

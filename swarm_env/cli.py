@@ -9,15 +9,49 @@ function ``add(subparsers)`` that registers its subparser with ``set_defaults(fu
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
+import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from importlib.metadata import entry_points
 
 import numpy as np
 
 COMMAND_GROUP = "swarm_env.commands"
+USAGE_EXIT_CODE: int = 2
+"""Exit status of a command refused for a bad argument (argparse's own)."""
+TRACEBACK_ENV = "SWARM_ENV_TRACEBACK"
+"""Set this environment variable to 1 to see the traceback behind a refused argument."""
+
+
+class CommandLineError(Exception):
+    """A value given on the command line that the command cannot use; ``main`` prints it as
+    ``swarm-env <command>: error: <message>`` and exits with :data:`USAGE_EXIT_CODE`."""
+
+
+@contextlib.contextmanager
+def user_input() -> Iterator[None]:
+    """Turn the named errors that validating a user's values raises into a
+    :class:`CommandLineError`. Commands resolve their arguments (config, checkpoints, output
+    paths) inside it, before any long run, so a bad value costs one line, not a traceback."""
+    try:
+        yield
+    except (ValueError, TypeError, FileNotFoundError, KeyError) as exc:
+        message = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
+        raise CommandLineError(str(message)) from exc
+
+
+def check_output_path(name: str, path: str | os.PathLike[str]) -> None:
+    """Create the folder of an output file now (before the run), or refuse it by name."""
+    folder = os.path.dirname(os.fspath(path)) or "."
+    try:
+        os.makedirs(folder, exist_ok=True)
+    except OSError as exc:
+        raise CommandLineError(f"{name}: cannot create the folder {folder!r} ({exc})") from exc
+    if not os.access(folder, os.W_OK):
+        raise CommandLineError(f"{name}: the folder {folder!r} is not writable")
 
 
 def _info(args: argparse.Namespace) -> int:
@@ -101,8 +135,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``swarm-env`` console script."""
-    args = build_parser().parse_args(argv)
-    return int(args.func(args) or 0)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except CommandLineError as exc:
+        if os.environ.get(TRACEBACK_ENV) == "1":
+            raise
+        print(f"{parser.prog} {args.command}: error: {exc}", file=sys.stderr)
+        return USAGE_EXIT_CODE
 
 
 if __name__ == "__main__":

@@ -136,7 +136,8 @@ class EnvConfig:
     """Neighbour-table slots K per robot: the triangular lattice's 6 plus two relays. Nodes in range
     beyond K (the farthest) are left out of the observation and counted in ``metric/overflow``."""
     max_steps: int = 3000
-    """Truncation horizon (steps)."""
+    """Truncation horizon (steps); PettingZoo's ``max_cycles`` is accepted as its alias by
+    :func:`make_config` (so ``parallel_env(max_cycles=...)`` works)."""
     terminate_on_collision: bool = False
     """End the episode (terminated) when two robots come closer than ``collision_distance``."""
     collision_distance: float = 0.05
@@ -267,6 +268,11 @@ def _reject_unknown(cls: type, kwargs: Mapping[str, Any], prefix: str = "") -> N
         )
 
 
+MAX_CYCLES_ALIAS = "max_cycles"
+"""PettingZoo's name for the truncation horizon, accepted by :func:`make_config` for
+``max_steps``."""
+
+
 def make_reward_config(**kwargs: Any) -> RewardConfig:
     """Build a :class:`RewardConfig`, naming any unknown key."""
     _reject_unknown(RewardConfig, kwargs, prefix="reward.")
@@ -287,6 +293,14 @@ def make_config(config: EnvConfig | None = None, **kwargs: Any) -> EnvConfig:
     """
     if config is not None and not isinstance(config, EnvConfig):
         raise TypeError(f"config must be an EnvConfig or None, got {type(config).__name__}")
+    if MAX_CYCLES_ALIAS in kwargs:
+        cycles = kwargs.pop(MAX_CYCLES_ALIAS)
+        if "max_steps" in kwargs and kwargs["max_steps"] != cycles:
+            raise ValueError(
+                f"max_cycles={cycles!r} (PettingZoo's name for max_steps) disagrees with "
+                f"max_steps={kwargs['max_steps']!r}; give one of them"
+            )
+        kwargs["max_steps"] = cycles
     _reject_unknown(EnvConfig, kwargs)
     if isinstance(kwargs.get("reward"), Mapping):
         kwargs["reward"] = make_reward_config(**kwargs["reward"])

@@ -146,6 +146,39 @@ def make_layout(config: EnvConfig, relay_ranges: np.ndarray) -> ObservationLayou
     )
 
 
+RESET_OPTIONS: tuple[str, ...] = ("positions",)
+"""Keys that ``reset(options=...)`` understands (the ParallelEnv's and the batch engine's)."""
+
+
+def check_reset_options(options: object) -> dict:
+    """``options`` as a dict (None reads as no options); a non-dict is a named error.
+
+    Keys other than :data:`RESET_OPTIONS` are ignored with a warning that names them (and the
+    closest valid key): PettingZoo's ``parallel_api_test`` resets with an arbitrary option and
+    expects it to be accepted, so an unknown key cannot be an error.
+    """
+    if options is None:
+        return {}
+    if not isinstance(options, dict):
+        raise TypeError(f"options must be a dict or None, got {type(options).__name__}")
+    unknown = [key for key in options if key not in RESET_OPTIONS]
+    if unknown:
+        import difflib
+        import warnings
+
+        hints = []
+        for key in unknown:
+            close = difflib.get_close_matches(str(key), RESET_OPTIONS, n=1)
+            hints.append(f"{key!r}" + (f" (did you mean {close[0]!r}?)" if close else ""))
+        warnings.warn(
+            f"ignoring unknown reset option(s): {', '.join(hints)}; valid options: "
+            f"{', '.join(RESET_OPTIONS)}",
+            UserWarning,
+            stacklevel=3,
+        )
+    return options
+
+
 # -- stages ---------------------------------------------------------------------------------------
 def transition(config: EnvConfig, positions: np.ndarray, velocities: np.ndarray) -> np.ndarray:
     """q_dot = u held for dt (eq. 2.1)."""

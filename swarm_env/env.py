@@ -162,6 +162,7 @@ class CompactFormationEnv(ParallelEnv):
             seed: reseeds the env's generator (the only source of randomness).
             options: ``{"positions": (N, 2)}`` overrides the start positions for this episode.
         """
+        options = core.check_reset_options(options)
         if seed is not None:
             self._rng = np.random.default_rng(seed)
         scenario = core.start_scenario(self.config, self._rng)

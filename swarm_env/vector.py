@@ -108,6 +108,7 @@ class BatchEnv:
         Returns:
             ``obs`` (B, N, D) float32 and ``infos`` (dict of arrays).
         """
+        options = core.check_reset_options(options)
         for b, s in enumerate(self._copy_seeds(seed)):
             if s is not None:
                 self._rngs[b] = np.random.default_rng(s)

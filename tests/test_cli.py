@@ -93,3 +93,41 @@ def test_run_table_speaks_the_paper_measures(capsys: pytest.CaptureFixture[str])
 def test_run_rejects_an_unknown_controller() -> None:
     with pytest.raises(SystemExit):
         main(["run", "--controller", "nope"])
+
+
+# -- bad values: one line, exit 2, before any run ------------------------------------------------
+@pytest.mark.parametrize(
+    ("argv", "named"),
+    [
+        (["run", "--scenario", "random_cluster", "--n-agents", "-3"], "n_agents"),
+        (["run", "--max-steps", "0"], "max_steps"),
+        (["run", "--d2", "nan"], "d2"),
+        (["run", "--gif-frames", "0", "--gif", "x.gif"], "--gif-frames"),
+        (["run", "--figure", "/proc/no/such/folder/f.png"], "--figure"),
+        (["run", "--controller", "sequential", "--observation", "local"], "two_hop"),
+        (["reproduce", "--out", "r", "--workers", "0"], "--workers"),
+        (["evaluate", "--controller", "ppo:missing.zip"], "missing.zip"),
+        (["evaluate", "--n-agents", "0"], "n_agents"),
+        (["evaluate", "--env", "d3=1.0"], "d3"),
+        (["train", "--total-timesteps", "0"], "total_timesteps"),
+    ],
+)
+def test_a_bad_value_is_one_line_and_exit_2(
+    argv: list[str], named: str, capsys: pytest.CaptureFixture[str], tmp_path, monkeypatch
+) -> None:
+    from swarm_env.cli import USAGE_EXIT_CODE, main
+
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == USAGE_EXIT_CODE
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith(f"swarm-env {argv[0]}: error: ") and named in err[0], err
+    assert not list(tmp_path.rglob("*.png")) and not (tmp_path / "r").exists()
+
+
+def test_the_traceback_is_there_on_request(monkeypatch) -> None:
+    from swarm_env.cli import TRACEBACK_ENV, CommandLineError, main
+
+    monkeypatch.setenv(TRACEBACK_ENV, "1")
+    with pytest.raises(CommandLineError, match="max_steps"):
+        main(["run", "--max-steps", "0"])

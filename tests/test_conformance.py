@@ -10,7 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 import pytest
-from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test
+from pettingzoo.test import api_test, max_cycles_test, parallel_api_test, parallel_seed_test
 
 import swarm_env
 from swarm_env import Relay
@@ -34,6 +34,10 @@ SCENARIOS: dict[str, dict[str, Any]] = {
     "single_robot": {"positions": ((0.0, 0.0),)},
 }
 GENERATED = ("random_cluster_7", "chain", "star")
+
+# PettingZoo's api tests reset with an arbitrary option, {"options": 1}, which the env accepts
+# with a warning naming it.
+pytestmark = pytest.mark.filterwarnings("ignore:ignoring unknown reset option:UserWarning")
 
 
 @pytest.mark.parametrize("name", list(SCENARIOS))
@@ -69,3 +73,16 @@ def test_aec_conversion_keeps_the_metadata() -> None:
     aec = swarm_env.env(scenario="paper_case_1")
     assert aec.metadata["name"] == "compact_formation_v0"
     assert aec.possible_agents == [f"robot_{i}" for i in range(4)]
+
+
+def test_pettingzoo_max_cycles_test() -> None:
+    # PettingZoo's max_cycles is accepted as the alias of max_steps, for the ParallelEnv and AEC.
+    max_cycles_test(swarm_env)
+
+
+def test_max_cycles_and_max_steps_must_agree() -> None:
+    assert swarm_env.parallel_env(max_cycles=7).config.max_steps == 7
+    assert swarm_env.parallel_env(max_cycles=7, max_steps=7).config.max_steps == 7
+    with pytest.raises(ValueError, match="max_cycles=7.*max_steps=8"):
+        swarm_env.parallel_env(max_cycles=7, max_steps=8)
+

@@ -684,3 +684,21 @@ def test_render_rgb_array_frame() -> None:
     env.step({agent: np.ones(2, np.float32) for agent in env.agents})
     assert not np.array_equal(env.render(), frame)  # the robots moved
     env.close()
+
+
+def test_unknown_reset_options_are_named_in_a_warning() -> None:
+    from swarm_env.vector import BatchEnv
+
+    envs = (swarm_env.parallel_env(scenario="paper_case_3"), BatchEnv(2, scenario="paper_case_3"))
+    for env in envs:
+        with pytest.warns(UserWarning, match="'positons' \\(did you mean 'positions'\\?\\)"):
+            env.reset(seed=0, options={"positons": [[0, 0]]})
+
+
+def test_reset_options_must_be_a_dict() -> None:
+    from swarm_env.vector import BatchEnv
+
+    envs = (swarm_env.parallel_env(scenario="paper_case_3"), BatchEnv(2, scenario="paper_case_3"))
+    for env in envs:
+        with pytest.raises(TypeError, match="options must be a dict or None, got list"):
+            env.reset(seed=0, options=[("positions", [[0, 0]])])

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from swarm_env.cli import check_output_path, user_input
 from training.args import (
     TRAIN_SEED_BASE,
     SeedsAction,
@@ -32,7 +33,10 @@ DEFAULT_EVAL_N: tuple[int, ...] = (4, 7, 10)
 def _train(ns: argparse.Namespace) -> int:
     from training.train import train
 
-    path = train(from_namespace(ns))
+    with user_input():
+        args = from_namespace(ns)
+    check_output_path("--out-dir", Path(args.out_dir) / "args.json")
+    path = train(args)
     print(f"model: {path}")
     return 0
 
@@ -70,12 +74,24 @@ def _evaluate(ns: argparse.Namespace) -> int:
         import torch
 
         torch.set_num_threads(ns.threads)
-    env_overrides = parse_key_values(ns.env, "--env")
+    from swarm_env.config import make_config
+    from training.evaluate import controller_factory
+
+    controllers = ns.controller or list(DEFAULT_CONTROLLERS)
+    with user_input():
+        env_overrides = parse_key_values(ns.env, "--env")
+        make_config(max_steps=ns.max_steps, **env_overrides)  # named errors before any run
+        for spec in controllers:
+            controller_factory(spec)
+        for n in ns.n_agents:
+            make_config(scenario=ns.scenario, n_agents=n)
+    if ns.out is not None:
+        check_output_path("--out", Path(ns.out) / "eval.json")
     # With --json, stdout carries the report alone: anything else printed goes to stderr.
     notes = sys.stderr if ns.json else sys.stdout
     with contextlib.redirect_stdout(sys.stderr) if ns.json else contextlib.nullcontext():
         report = evaluate(
-            ns.controller or list(DEFAULT_CONTROLLERS),
+            controllers,
             n_agents=ns.n_agents,
             seeds=ns.seeds,
             scenario=ns.scenario,
