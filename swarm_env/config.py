@@ -22,6 +22,15 @@ CUSTOM_SCENARIO = "custom"
 DEFAULT_SCENARIO = "paper_case_1"
 
 
+REWARD_WEIGHT_LIMIT: float = 1e6
+"""Largest |weight| of a reward term: a squeezed blob's potential is ~1e4, so larger weights
+would only serve to overflow float64 rewards."""
+SCALE_LIMIT: float = 1e150
+"""Largest |value| of a length, speed or time field (m, m/s, s): squared distances and products of
+two such values must stay finite in float64 (about 1.8e308)."""
+MAX_NEIGHBORS_LIMIT: int = 64
+"""Largest ``max_neighbors``: the two-hop observation holds 14 K^2 + 7 K floats per robot (57 792 at
+K = 64), and the policy networks search layouts up to this size."""
 REWARD_MODES: tuple[str, ...] = ("shaped", "state")
 """How the reward pays the formation value (see :class:`RewardConfig`)."""
 OBSERVATION_KINDS: tuple[str, ...] = ("two_hop", "local")
@@ -79,6 +88,11 @@ class RewardConfig:
                 raise TypeError(f"reward.{f.name} must be a real number, got {value!r}")
             if not math.isfinite(value):
                 raise ValueError(f"reward.{f.name} must be finite, got {value!r}")
+            if abs(value) > REWARD_WEIGHT_LIMIT:
+                raise ValueError(
+                    f"reward.{f.name} must lie in [-{REWARD_WEIGHT_LIMIT:g}, "
+                    f"{REWARD_WEIGHT_LIMIT:g}], got {value!r}"
+                )
         if not 0.0 <= self.team_ratio <= 1.0:
             raise ValueError(f"reward.team_ratio must lie in [0, 1], got {self.team_ratio!r}")
 
@@ -190,6 +204,11 @@ class EnvConfig:
                 f"eta={self.eta!r}"
             )
         _check_int("max_neighbors", self.max_neighbors, minimum=1)
+        if self.max_neighbors > MAX_NEIGHBORS_LIMIT:
+            raise ValueError(
+                f"max_neighbors must be <= {MAX_NEIGHBORS_LIMIT} (the two-hop observation grows as "
+                f"14 K^2 floats per robot), got {self.max_neighbors!r}"
+            )
         _check_int("max_steps", self.max_steps, minimum=1)
         if self.n_agents is not None:
             _check_int("n_agents", self.n_agents, minimum=1)
@@ -240,6 +259,11 @@ def _check_real(name: str, value: Any) -> None:
         raise TypeError(f"{name} must be a real number, got {value!r}")
     if not math.isfinite(value):
         raise ValueError(f"{name} must be finite, got {value!r}")
+    if abs(value) > SCALE_LIMIT:
+        raise ValueError(
+            f"{name} must lie in [-{SCALE_LIMIT:g}, {SCALE_LIMIT:g}] (its square must stay "
+            f"finite), got {value!r}"
+        )
 
 
 def _check_positive(name: str, value: float) -> None:

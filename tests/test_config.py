@@ -242,3 +242,18 @@ def test_config_defaults_round_trip_through_make_config() -> None:
 def test_config_is_frozen() -> None:
     with pytest.raises(dataclasses.FrozenInstanceError):
         EnvConfig().d2 = 2.0  # type: ignore[misc]
+
+
+@pytest.mark.parametrize(
+    ("fields", "match"),
+    [
+        ({"d2": 1e200}, "d2 must lie in"),
+        ({"max_speed": 1e160}, "max_speed must lie in"),
+        ({"max_neighbors": 10**6}, "max_neighbors must be <= 64"),
+        ({"max_neighbors": 300}, "max_neighbors must be <= 64"),
+        ({"reward": {"band_links": 1e308}}, "reward.band_links must lie in"),
+    ],
+)
+def test_sizes_and_scales_that_would_overflow_are_refused(fields: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        make_config(**fields)
