@@ -228,7 +228,18 @@ class EnvConfig:
                     f"positions are given, so scenario must be None or {CUSTOM_SCENARIO!r}, "
                     f"got scenario={self.scenario!r}"
                 )
-            positions = np.asarray(self.positions, dtype=float)
+            try:
+                positions = np.asarray(self.positions, dtype=float)
+            except (ValueError, TypeError) as exc:
+                raise ValueError(
+                    f"positions must be an (N, 2) array of robot positions (m), got "
+                    f"{self.positions!r} ({exc})"
+                ) from None
+            if positions.ndim != 2 or positions.shape[-1] != 2:
+                raise ValueError(
+                    f"positions must be an (N, 2) array of robot positions (m), got shape "
+                    f"{positions.shape} ({self.positions!r})"
+                )
             object.__setattr__(self, "positions", tuple(map(tuple, positions.tolist())))
             object.__setattr__(self, "scenario", CUSTOM_SCENARIO)
             if self.n_agents is not None and self.n_agents != len(positions):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+import weakref
 from typing import Any
 
 import gymnasium
@@ -164,6 +165,8 @@ class CompactFormationEnv(ParallelEnv):
         """
         options = core.check_reset_options(options)
         if seed is not None:
+            if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+                raise ValueError(f"seed must be a non-negative int or None, got {seed!r}")
             self._rng = np.random.default_rng(seed)
         scenario = core.start_scenario(self.config, self._rng)
         positions = scenario.positions
@@ -269,7 +272,11 @@ class CompactFormationEnv(ParallelEnv):
         )
         if self.render_mode == "rgb_array":
             return rendering.render_rgb(frame)
+        first = self._human_figure is None
         self._human_figure = rendering.show(frame, self._human_figure, fps=RENDER_FPS)
+        if first:
+            # pyplot keeps every open figure alive: free this env's window with the env too.
+            self._figure_finalizer = weakref.finalize(self, rendering.close, self._human_figure)
         return None
 
     def close(self) -> None:
@@ -279,6 +286,7 @@ class CompactFormationEnv(ParallelEnv):
 
             rendering.close(self._human_figure)
             self._human_figure = None
+            self._figure_finalizer.detach()
 
     # -- helpers --------------------------------------------------------------------------------
     def _check_agent(self, agent: str) -> None:
@@ -300,7 +308,13 @@ class CompactFormationEnv(ParallelEnv):
                     f"actions has a key for unknown agent {agent!r}; expected keys among the live "
                     f"agents {', '.join(self.agents)}"
                 )
-            a = np.asarray(action)
+            try:
+                a = np.asarray(action)
+            except (ValueError, TypeError) as exc:
+                raise ValueError(
+                    f"actions[{agent!r}] must be a real numeric array of shape (2,), got "
+                    f"{action!r} ({exc})"
+                ) from None
             if a.dtype.kind not in "fiu" or a.dtype == np.bool_:
                 raise TypeError(
                     f"actions[{agent!r}] must be a real numeric array of shape (2,), got dtype "

@@ -702,3 +702,49 @@ def test_reset_options_must_be_a_dict() -> None:
     for env in envs:
         with pytest.raises(TypeError, match="options must be a dict or None, got list"):
             env.reset(seed=0, options=[("positions", [[0, 0]])])
+
+
+@pytest.mark.parametrize("seed", [-1, 1.5, True, "3"])
+def test_a_bad_seed_is_named(seed) -> None:
+    env = swarm_env.parallel_env(scenario="paper_case_3")
+    with pytest.raises(ValueError, match="seed must be a non-negative int or None"):
+        env.reset(seed=seed)
+
+
+def test_a_ragged_action_is_named() -> None:
+    env = swarm_env.parallel_env(scenario="paper_case_3")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"actions\['robot_0'\] must be a real numeric array"):
+        env.step({"robot_0": [[1, 2], [3]]})
+
+
+@pytest.mark.parametrize("positions", [5, [1.0, 2.0], [[0, 0, 0]], [[0, 0], [1]]])
+def test_bad_positions_are_named(positions) -> None:
+    with pytest.raises(ValueError, match="positions must be an \\(N, 2\\) array"):
+        swarm_env.parallel_env(positions=positions)
+
+
+def test_human_mode_frees_its_window_with_the_env() -> None:
+    import gc
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    before = len(plt.get_fignums())
+    for _ in range(5):
+        env = swarm_env.parallel_env(scenario="paper_case_3", render_mode="human")
+        env.reset(seed=0)
+        env.step({a: np.zeros(2) for a in env.agents})  # human mode draws every step
+        env.step({a: np.zeros(2) for a in env.agents})
+        assert len(plt.get_fignums()) == before + 1  # one window per env, reused
+        del env
+        gc.collect()
+        assert len(plt.get_fignums()) == before
+    env = swarm_env.parallel_env(scenario="paper_case_3", render_mode="human")
+    env.reset(seed=0)
+    env.render()
+    env.close()
+    assert len(plt.get_fignums()) == before
+    env.close()  # twice is fine
