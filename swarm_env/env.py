@@ -303,32 +303,41 @@ class CompactFormationEnv(ParallelEnv):
         if self._fill_valid_actions(actions, out):
             return out
         for agent, action in actions.items():
-            if agent not in self._index:
-                raise ValueError(
-                    f"actions has a key for unknown agent {agent!r}; expected keys among the live "
-                    f"agents {', '.join(self.agents)}"
-                )
-            try:
-                a = np.asarray(action)
-            except (ValueError, TypeError) as exc:
-                raise ValueError(
-                    f"actions[{agent!r}] must be a real numeric array of shape (2,), got "
-                    f"{action!r} ({exc})"
-                ) from None
-            if a.dtype.kind not in "fiu" or a.dtype == np.bool_:
-                raise TypeError(
-                    f"actions[{agent!r}] must be a real numeric array of shape (2,), got dtype "
-                    f"{a.dtype} ({action!r})"
-                )
-            if a.shape != (2,):
-                raise ValueError(
-                    f"actions[{agent!r}] must have shape (2,), got shape {a.shape} "
-                    f"({np.array2string(a, threshold=ACTION_REPR_THRESHOLD)})"
-                )
-            if not np.isfinite(a).all():
-                raise ValueError(f"actions[{agent!r}] must be finite, got {a.tolist()}")
-            out[0, self._index[agent]] = a
+            value = self.check_action(agent, action)
+            out[0, self._index[agent]] = value
         return out
+
+    def check_action(self, agent: Any, action: Any) -> np.ndarray:
+        """One agent's action as a float64 (2,) array, or the named error ``step`` would raise.
+
+        The AEC version calls it as each action is given, so a bad one is refused at once and
+        can be retried.
+        """
+        if agent not in self._index:
+            raise ValueError(
+                f"actions has a key for unknown agent {agent!r}; expected keys among the live "
+                f"agents {', '.join(self.agents)}"
+            )
+        try:
+            a = np.asarray(action)
+        except (ValueError, TypeError) as exc:
+            raise ValueError(
+                f"actions[{agent!r}] must be a real numeric array of shape (2,), got "
+                f"{action!r} ({exc})"
+            ) from None
+        if a.dtype.kind not in "fiu" or a.dtype == np.bool_:
+            raise TypeError(
+                f"actions[{agent!r}] must be a real numeric array of shape (2,), got dtype "
+                f"{a.dtype} ({action!r})"
+            )
+        if a.shape != (2,):
+            raise ValueError(
+                f"actions[{agent!r}] must have shape (2,), got shape {a.shape} "
+                f"({np.array2string(a, threshold=ACTION_REPR_THRESHOLD)})"
+            )
+        if not np.isfinite(a).all():
+            raise ValueError(f"actions[{agent!r}] must be finite, got {a.tolist()}")
+        return a.astype(np.float64)
 
     def _fill_valid_actions(self, actions: dict[str, Any], out: np.ndarray) -> bool:
         """Write ``actions`` into ``out`` at once when they are certainly valid, else False.
@@ -393,7 +402,20 @@ def parallel_env(render_mode: str | None = None, **config: Any) -> CompactFormat
 
 
 def env(render_mode: str | None = None, **config: Any) -> Any:
-    """The AEC version, through PettingZoo's ``parallel_to_aec`` converter."""
+    """The AEC version, through PettingZoo's ``parallel_to_aec`` converter, with each action
+    checked as it is given (:meth:`CompactFormationEnv.check_action`): PettingZoo's converter
+    stores actions until the last agent's, so a bad first action would surface only there and
+    leave the cycle stuck."""
     from pettingzoo.utils.conversions import parallel_to_aec
+    from pettingzoo.utils.wrappers import BaseWrapper
 
-    return parallel_to_aec(parallel_env(render_mode=render_mode, **config))
+    par = parallel_env(render_mode=render_mode, **config)
+
+    class CheckedAEC(BaseWrapper):
+        def step(self, action: Any) -> None:
+            agent = self.agent_selection
+            if action is not None and not (self.terminations[agent] or self.truncations[agent]):
+                par.check_action(agent, action)
+            super().step(action)
+
+    return CheckedAEC(parallel_to_aec(par))

@@ -748,3 +748,20 @@ def test_human_mode_frees_its_window_with_the_env() -> None:
     env.close()
     assert len(plt.get_fignums()) == before
     env.close()  # twice is fine
+
+
+def test_aec_refuses_a_bad_action_at_once_and_accepts_the_retry() -> None:
+    aec = swarm_env.env(scenario="paper_case_3")
+    aec.reset(seed=0)
+    first = aec.agent_selection
+    with pytest.raises(ValueError, match=f"actions\\['{first}'\\] must be finite"):
+        aec.step(np.array([np.nan, 0.0]))
+    assert aec.agent_selection == first  # nothing was stored: the same agent acts again
+    for _ in range(len(aec.agents)):
+        aec.step(np.zeros(2, np.float32))
+    assert aec.agent_selection == first  # a whole cycle went through
+    reference = swarm_env.parallel_env(scenario="paper_case_3")
+    reference.reset(seed=0)
+    reference.step({a: np.zeros(2) for a in reference.agents})
+    np.testing.assert_array_equal(aec.unwrapped.swarm_state.positions,
+                                  reference.swarm_state.positions)
