@@ -320,7 +320,8 @@ class CompactFormationEnv(ParallelEnv):
             )
         try:
             a = np.asarray(action)
-        except (ValueError, TypeError) as exc:
+        except (ValueError, TypeError, RuntimeError) as exc:
+            # Ragged lists, and tensors numpy cannot read (bfloat16, requiring grad).
             raise ValueError(
                 f"actions[{agent!r}] must be a real numeric array of shape (2,), got "
                 f"{action!r} ({exc})"

@@ -765,3 +765,19 @@ def test_aec_refuses_a_bad_action_at_once_and_accepts_the_retry() -> None:
     reference.step({a: np.zeros(2) for a in reference.agents})
     np.testing.assert_array_equal(aec.unwrapped.swarm_state.positions,
                                   reference.swarm_state.positions)
+
+
+@pytest.mark.parametrize("kind", ["bfloat16", "requires_grad"])
+def test_a_tensor_numpy_cannot_read_is_named(kind: str) -> None:
+    import torch
+
+    if kind == "bfloat16":
+        action = torch.zeros(2, dtype=torch.bfloat16)
+    else:
+        action = torch.zeros(2, requires_grad=True)
+    env = swarm_env.parallel_env(scenario="paper_case_3")
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"actions\['robot_0'\] must be a real numeric array"):
+        env.step({"robot_0": action})
+    # A plain tensor is read like any array.
+    env.step({"robot_0": torch.zeros(2)})
