@@ -9,7 +9,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -228,18 +228,10 @@ class EnvConfig:
                     f"positions are given, so scenario must be None or {CUSTOM_SCENARIO!r}, "
                     f"got scenario={self.scenario!r}"
                 )
-            try:
-                positions = np.asarray(self.positions, dtype=float)
-            except (ValueError, TypeError) as exc:
-                raise ValueError(
-                    f"positions must be an (N, 2) array of robot positions (m), got "
-                    f"{self.positions!r} ({exc})"
-                ) from None
-            if positions.ndim != 2 or positions.shape[-1] != 2:
-                raise ValueError(
-                    f"positions must be an (N, 2) array of robot positions (m), got shape "
-                    f"{positions.shape} ({self.positions!r})"
-                )
+            # Validates shape, finiteness and coincident points with named errors.
+            from swarm_env.scenarios import custom_scenario
+
+            positions = custom_scenario(self.positions, self.relays or ()).positions
             object.__setattr__(self, "positions", tuple(map(tuple, positions.tolist())))
             object.__setattr__(self, "scenario", CUSTOM_SCENARIO)
             if self.n_agents is not None and self.n_agents != len(positions):
@@ -247,10 +239,6 @@ class EnvConfig:
                     f"n_agents={self.n_agents!r} disagrees with the {len(positions)} positions "
                     "given"
                 )
-            # Validates shape, finiteness and coincident points with named errors.
-            from swarm_env.scenarios import custom_scenario
-
-            custom_scenario(positions, self.relays or ())
             return
         if self.scenario is None:
             object.__setattr__(self, "scenario", DEFAULT_SCENARIO)
@@ -289,18 +277,23 @@ def _check_int(name: str, value: Any, *, minimum: int) -> None:
         raise ValueError(f"{name} must be >= {minimum}, got {value!r}")
 
 
+def unknown_key_hints(keys: Iterable[Any], valid: Sequence[str], prefix: str = "") -> str:
+    """``'key' (did you mean 'close'?), ...`` for each of ``keys`` not in ``valid`` (or ``""``)."""
+    hints = []
+    for key in keys:
+        if key in valid:
+            continue
+        close = difflib.get_close_matches(str(key), valid, n=1)
+        hint = f" (did you mean {prefix + close[0]!r}?)" if close else ""
+        hints.append(f"{prefix + str(key)!r}{hint}")
+    return ", ".join(hints)
+
+
 def _reject_unknown(cls: type, kwargs: Mapping[str, Any], prefix: str = "") -> None:
     valid = [f.name for f in dataclasses.fields(cls)]
-    unknown = [k for k in kwargs if k not in valid]
-    if unknown:
-        hints = []
-        for key in unknown:
-            close = difflib.get_close_matches(key, valid, n=1)
-            hint = f" (did you mean {prefix + close[0]!r}?)" if close else ""
-            hints.append(f"{prefix + key!r}{hint}")
-        raise TypeError(
-            f"unknown config key(s): {', '.join(hints)}; valid keys: {', '.join(valid)}"
-        )
+    hints = unknown_key_hints(kwargs, valid, prefix)
+    if hints:
+        raise TypeError(f"unknown config key(s): {hints}; valid keys: {', '.join(valid)}")
 
 
 MAX_CYCLES_ALIAS = "max_cycles"

@@ -10,13 +10,15 @@ and each stage is a function here or in its own module, computed once per step a
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
+from functools import cached_property
 
 import numpy as np
 
 from swarm_env import links
-from swarm_env.config import EnvConfig
+from swarm_env.config import EnvConfig, unknown_key_hints
 from swarm_env.dynamics import integrate
 from swarm_env.geometry import HopTable, NeighborTable, Triplets, central_triplets, two_hop
 from swarm_env.metrics import Band, LostLinks, band_of, lost_links, step_metrics
@@ -53,7 +55,7 @@ class Sensed:
     hop: HopTable | None  # the two-hop table (two_hop observations only)
     band: Band
 
-    @property
+    @cached_property
     def protected(self) -> np.ndarray:
         """(B, N, K) bool: the slot's link is protected (:func:`swarm_env.links.protected`)."""
         return links.protected(self.phase, self.initial)
@@ -161,18 +163,10 @@ def check_reset_options(options: object) -> dict:
         return {}
     if not isinstance(options, dict):
         raise TypeError(f"options must be a dict or None, got {type(options).__name__}")
-    unknown = [key for key in options if key not in RESET_OPTIONS]
-    if unknown:
-        import difflib
-        import warnings
-
-        hints = []
-        for key in unknown:
-            close = difflib.get_close_matches(str(key), RESET_OPTIONS, n=1)
-            hints.append(f"{key!r}" + (f" (did you mean {close[0]!r}?)" if close else ""))
+    hints = unknown_key_hints(options, RESET_OPTIONS)
+    if hints:
         warnings.warn(
-            f"ignoring unknown reset option(s): {', '.join(hints)}; valid options: "
-            f"{', '.join(RESET_OPTIONS)}",
+            f"ignoring unknown reset option(s): {hints}; valid options: {', '.join(RESET_OPTIONS)}",
             UserWarning,
             stacklevel=3,
         )

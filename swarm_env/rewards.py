@@ -25,6 +25,7 @@ derivation and the measured ranking are in ``docs/reward.md``.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 
@@ -32,6 +33,9 @@ from swarm_env.config import RewardConfig
 from swarm_env.geometry import TARGET_ANGLE, NeighborTable
 from swarm_env.metrics import Band
 
+CONFIG_CACHE_SIZE: int = 64
+"""Reward configurations whose weight vectors are kept (reading them every step costs more than
+a term at small N)."""
 POTENTIAL_TERMS: tuple[str, ...] = ("band_links", "spacing", "angle")
 """Terms of the formation value Phi, in the order of the potential array's first axis."""
 EVENT_TERMS: tuple[str, ...] = ("links_lost", "effort")
@@ -144,9 +148,12 @@ def blend(values: np.ndarray, team_ratio: float) -> np.ndarray:
     return (1.0 - team_ratio) * values + team_ratio * mean
 
 
+@lru_cache(maxsize=CONFIG_CACHE_SIZE)
 def weights(reward: RewardConfig) -> np.ndarray:
-    """(T,) weights of :data:`TERM_NAMES`."""
-    return np.array([getattr(reward, name) for name in TERM_NAMES], float)
+    """(T,) read-only weights of :data:`TERM_NAMES`, built once per configuration."""
+    out = np.array([getattr(reward, name) for name in TERM_NAMES], float)
+    out.flags.writeable = False
+    return out
 
 
 def formation_value(

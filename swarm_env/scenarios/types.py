@@ -97,7 +97,7 @@ def validated_positions(positions: ArrayLike, arg: str) -> np.ndarray:
     except (TypeError, ValueError) as err:
         raise ValueError(f"{arg} must be an (N, 2) array of numbers in metres: {err}") from None
     if array.ndim != 2 or array.shape[1] != 2 or array.shape[0] < 1:
-        raise ValueError(f"{arg} must have shape (N, 2) with N >= 1, got shape {array.shape}")
+        raise ValueError(f"{arg} must be an (N, 2) array with N >= 1, got shape {array.shape}")
     bad = np.flatnonzero(~np.isfinite(array).all(axis=1))
     if bad.size:
         raise ValueError(
