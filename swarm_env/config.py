@@ -162,6 +162,32 @@ class EnvConfig:
     ``convergence_speed``."""
     convergence_speed: float = 1e-3
     """Speed threshold (m/s) for convergence."""
+    enforce_step_rule: bool = True
+    """Refuse configurations with ``2 * max_speed * dt >= eta - switch_tol``: beyond it one step
+    can carry a CONFINED link across psi's barrier, and Theorem 3.2's guarantee (no link lost) no
+    longer holds for the sampled system. False allows such steps (e.g. to study link loss)."""
+    position_noise_std: float = 0.0
+    """Fault: standard deviation (m) of the Gaussian noise on every relative position a robot
+    observes, its own measurements and those its neighbours report (the paper's "noise on
+    position measurements", Section 7); angles in the observation are measured from the noisy
+    vectors. Links, metrics and rewards use the true positions. 0 turns it off."""
+    d2_spread: float = 0.0
+    """Fault: robot i's sensing radius is drawn at reset as ``d2 * (1 + d2_spread * u_i)`` with
+    u_i uniform on [-1, 1] (the paper's "agents with varying radii", Section 7); a robot link
+    needs both robots in range, so it exists when ``|q_ij| <= min(r_i, r_j)`` (sensing is
+    symmetric by that rule: the weaker robot decides). In [0, 1); 0 turns it off."""
+    failure_rate: float = 0.0
+    """Fault: failures per robot per second (1/s). Each step a working robot fails with
+    probability ``1 - exp(-failure_rate * dt)``; it stops, its last step reports it terminated
+    and it leaves ``env.agents`` for the rest of the episode (PettingZoo's agents-leave
+    convention), staying in the world as a static obstacle: others still sense it, it sends no
+    one-hop reports, and the metrics count it (``metric/failed_agents`` says how many). 0 turns
+    it off."""
+    message_loss: float = 0.0
+    """Fault: probability in [0, 1] that a neighbour's one-hop report to a robot is lost in a
+    step: the fields that neighbour reports (the ``hop_*`` rows and its pair links in
+    ``two_hop``; ``nbr_shared``, ``nbr_degree``, ``nbr_band_*`` in ``local``) read empty for that
+    step. The link memory survives. 0 turns it off."""
     reward: RewardConfig = field(default_factory=RewardConfig)
     """Reward weights."""
 
@@ -216,10 +242,43 @@ class EnvConfig:
             raise ValueError(
                 f"observation must be one of {OBSERVATION_KINDS}, got {self.observation!r}"
             )
-        for name in ("terminate_on_collision", "terminate_on_convergence"):
+        self._check_faults()
+        if self.enforce_step_rule and not 2 * self.max_speed * self.dt < self.eta - self.switch_tol:
+            raise ValueError(
+                f"2 * max_speed * dt must be smaller than eta - switch_tol (a step must not carry "
+                f"a confined link across psi's barrier, Theorem 3.2), got max_speed="
+                f"{self.max_speed!r}, dt={self.dt!r}: {2 * self.max_speed * self.dt:g} >= "
+                f"{self.eta - self.switch_tol:g}; lower max_speed or dt, or pass "
+                "enforce_step_rule=False"
+            )
+        for name in ("terminate_on_collision", "terminate_on_convergence", "enforce_step_rule"):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise TypeError(f"{name} must be a bool, got {getattr(self, name)!r}")
         self._check_scenario()
+
+    def _check_faults(self) -> None:
+        for name in FAULT_FIELDS:
+            _check_real(name, getattr(self, name))
+            if getattr(self, name) < 0:
+                raise ValueError(f"{name} must be >= 0, got {getattr(self, name)!r}")
+        if not self.d2_spread < 1:
+            raise ValueError(
+                f"d2_spread must lie in [0, 1) (a fraction of d2), got {self.d2_spread!r}"
+            )
+        if not self.message_loss <= 1:
+            raise ValueError(
+                f"message_loss must lie in [0, 1] (a probability), got {self.message_loss!r}"
+            )
+
+    @property
+    def faults_on(self) -> bool:
+        """Any fault field is non-zero."""
+        return any(getattr(self, name) != 0 for name in FAULT_FIELDS)
+
+    @property
+    def max_d2(self) -> float:
+        """The largest robot sensing radius d2 can be drawn to (m): d2 * (1 + d2_spread)."""
+        return self.d2 * (1.0 + self.d2_spread)
 
     def _check_scenario(self) -> None:
         if self.positions is not None:
@@ -295,6 +354,9 @@ def _reject_unknown(cls: type, kwargs: Mapping[str, Any], prefix: str = "") -> N
     if hints:
         raise TypeError(f"unknown config key(s): {hints}; valid keys: {', '.join(valid)}")
 
+
+FAULT_FIELDS: tuple[str, ...] = ("position_noise_std", "d2_spread", "failure_rate", "message_loss")
+"""The fault fields of :class:`EnvConfig`, all off (0) by default."""
 
 MAX_CYCLES_ALIAS = "max_cycles"
 """PettingZoo's name for the truncation horizon, accepted by :func:`make_config` for

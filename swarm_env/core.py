@@ -17,10 +17,18 @@ from functools import cached_property
 
 import numpy as np
 
-from swarm_env import links
+from swarm_env import faults, links
 from swarm_env.config import EnvConfig, unknown_key_hints
 from swarm_env.dynamics import integrate
-from swarm_env.geometry import HopTable, NeighborTable, Triplets, central_triplets, two_hop
+from swarm_env.faults import StepFaults
+from swarm_env.geometry import (
+    HopTable,
+    NeighborTable,
+    Radius,
+    Triplets,
+    central_triplets,
+    two_hop,
+)
 from swarm_env.metrics import Band, LostLinks, band_of, lost_links, step_metrics
 from swarm_env.observations import ObservationLayout, build_local_observations, build_observations
 from swarm_env.rewards import compute_rewards, formation_value, potentials
@@ -42,6 +50,12 @@ class SwarmState:
     new_links_dropped: np.ndarray  # (B,) int64 distinct unprotected links dropped since reset
     dropped_pairs: np.ndarray  # (M, 3) int64 rows (copy, i, j), i < j, of those links, sorted
     potential: np.ndarray  # (B, T, N) float64 raw potentials (swarm_env.rewards.potentials)
+    radii: np.ndarray  # (B, N) float64 robot sensing radii (m): d2, or drawn (d2_spread)
+    alive: np.ndarray  # (B, N) bool, the robot has not failed (failure_rate)
+
+    def radius(self, config: EnvConfig) -> Radius:
+        """The sensing radius the geometry reads: d2, or the per-robot radii when drawn."""
+        return self.radii if config.d2_spread else config.d2
 
 
 @dataclass(frozen=True)
@@ -73,6 +87,7 @@ class Outcome:
     speeds: np.ndarray  # (B, N) commanded speeds (m/s)
     terminated: np.ndarray  # (B,) bool
     truncated: np.ndarray  # (B,) bool
+    failed: np.ndarray | None = None  # (B, N) bool, robots that failed this step (None: none)
 
     @property
     def table(self) -> NeighborTable:
@@ -142,7 +157,7 @@ def make_spec(config: EnvConfig) -> Spec:
 
 def make_layout(config: EnvConfig, relay_ranges: np.ndarray) -> ObservationLayout:
     """The observation layout for a configuration and its relays."""
-    bound = max([config.d2, *np.asarray(relay_ranges, float).tolist()])
+    bound = max([config.max_d2, *np.asarray(relay_ranges, float).tolist()])
     return ObservationLayout(
         max_neighbors=config.max_neighbors, position_bound=bound, kind=config.observation
     )
@@ -185,10 +200,15 @@ def sense(
     relay_positions: np.ndarray,
     relay_ranges: np.ndarray,
     prev: SwarmState | None,
+    radius: Radius | None = None,
 ) -> Sensed:
-    """Neighbour tables, the link memory carried from ``prev`` (None at reset), triplets, band."""
+    """Neighbour tables, the link memory carried from ``prev`` (None at reset), triplets, band.
+
+    ``radius`` is the robots' sensing radius (:data:`swarm_env.geometry.Radius`), d2 when None.
+    """
+    radius = config.d2 if radius is None else radius
     table = neighbor_table_auto(
-        positions, relay_positions, relay_ranges, config.d2, config.max_neighbors
+        positions, relay_positions, relay_ranges, radius, config.max_neighbors
     )
     if prev is None:
         phase = links.initial_phase(table.beta, table.robot, config.d1, config.switch_tol)
@@ -200,9 +220,9 @@ def sense(
         )
     hop = None
     if config.observation == "two_hop":
-        triplets, hop = two_hop(positions, relay_positions, relay_ranges, table, phase, config.d2)
+        triplets, hop = two_hop(positions, relay_positions, relay_ranges, table, phase, radius)
     else:
-        triplets = central_triplets(positions, table, config.d2)
+        triplets = central_triplets(positions, table, radius)
     band = band_of(table, config.d1, config.eta)
     return Sensed(table=table, phase=phase, initial=initial, triplets=triplets, hop=hop, band=band)
 
@@ -219,6 +239,38 @@ def observe(
         layout, sensed.table, sensed.phase, sensed.protected, sensed.triplets,
         sensed.band.link, sensed.band.triangles_per_robot, out=out,
     )
+
+
+def observe_with_faults(
+    spec: Spec,
+    state: SwarmState,
+    sensed: Sensed,
+    draws: StepFaults | None,
+    out: np.ndarray | None = None,
+) -> np.ndarray:
+    """:func:`observe` through the faults (:mod:`swarm_env.faults`): each robot's measurements
+    carry its noise (angles measured from the noisy vectors), and the reports of lost messages
+    and of failed robots read empty."""
+    noise = None if draws is None else draws.noise
+    if noise is not None:
+        table = sensed.table
+        seen = replace(
+            table, rel=faults.measured(table.rel, table.valid, noise, spec.layout.position_bound)
+        )
+        triplets, hop = sensed.triplets, sensed.hop
+        if spec.layout.kind == "two_hop":
+            triplets, hop = two_hop(
+                state.positions, state.relay_positions, spec.relay_ranges, seen, sensed.phase,
+                state.radius(spec.config),
+            )
+        sensed = replace(sensed, table=seen, triplets=triplets, hop=hop)
+    obs = observe(spec.layout, sensed, out)
+    silent = faults.silent_slots(
+        sensed.table.ids, sensed.table.robot, state.alive, None if draws is None else draws.lost
+    )
+    if silent is not None:
+        faults.drop_reports(spec.layout, obs, silent)
+    return obs
 
 
 def _record_drops(
@@ -265,14 +317,33 @@ def terminal(
 
 # -- reset and step -------------------------------------------------------------------------------
 def reset(
-    spec: Spec, positions: np.ndarray, relay_positions: np.ndarray
+    spec: Spec,
+    positions: np.ndarray,
+    relay_positions: np.ndarray,
+    *,
+    radii: np.ndarray | None = None,
+    draws: StepFaults | None = None,
 ) -> tuple[SwarmState, Outcome]:
-    """Initial state and observations from start positions (B, N, 2) and relays (B, R, 2)."""
+    """Initial state and observations from start positions (B, N, 2) and relays (B, R, 2).
+
+    Args:
+        spec: the shared spec.
+        positions: (B, N, 2) robot start positions (m).
+        relay_positions: (B, R, 2) relay positions (m).
+        radii: (B, N) per-robot sensing radii (m) drawn by :func:`swarm_env.faults.draw_radii`;
+            None: every robot senses to d2.
+        draws: the first observation's fault draws (:func:`swarm_env.faults.draw_step` without
+            failures); None when no such fault is on.
+    """
     config = spec.config
     positions = np.array(positions, dtype=float)
     relay_positions = np.array(relay_positions, dtype=float)
-    sensed = sense(config, positions, relay_positions, spec.relay_ranges, None)
     batch, n = positions.shape[:2]
+    if radii is None:
+        radii = np.full((batch, n), config.d2)
+    radii = np.array(radii, dtype=float)
+    radius = radii if config.d2_spread else config.d2
+    sensed = sense(config, positions, relay_positions, spec.relay_ranges, None, radius)
     zeros_b = np.zeros(batch, np.int64)
     state = SwarmState(
         positions=positions,
@@ -287,10 +358,16 @@ def reset(
         potential=potentials(
             sensed.table, sensed.band, sensed.protected, config.d1, config.eta
         ),
+        radii=radii,
+        alive=np.ones((batch, n), bool),
     )
     zeros = np.zeros((batch, n))
     outcome = Outcome(
-        obs=observe(spec.layout, sensed),
+        obs=(
+            observe_with_faults(spec, state, sensed, draws)
+            if config.faults_on
+            else observe(spec.layout, sensed)
+        ),
         sensed=sensed,
         metrics=step_metrics(
             sensed.table, sensed.triplets, sensed.band, state.links_lost, state.new_links_dropped
@@ -305,26 +382,43 @@ def reset(
 
 
 def step(
-    spec: Spec, state: SwarmState, actions: np.ndarray, *, obs_out: np.ndarray | None = None
+    spec: Spec,
+    state: SwarmState,
+    actions: np.ndarray,
+    *,
+    obs_out: np.ndarray | None = None,
+    draws: StepFaults | None = None,
 ) -> tuple[SwarmState, Outcome]:
     """Advance every copy by one env step.
 
     Args:
         spec: the shared spec (configuration, relays, layout).
         state: current state.
-        actions: (B, N, 2) finite normalised actions (clipped to [-1, 1] here).
+        actions: (B, N, 2) finite normalised actions (clipped to [-1, 1] here); failed robots'
+            are ignored (they stay still).
         obs_out: optional caller-owned (B, N, D) float32 C-contiguous array the observations are
             written into.
+        draws: this step's fault draws (:func:`swarm_env.faults.draw_step`); None when no
+            per-step fault is on.
     """
     config = spec.config
     actions = np.clip(actions, -1.0, 1.0)
+    alive, failed = state.alive, None
+    if draws is not None and draws.failing is not None:
+        failed = draws.failing & alive
+        alive = alive & ~failed
+    all_alive = bool(alive.all())
+    if not all_alive:
+        # A failed robot stops at once, the step it fails included.
+        actions = np.where(alive[..., None], actions, 0.0)
     velocities = config.max_speed * actions
     positions = transition(config, state.positions, velocities)
-    sensed = sense(config, positions, state.relay_positions, spec.relay_ranges, state)
+    radius = state.radius(config)
+    sensed = sense(config, positions, state.relay_positions, spec.relay_ranges, state, radius)
     prev_robot = (state.link_ids >= 0) & (state.link_ids < positions.shape[1])
     lost: LostLinks = lost_links(
         positions, state.link_ids, prev_robot,
-        links.protected(state.link_phase, state.link_initial), config.d2,
+        links.protected(state.link_phase, state.link_initial), radius,
     )
     dropped_count, dropped_pairs = _record_drops(state, lost.dropped)
     potential = potentials(sensed.table, sensed.band, sensed.protected, config.d1, config.eta)
@@ -339,9 +433,12 @@ def step(
         new_links_dropped=dropped_count,
         dropped_pairs=dropped_pairs,
         potential=potential,
+        radii=state.radii,
+        alive=alive,
     )
     metrics = step_metrics(
-        sensed.table, sensed.triplets, sensed.band, new_state.links_lost, dropped_count
+        sensed.table, sensed.triplets, sensed.band, new_state.links_lost, dropped_count,
+        None if all_alive else (~alive).sum(axis=-1),
     )
     rewards, terms = compute_rewards(
         config.reward,
@@ -352,8 +449,14 @@ def step(
     )
     speeds = np.linalg.norm(velocities, axis=-1)
     terminated, truncated = terminal(config, metrics, speeds, new_state.steps)
+    if failed is not None:
+        terminated = terminated | ~alive.any(axis=-1)
     outcome = Outcome(
-        obs=observe(spec.layout, sensed, obs_out),
+        obs=(
+            observe_with_faults(spec, new_state, sensed, draws, obs_out)
+            if config.faults_on
+            else observe(spec.layout, sensed, obs_out)
+        ),
         sensed=sensed,
         metrics=metrics,
         rewards=rewards,
@@ -361,6 +464,7 @@ def step(
         speeds=speeds,
         terminated=terminated,
         truncated=truncated,
+        failed=failed,
     )
     return new_state, outcome
 

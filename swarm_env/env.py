@@ -10,7 +10,7 @@ import gymnasium
 import numpy as np
 from pettingzoo import ParallelEnv
 
-from swarm_env import core
+from swarm_env import core, faults
 from swarm_env.config import EnvConfig, make_config
 from swarm_env.metrics import graph_metrics
 from swarm_env.scenarios import custom_scenario
@@ -95,10 +95,22 @@ class CompactFormationEnv(ParallelEnv):
     The configured scenario (:mod:`swarm_env.scenarios`): the paper's Cases 1–5, ``random_cluster``,
     ``chain``, ``star``, or user-given positions; generated ones draw from the env's generator.
 
+    ## Faults
+    All off by default (:class:`swarm_env.config.EnvConfig` documents units and ranges):
+    ``position_noise_std`` adds Gaussian noise to every observed relative position, the
+    neighbours' reports included (angles are measured from the noisy vectors); ``d2_spread``
+    draws each robot's sensing radius at reset, a link needing both robots in range;
+    ``failure_rate`` makes robots fail: a failing robot stops, reports ``terminated`` once and
+    leaves ``agents``, staying in the world as a static obstacle that sends no reports (actions
+    for it are refused; ``metric/failed_agents`` counts them); ``message_loss`` drops each
+    neighbour's one-hop report with that probability per step. Every draw comes from the env's
+    generator, so seeded episodes replay exactly.
+
     ## Episode end
     Truncation after ``max_steps``. Optional termination on collision (two robots closer than
     ``collision_distance``) or on convergence (every commanded speed below ``convergence_speed``),
-    both off by default. The agents list empties when the episode ends.
+    both off by default, and termination once every robot has failed. The agents list empties
+    when the episode ends.
 
     ## Arguments
     ``CompactFormationEnv(config=None, render_mode=None, **config_fields)``; see
@@ -178,7 +190,14 @@ class CompactFormationEnv(ParallelEnv):
                     f"expected ({self.n_agents}, 2)"
                 )
         relay_positions = np.array([r.position for r in scenario.relays], float).reshape(1, -1, 2)
-        self._state, self._outcome = core.reset(self.spec, positions[None], relay_positions)
+        rngs = [self._rng]
+        self._state, self._outcome = core.reset(
+            self.spec,
+            positions[None],
+            relay_positions,
+            radii=faults.draw_radii(self.config, rngs, self.n_agents),
+            draws=faults.draw_step(self.config, rngs, self.n_agents, failures=False),
+        )
         self.agents = list(self.possible_agents)
         return self._obs_dict(), self._infos()
 
@@ -197,15 +216,22 @@ class CompactFormationEnv(ParallelEnv):
         if not self.agents:
             raise RuntimeError("the episode has ended; call reset()")
         action_array = self._action_array(actions)
-        self._state, self._outcome = core.step(self.spec, self._state, action_array)
+        draws = faults.draw_step(self.config, [self._rng], self.n_agents)
+        self._state, self._outcome = core.step(self.spec, self._state, action_array, draws=draws)
         out = self._outcome
         terminated, truncated = bool(out.terminated[0]), bool(out.truncated[0])
-        rewards = dict(zip(self.agents, out.rewards[0].tolist(), strict=True))
+        rewards = dict(zip(self.agents, self._live_values(out.rewards[0]), strict=True))
         terminations = dict.fromkeys(self.agents, terminated)
         truncations = dict.fromkeys(self.agents, truncated)
         obs, infos = self._obs_dict(), self._infos()
         if terminated or truncated:
             self.agents = []
+        elif out.failed is not None and out.failed.any():
+            # Robots that failed this step report it once, then leave the episode.
+            for i in np.flatnonzero(out.failed[0]):
+                terminations[self.possible_agents[i]] = True
+            alive = self._state.alive[0]
+            self.agents = [a for a in self.agents if alive[self._index[a]]]
         if self.render_mode == "human":
             self.render()
         return obs, rewards, terminations, truncations, infos
@@ -300,6 +326,14 @@ class CompactFormationEnv(ParallelEnv):
         if not isinstance(actions, dict):
             raise TypeError(f"actions must be a dict agent -> action, got {type(actions).__name__}")
         out = np.zeros((1, self.n_agents, 2))
+        if len(self.agents) < self.n_agents:
+            left = [a for a in actions if a in self._index and a not in set(self.agents)]
+            if left:
+                raise ValueError(
+                    f"actions has keys for agents that have left the episode (failed): "
+                    f"{', '.join(map(str, left))}; expected keys among the live agents "
+                    f"{', '.join(self.agents)}"
+                )
         if self._fill_valid_actions(actions, out):
             return out
         for agent, action in actions.items():
@@ -369,6 +403,11 @@ class CompactFormationEnv(ParallelEnv):
         if len(self.agents) == self.n_agents:
             return None
         return [self._index[agent] for agent in self.agents]
+
+    def _live_values(self, values: np.ndarray) -> list:
+        """``values`` (N,) of the live agents, in ``self.agents`` order, as Python scalars."""
+        rows = self._live_rows()
+        return values.tolist() if rows is None else values[rows].tolist()
 
     def _obs_dict(self) -> dict[str, np.ndarray]:
         obs = self._outcome.obs[0]

@@ -26,6 +26,22 @@ CONSTANT_CACHE_SIZE: int = 64
 """Configurations whose constant masks and radii are kept (they cost more to build than to use)."""
 
 
+Radius = float | np.ndarray
+"""A robot sensing radius d2 (m): one float for every robot, or a (B, N) array of per-robot radii
+(``EnvConfig.d2_spread``), where a robot link needs both robots in range (``min(r_i, r_j)``)."""
+
+
+def pair_radius_sq(d2: Radius, b: np.ndarray, i: np.ndarray, j: np.ndarray) -> float | np.ndarray:
+    """Squared link radius of robot pairs (copy ``b``, robots ``i`` and ``j``), elementwise.
+
+    ``d2 * d2`` for a shared radius, else ``min(r_i, r_j)^2``.
+    """
+    if np.ndim(d2) == 0:
+        return d2 * d2
+    r = np.minimum(d2[b, i], d2[b, j])
+    return r * r
+
+
 def angle_error(theta: np.ndarray) -> np.ndarray:
     """| |theta| - pi/3 | (rad), the compactness error of a triplet."""
     return np.abs(np.abs(theta) - TARGET_ANGLE)
@@ -87,7 +103,7 @@ def neighbor_table(
     positions: np.ndarray,
     relay_positions: np.ndarray,
     relay_ranges: np.ndarray,
-    d2: float,
+    d2: Radius,
     max_neighbors: int,
 ) -> NeighborTable:
     """Neighbour tables by the dense O(N^2) path.
@@ -96,7 +112,7 @@ def neighbor_table(
         positions: (B, N, 2) robot positions (m).
         relay_positions: (B, R, 2) relay positions (m).
         relay_ranges: (R,) relay communication ranges (m).
-        d2: sensing radius (m).
+        d2: sensing radius (m), or (B, N) per-robot radii (:data:`Radius`).
         max_neighbors: slots K per robot.
 
     Returns:
@@ -158,9 +174,18 @@ def gather_rows(values: np.ndarray, ids: np.ndarray) -> np.ndarray:
     return values[batch, ids]
 
 
-def _radius_sq(n: int, relay_ranges: np.ndarray, d2: float) -> np.ndarray:
-    """(N + R,) squared link radius of each node: d2^2 for robots, range^2 for relays."""
-    return _radius_sq_of(n, tuple(np.asarray(relay_ranges, float).tolist()), d2)
+def _radius_sq(n: int, relay_ranges: np.ndarray, d2: Radius) -> np.ndarray:
+    """Squared link radius of each robot row and node column: (N + R,) for a shared d2 (d2^2 for
+    robots, range^2 for relays); (B, N, N + R) for per-robot radii (min(r_i, r_j)^2 between
+    robots)."""
+    if np.ndim(d2) == 0:
+        return _radius_sq_of(n, tuple(np.asarray(relay_ranges, float).tolist()), d2)
+    r = np.asarray(d2, float)
+    pair = np.minimum(r[:, :, None], r[:, None, :])
+    relay = np.broadcast_to(
+        np.asarray(relay_ranges, float) ** 2, (r.shape[0], n, len(relay_ranges))
+    )
+    return np.concatenate([pair * pair, relay], axis=-1)
 
 
 @lru_cache(maxsize=CONSTANT_CACHE_SIZE)
@@ -316,13 +341,13 @@ class Triplets:
         return self.complete.sum(axis=(-1, -2))
 
 
-def central_triplets(positions: np.ndarray, table: NeighborTable, d2: float) -> Triplets:
+def central_triplets(positions: np.ndarray, table: NeighborTable, d2: Radius) -> Triplets:
     """Classify every ordered slot pair of each robot's table as a triplet centred on it.
 
     Args:
         positions: (B, N, 2) robot positions (m).
         table: the neighbour table.
-        d2: sensing radius (m).
+        d2: sensing radius (m) or per-robot radii (:data:`Radius`).
     """
     rows, slots = pair_slots(table)
     return _triplets(positions, table, d2, rows, slots, slot_angles(table))
@@ -331,7 +356,7 @@ def central_triplets(positions: np.ndarray, table: NeighborTable, d2: float) -> 
 def _triplets(
     positions: np.ndarray,
     table: NeighborTable,
-    d2: float,
+    d2: Radius,
     rows: np.ndarray,
     slots: np.ndarray,
     angles: np.ndarray,
@@ -351,8 +376,11 @@ def _triplets(
         b, c = np.nonzero(near.any(axis=-1))
         f, s, t = np.nonzero(pair[b, c] & ~complete[b, c] & near[b, c][..., :, None])
         b, c = b[f], c[f]
-        diff = positions[b, table.ids[b, c, t]] - positions[b, table.ids[b, c, s]]
-        complete[b, c, s, t] = np.einsum("...k,...k->...", diff, diff) <= d2 * d2
+        ends_s, ends_t = table.ids[b, c, s], table.ids[b, c, t]
+        diff = positions[b, ends_t] - positions[b, ends_s]
+        complete[b, c, s, t] = np.einsum("...k,...k->...", diff, diff) <= pair_radius_sq(
+            d2, b, ends_s, ends_t
+        )
     return Triplets(theta=np.where(pair, angles, 0.0), pair=pair, complete=complete)
 
 
@@ -447,7 +475,7 @@ def two_hop(
     relay_ranges: np.ndarray,
     table: NeighborTable,
     phase: np.ndarray,
-    d2: float,
+    d2: Radius,
 ) -> tuple[Triplets, HopTable]:
     """The triplets centred on every robot and its 2-hop view, sharing their lookups and angles.
 
@@ -459,7 +487,7 @@ def two_hop(
         relay_ranges: (R,) relay ranges (m).
         table: the neighbour table.
         phase: (B, N, K) int8 link phases of the table's slots.
-        d2: sensing radius (m).
+        d2: sensing radius (m) or per-robot radii (:data:`Radius`).
 
     Returns:
         The :class:`Triplets` (as :func:`central_triplets`) and the :class:`HopTable`.
@@ -477,7 +505,7 @@ def _hop(
     relay_ranges: np.ndarray,
     table: NeighborTable,
     phase: np.ndarray,
-    d2: float,
+    d2: Radius,
     rows: np.ndarray,
     slots: np.ndarray,
     angles: np.ndarray,
@@ -523,7 +551,10 @@ def _hop(
         b, c, kk = b[f], c[f], ids[f, s, t]
         diff = node_positions(positions, relay_positions)[b, kk] - positions[b, c]
         beta = np.einsum("...k,...k->...", diff, diff)
-        linked[b, c, s, t] = beta <= _radius_sq(n, relay_ranges, d2)[kk]
+        if np.ndim(d2) == 0:
+            linked[b, c, s, t] = beta <= _radius_sq(n, relay_ranges, d2)[kk]
+        else:
+            linked[b, c, s, t] = beta <= _radius_sq(n, relay_ranges, d2)[b, c, kk]
     pair_slot = slots[..., :k_slots] * robot[:, :, None, :]  # robot t only
     return HopTable(
         rows=rows,

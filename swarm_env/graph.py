@@ -175,7 +175,7 @@ def node_edges(
     robot_positions: np.ndarray,
     relay_positions: np.ndarray,
     relay_ranges: np.ndarray,
-    d2: float,
+    d2: float | np.ndarray,
     *,
     method: EdgeMethod = "auto",
 ) -> np.ndarray:
@@ -190,7 +190,8 @@ def node_edges(
         robot_positions: ``(N, 2)`` robot positions (m).
         relay_positions: ``(R, 2)`` relay positions (m) (``R`` may be 0).
         relay_ranges: ``(R,)`` relay communication ranges (m), ``>= 0``.
-        d2: sensing radius (m), ``> 0``.
+        d2: sensing radius (m), ``> 0``, or ``(N,)`` per-robot radii: robots i and j are then
+            linked when ``beta_ij <= min(r_i, r_j)**2``.
         method: robot-robot pair search: ``"dense"`` (all pairs), ``"kdtree"``
             (``scipy.spatial.cKDTree``) or ``"auto"`` (dense up to `DENSE_PAIRS_MAX_ROBOTS`
             robots). All methods return identical arrays.
@@ -212,15 +213,28 @@ def node_edges(
         )
     if not np.all(np.isfinite(ranges)) or np.any(ranges < 0.0):
         raise ValueError(f"relay_ranges must be finite and >= 0 m, got {ranges.tolist()}.")
-    if not np.isfinite(d2) or d2 <= 0.0:
+    radii = np.asarray(d2, dtype=np.float64)
+    if radii.ndim not in (0, 1) or (radii.ndim == 1 and radii.shape != (robots.shape[0],)):
+        raise ValueError(
+            f"d2 must be a radius or one radius per robot, shape ({robots.shape[0]},), got "
+            f"shape {radii.shape}."
+        )
+    if not np.all(np.isfinite(radii)) or np.any(radii <= 0.0):
         raise ValueError(f"d2 must be a finite radius > 0 m, got {d2!r}.")
     if method not in ("auto", "dense", "kdtree"):
         raise ValueError(f"method must be 'auto', 'dense' or 'kdtree', got {method!r}.")
-    d2 = float(d2)
 
     n_robots = robots.shape[0]
     use_dense = method == "dense" or (method == "auto" and n_robots <= DENSE_PAIRS_MAX_ROBOTS)
-    robot_pairs = (_robot_pairs_dense if use_dense else _robot_pairs_kdtree)(robots, d2)
+    pair_search = _robot_pairs_dense if use_dense else _robot_pairs_kdtree
+    if radii.ndim == 0:
+        robot_pairs = pair_search(robots, float(radii))
+    else:
+        # Candidates within the largest radius, kept where the weaker robot reaches.
+        robot_pairs = pair_search(robots, float(radii.max(initial=1.0)))
+        i, j = robot_pairs[:, 0], robot_pairs[:, 1]
+        reach = np.minimum(radii[i], radii[j])
+        robot_pairs = robot_pairs[_squared_distances(robots[i], robots[j]) <= reach * reach]
     if relays.shape[0] == 0:
         return robot_pairs
 

@@ -20,6 +20,7 @@ from swarm_env import graph
 from swarm_env.geometry import (  # noqa: F401
     TARGET_ANGLE,
     NeighborTable,
+    Radius,
     Triplets,
     angle_error,
     gather_rows,
@@ -44,6 +45,7 @@ STEP_METRICS: tuple[str, ...] = (
     "mean_degree",
     "min_distance",
     "overflow",
+    "failed_agents",
 )
 """Team metrics computed every step (each a (B,) array); see :func:`step_metrics`."""
 GRAPH_METRICS: tuple[str, ...] = (
@@ -137,7 +139,7 @@ def lost_links(
     prev_ids: np.ndarray,
     prev_robot: np.ndarray,
     prev_protected: np.ndarray,
-    d2: float,
+    d2: Radius,
 ) -> LostLinks:
     """Robot–robot links of the previous tables that are now longer than d2, by kind.
 
@@ -146,14 +148,19 @@ def lost_links(
         prev_ids: (B, N, K) previous neighbour ids.
         prev_robot: (B, N, K) bool, previous slot held a robot.
         prev_protected: (B, N, K) bool, that link was protected (:func:`swarm_env.links.protected`).
-        d2: sensing radius (m).
+        d2: sensing radius (m) or per-robot radii (:data:`swarm_env.geometry.Radius`).
 
     An undirected link is counted once even when only one end had it in its table; it is
     protected when either end's memory says so.
     """
     j = np.where(prev_robot, prev_ids, 0)
     diff = gather_rows(positions, j) - positions[:, :, None, :]
-    lost = prev_robot & (np.einsum("...k,...k->...", diff, diff) > d2 * d2)
+    if np.ndim(d2) == 0:
+        radius_sq = d2 * d2
+    else:
+        r = np.minimum(d2[:, :, None], gather_rows(d2, j))
+        radius_sq = r * r
+    lost = prev_robot & (np.einsum("...k,...k->...", diff, diff) > radius_sq)
     batch, n = positions.shape[:2]
     per_robot = np.zeros((batch, n), np.int64)
     if not lost.any():
@@ -182,6 +189,7 @@ def step_metrics(
     band: Band,
     links_lost_total: np.ndarray,
     new_links_dropped_total: np.ndarray,
+    failed_agents: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
     """The per-step team metrics (:data:`STEP_METRICS`).
 
@@ -191,6 +199,7 @@ def step_metrics(
         band: the in-band links and triangles (:func:`band_of`).
         links_lost_total: (B,) protected links lost since reset.
         new_links_dropped_total: (B,) distinct unprotected links dropped since reset.
+        failed_agents: (B,) robots failed since reset (``EnvConfig.failure_rate``); None for 0.
 
     Returns:
         ``links`` robot–robot links within d2; ``band_links`` those in (d1 - eta, d1 + eta);
@@ -205,8 +214,9 @@ def step_metrics(
         reset (links held since reset or CONFINED: Theorem 3.2's claim); ``new_links_dropped``
         distinct NEW links that appeared and broke again, each pair counted once an episode;
         ``mean_degree`` robot neighbours per robot; ``min_distance`` between two robots (m, inf
-        for one robot); ``overflow`` nodes in range left out of the tables. Counts read from the
-        tables are exact while ``overflow`` is 0.
+        for one robot); ``overflow`` nodes in range left out of the tables; ``failed_agents``
+        robots that have failed (they stay in the world as static nodes and every other metric
+        counts them as robots). Counts read from the tables are exact while ``overflow`` is 0.
     """
     degree = table.degree
     n = degree.shape[-1]
@@ -233,6 +243,11 @@ def step_metrics(
         "mean_degree": _mean_last(degree),
         "min_distance": table.nearest.min(axis=-1),
         "overflow": table.overflow.sum(axis=-1),
+        "failed_agents": (
+            np.zeros(degree.shape[0], np.int64)
+            if failed_agents is None
+            else np.asarray(failed_agents, np.int64)
+        ),
     }
 
 

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from swarm_env.geometry import EMPTY, NeighborTable, neighbor_table, node_positions
+from swarm_env.geometry import EMPTY, NeighborTable, Radius, neighbor_table, node_positions
 
 KDTREE_MIN_ROBOTS_BY_BATCH: tuple[tuple[int, int], ...] = (
     (1, 72),
@@ -93,7 +93,7 @@ def _entries_in_range(
     positions: np.ndarray,
     relay_positions: np.ndarray,
     relay_ranges: np.ndarray,
-    d2: float,
+    d2: Radius,
     trees: list[cKDTree],
 ) -> _Entries:
     """The tree's candidates plus every relay in range, re-tested by the dense path's formulas."""
@@ -103,8 +103,9 @@ def _entries_in_range(
     # Candidates as sorted keys row * (N + R) + node id: one integer sort puts them in
     # (row, node id) order.
     keys = []
+    shared = np.ndim(d2) == 0
     for b, tree in enumerate(trees):
-        pairs = _robot_pairs(tree, d2) + b * n
+        pairs = _robot_pairs(tree, d2 if shared else float(d2[b].max())) + b * n
         keys.append(pairs[:, 0] * n_nodes + (pairs[:, 1] - b * n))
         keys.append(pairs[:, 1] * n_nodes + (pairs[:, 0] - b * n))
     # Relays: a dense (B, N, R) test, R being small; the same formulas as the dense path.
@@ -118,7 +119,13 @@ def _entries_in_range(
     q = nodes[rows // n, cols] - positions.reshape(-1, 2)[rows]
     beta = np.einsum("...k,...k->...", q, q)
     is_robot = cols < n
-    keep = ~is_robot | (beta <= d2 * d2)
+    if shared:
+        radius_sq = d2 * d2
+    else:
+        radii = np.asarray(d2, float).reshape(-1)
+        reach = np.minimum(radii[rows], radii[(rows // n) * n + np.minimum(cols, n - 1)])
+        radius_sq = reach * reach
+    keep = ~is_robot | (beta <= radius_sq)
     return _Entries(rows[keep], cols[keep], q[keep], beta[keep], is_robot[keep])
 
 
@@ -171,11 +178,13 @@ def _nearest(
     degree: np.ndarray,
     positions: np.ndarray,
     trees: list[cKDTree],
+    shared_radius: bool = True,
 ) -> np.ndarray:
     """(B * N,) distance from each robot to its closest other robot (m), inf when N == 1.
 
-    Robots beyond d2 are farther than any robot within it, so a row's nearest robot is its
-    closest robot entry whenever it has one; isolated robots ask the tree.
+    With one shared radius, robots beyond d2 are farther than any robot within it, so a row's
+    nearest robot is its closest robot entry whenever it has one; isolated robots ask the tree.
+    With per-robot radii a closer robot may be out of a pair's reach, so every robot asks.
     """
     n = positions.shape[1]
     robot_beta = padded_beta.copy()
@@ -184,7 +193,7 @@ def _nearest(
     nearest_beta = robot_beta.min(axis=-1)
     if n == 1:
         return nearest_beta
-    isolated = np.flatnonzero(degree == 0)
+    isolated = np.flatnonzero(degree == 0) if shared_radius else np.arange(degree.shape[0])
     for b in np.unique(isolated // n):
         here = isolated[isolated // n == b]
         nearest_beta[here] = _isolated_nearest_beta(trees[b], positions[b], here - b * n)
@@ -195,7 +204,7 @@ def neighbor_table_kdtree(
     positions: np.ndarray,
     relay_positions: np.ndarray,
     relay_ranges: np.ndarray,
-    d2: float,
+    d2: Radius,
     max_neighbors: int,
 ) -> NeighborTable:
     """Neighbour tables through a k-d tree per copy, identical to the dense path.
@@ -204,7 +213,7 @@ def neighbor_table_kdtree(
         positions: (B, N, 2) robot positions (m).
         relay_positions: (B, R, 2) relay positions (m).
         relay_ranges: (R,) relay communication ranges (m).
-        d2: sensing radius (m).
+        d2: sensing radius (m) or (B, N) per-robot radii (:data:`swarm_env.geometry.Radius`).
         max_neighbors: slots K per robot.
 
     Returns:
@@ -220,7 +229,9 @@ def neighbor_table_kdtree(
     degree = np.bincount(entries.rows[entries.is_robot], minlength=batch * n)
     padded_beta, padded_index, column = _padded(entries, n_in_range)
     slots = _closest_first(entries, padded_beta, padded_index, max_neighbors)
-    nearest = _nearest(entries, padded_beta, column, degree, positions, trees)
+    nearest = _nearest(
+        entries, padded_beta, column, degree, positions, trees, np.ndim(d2) == 0
+    )
     shape = (batch, n, max_neighbors)
     return NeighborTable(
         ids=slots["ids"].reshape(shape),
@@ -243,7 +254,7 @@ def neighbor_table_auto(
     positions: np.ndarray,
     relay_positions: np.ndarray,
     relay_ranges: np.ndarray,
-    d2: float,
+    d2: Radius,
     max_neighbors: int,
 ) -> NeighborTable:
     """Neighbour tables by the faster path: dense for few robots, else k-d tree.

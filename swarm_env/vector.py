@@ -13,7 +13,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 
-from swarm_env import core
+from swarm_env import core, faults
 from swarm_env.config import EnvConfig, make_config
 from swarm_env.metrics import graph_metrics
 from swarm_env.scenarios import custom_scenario
@@ -24,6 +24,10 @@ FINAL_INFO_KEY = "final_info"
 """``infos`` key of the infos of the step that ended those episodes."""
 MASK_PREFIX = "_"
 """Prefix of the (B,) bool mask that goes with ``final_obs`` / ``final_info`` (Gymnasium's)."""
+ACTIVE_KEY = "active"
+"""``infos`` key of the (B, N) bool mask of the robots that have not failed (only with
+``failure_rate > 0``): a failed robot's actions are ignored and its rows are a static
+obstacle's."""
 ACTION_DIM: int = 2
 """A robot's action: a planar velocity."""
 
@@ -123,9 +127,8 @@ class BatchEnv:
                     f"({self.n_agents}, 2) or ({self.num_envs}, {self.n_agents}, 2)"
                 )
         copies = np.arange(self.num_envs)
-        positions, relay_positions = self._starts(copies, override)
-        self._state, first = core.reset(self.spec, positions, relay_positions)
-        return first.obs, _info_arrays(first)
+        self._state, first = self._reset_copies(copies, override)
+        return first.obs, self._info_arrays(first, self._state)
 
     def step(
         self, actions: np.ndarray, *, out: np.ndarray | None = None
@@ -145,8 +148,9 @@ class BatchEnv:
         if self._state is None:
             raise RuntimeError("call reset() before step()")
         action_array = self._check_actions(actions)
-        state, result = core.step(self.spec, self._state, action_array, obs_out=out)
-        obs, infos = result.obs, _info_arrays(result)
+        draws = faults.draw_step(self.config, self._rngs, self.n_agents)
+        state, result = core.step(self.spec, self._state, action_array, obs_out=out, draws=draws)
+        obs, infos = result.obs, self._info_arrays(result, state)
         done = result.terminated | result.truncated
         if done.any():
             copies = np.flatnonzero(done)
@@ -154,12 +158,11 @@ class BatchEnv:
             for b, rows in zip(copies, obs[copies], strict=True):
                 final_obs[b] = rows
             final_info = infos
-            positions, relay_positions = self._starts(copies, None)
-            start, first = core.reset(self.spec, positions, relay_positions)
+            start, first = self._reset_copies(copies, None)
             state = core.splice(state, start, copies)
             obs[copies] = first.obs  # this step's own array (or the caller's buffer)
             infos = {}
-            for key, value in _info_arrays(first).items():
+            for key, value in self._info_arrays(first, start).items():
                 infos[key] = final_info[key].copy()
                 infos[key][copies] = value
             infos[FINAL_OBS_KEY] = final_obs
@@ -189,6 +192,26 @@ class BatchEnv:
         return self._state
 
     # -- helpers --------------------------------------------------------------------------------
+    def _reset_copies(
+        self, copies: np.ndarray, override: np.ndarray | None
+    ) -> tuple[core.SwarmState, core.Outcome]:
+        """Fresh episodes for ``copies``: their starts, then their fault draws, copy by copy."""
+        positions, relay_positions = self._starts(copies, override)
+        rngs = [self._rngs[b] for b in copies]
+        return core.reset(
+            self.spec,
+            positions,
+            relay_positions,
+            radii=faults.draw_radii(self.config, rngs, self.n_agents),
+            draws=faults.draw_step(self.config, rngs, self.n_agents, failures=False),
+        )
+
+    def _info_arrays(self, out: core.Outcome, state: core.SwarmState) -> dict[str, np.ndarray]:
+        infos = _info_arrays(out)
+        if self.config.failure_rate > 0:
+            infos[ACTIVE_KEY] = state.alive
+        return infos
+
     def _starts(
         self, copies: np.ndarray, override: np.ndarray | None
     ) -> tuple[np.ndarray, np.ndarray]:

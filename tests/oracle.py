@@ -538,6 +538,7 @@ def step_metrics(
         out["overflow"][b] = sum(table["overflow"][b])
     out["links_lost"] = np.asarray(links_lost)
     out["new_links_dropped"] = np.asarray(new_links_dropped)
+    out["failed_agents"] = np.zeros(batch, np.int64)  # the oracle's robots never fail
     return out
 
 

@@ -449,12 +449,12 @@ def test_integer_and_half_actions_are_accepted(dtype: type) -> None:
     "action", [[3.0, -0.5], [-7.0, 2.0], [1e6, -1e6], [5, -5]], ids=["x", "xy", "huge", "int"]
 )
 def test_out_of_range_actions_are_clipped(action: list[float]) -> None:
-    env = swarm_env.parallel_env(scenario="paper_case_2", max_speed=0.3, dt=0.1)
+    env = swarm_env.parallel_env(scenario="paper_case_2", max_speed=0.3, dt=0.08)
     env.reset(seed=0)
     before = env.swarm_state.positions[0].copy()
     env.step({"robot_2": np.asarray(action)})
     displacement = env.swarm_state.positions[0] - before
-    expected = 0.3 * 0.1 * np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+    expected = 0.3 * 0.08 * np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
     np.testing.assert_allclose(displacement[2], expected, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(np.delete(displacement, 2, axis=0), 0.0)
 

@@ -505,6 +505,10 @@ def potential_weights(env) -> np.ndarray:
     return weights(env.config.reward)[: len(POTENTIAL_TERMS)]
 
 
+# Steps of 0.1 m, beyond the step rule on purpose: they break protected links quickly.
+FAST = {"max_speed": 1.0, "enforce_step_rule": False}
+
+
 @pytest.mark.parametrize(
     ("start", "team_ratio", "seed"),
     [("lattice", 0.25, 0), ("strip", 0.0, 1), ("chain", 1.0, 2), ("random", 0.6, 3)],
@@ -516,7 +520,7 @@ def test_shaped_return_telescopes(start: str, team_ratio: float, seed: int) -> N
     else:
         positions = formations.FORMATIONS[start](7)
     env, rewards, terms, values, phi = rollout(
-        positions, 120, seed, max_speed=1.0, reward={"team_ratio": team_ratio}
+        positions, 120, seed, **FAST, reward={"team_ratio": team_ratio}
     )
     assert env.metrics()["links_lost"] > 0, "the rollout should lose protected links"
     effort = terms["effort"].sum()
@@ -534,7 +538,7 @@ def test_shaped_return_telescopes(start: str, team_ratio: float, seed: int) -> N
 
 def test_state_reward_pays_the_value_every_step() -> None:
     env, rewards, terms, values, _ = rollout(
-        formations.lattice(7), 60, 4, max_speed=1.0, reward={"mode": "state"}
+        formations.lattice(7), 60, 4, **FAST, reward={"mode": "state"}
     )
     assert env.metrics()["links_lost"] > 0
     events = terms["effort"] + terms["links_lost"]

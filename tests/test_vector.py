@@ -37,6 +37,24 @@ EQUALITY_CASES: dict[str, dict[str, Any]] = {
         "observation": "local",
         "reward": {"mode": "state"},
     },
+    # Every fault but failures (tests/test_faults.py covers those: agents leave the dicts).
+    "faults_two_hop": {
+        "scenario": "random_cluster",
+        "n_agents": 6,
+        "max_steps": 4,
+        "position_noise_std": 0.02,
+        "d2_spread": 0.1,
+        "message_loss": 0.3,
+    },
+    "faults_local": {
+        "scenario": "random_cluster",
+        "n_agents": 6,
+        "max_steps": 4,
+        "observation": "local",
+        "position_noise_std": 0.02,
+        "d2_spread": 0.1,
+        "message_loss": 0.3,
+    },
 }
 N_COPIES = 3
 N_STEPS = 12
