@@ -154,8 +154,11 @@ def rollout(
         obs, rewards, terminations, truncations, infos = env.step(actions)
         window_done = quiet.update(step, actions)
         step += 1
-        terminated = any(terminations.values())
-        truncated = any(truncations.values())
+        # A failed robot terminates alone (EnvConfig.failure_rate): the episode ends with the
+        # agents list.
+        ended = not env.agents
+        terminated = ended and any(terminations.values())
+        truncated = ended and any(truncations.values())
         last = terminated or truncated or step >= budget or (window_done and stop_when_converged)
         if step % record_every == 0 or last:
             recorder.record(step, env, infos, np.array([rewards.get(a, 0.0) for a in agents]))

@@ -101,10 +101,10 @@ class CompactFormationEnv(ParallelEnv):
     neighbours' reports included (angles are measured from the noisy vectors); ``d2_spread``
     draws each robot's sensing radius at reset, a link needing both robots in range;
     ``failure_rate`` makes robots fail: a failing robot stops, reports ``terminated`` once and
-    leaves ``agents``, staying in the world as a static obstacle that sends no reports (actions
-    for it are refused; ``metric/failed_agents`` counts them); ``message_loss`` drops each
-    neighbour's one-hop report with that probability per step. Every draw comes from the env's
-    generator, so seeded episodes replay exactly.
+    leaves ``agents``, staying in the world as a static obstacle that sends no reports (an
+    action given for it is checked, then ignored; ``metric/failed_agents`` counts them);
+    ``message_loss`` drops each neighbour's one-hop report with that probability per step.
+    Every draw comes from the env's generator, so seeded episodes replay exactly.
 
     ## Episode end
     Truncation after ``max_steps``. Optional termination on collision (two robots closer than
@@ -254,7 +254,8 @@ class CompactFormationEnv(ParallelEnv):
                 self._state.relay_positions[0],
                 self.relay_ranges,
                 self.relay_names,
-                self.config.d2,
+                self._state.radius(self.config)[0] if self.config.d2_spread else self.config.d2,
+                self._state.alive[0],
             )
         )
         return out
@@ -326,14 +327,6 @@ class CompactFormationEnv(ParallelEnv):
         if not isinstance(actions, dict):
             raise TypeError(f"actions must be a dict agent -> action, got {type(actions).__name__}")
         out = np.zeros((1, self.n_agents, 2))
-        if len(self.agents) < self.n_agents:
-            left = [a for a in actions if a in self._index and a not in set(self.agents)]
-            if left:
-                raise ValueError(
-                    f"actions has keys for agents that have left the episode (failed): "
-                    f"{', '.join(map(str, left))}; expected keys among the live agents "
-                    f"{', '.join(self.agents)}"
-                )
         if self._fill_valid_actions(actions, out):
             return out
         for agent, action in actions.items():

@@ -52,6 +52,7 @@ GRAPH_METRICS: tuple[str, ...] = (
     "algebraic_connectivity",
     "connected",
     "robots_connected",
+    "working_robots_connected",
     "hops_from_base",
     "coverage",
 )
@@ -256,7 +257,8 @@ def graph_metrics(
     relay_positions: np.ndarray,
     relay_ranges: np.ndarray,
     relay_names: tuple[str, ...],
-    d2: float,
+    d2: float | np.ndarray,
+    alive: np.ndarray | None = None,
 ) -> dict[str, object]:
     """Graph metrics of one copy, relays included (on demand).
 
@@ -265,14 +267,18 @@ def graph_metrics(
         relay_positions: (R, 2) relay positions (m).
         relay_ranges: (R,) relay ranges (m).
         relay_names: relay names; the first named ``"base"`` is the hop source.
-        d2: sensing radius (m).
+        d2: sensing radius (m), or (N,) per-robot radii (``EnvConfig.d2_spread``).
+        alive: (N,) bool, the robots that have not failed (``EnvConfig.failure_rate``); None
+            for all.
 
     Returns:
         ``algebraic_connectivity`` lambda_2 of the Laplacian over robots and relays;
         ``connected`` whether that graph is connected; ``robots_connected`` whether the robots'
-        d2-graph is; ``hops_from_base`` a list of hop counts per node (robots then relays, -1 if
-        unreachable), or ``None`` without a base relay; ``coverage`` the area (m^2) of the convex
-        hull of the robots, the "area coverage" that dispersion increases.
+        d2-graph is; ``working_robots_connected`` whether the robots that have not failed are,
+        among themselves (a failed robot relays nothing); ``hops_from_base`` a list of hop counts
+        per node (robots then relays, -1 if unreachable), or ``None`` without a base relay;
+        ``coverage`` the area (m^2) of the convex hull of the robots, the "area coverage" that
+        dispersion increases.
     """
     n, r = positions.shape[0], relay_positions.shape[0]
     edges = graph.node_edges(positions, relay_positions, relay_ranges, d2)
@@ -283,6 +289,9 @@ def graph_metrics(
         "algebraic_connectivity": graph.algebraic_connectivity(n + r, edges),
         "connected": graph.is_connected(n + r, edges),
         "robots_connected": graph.is_connected(n + r, edges, nodes=np.arange(n)),
+        "working_robots_connected": graph.is_connected(
+            n + r, edges, nodes=np.arange(n) if alive is None else np.flatnonzero(alive)
+        ),
         "hops_from_base": hops,
         "coverage": graph.convex_hull_area(positions),
     }

@@ -181,7 +181,7 @@ class BatchEnv:
         s = self._state
         return graph_metrics(
             s.positions[copy], s.relay_positions[copy], self.relay_ranges, self.relay_names,
-            self.config.d2,
+            s.radii[copy] if self.config.d2_spread else self.config.d2, s.alive[copy],
         )
 
     @property

@@ -34,3 +34,28 @@ def test_quick_benchmark_writes_its_reports(tmp_path: Path) -> None:
     assert "## Batch engine vs VMAS dispersion (CPU)" in report
     pytest.importorskip("matplotlib")
     assert (tmp_path / "scaling.png").stat().st_size > 0
+
+
+ROBUSTNESS = SCRIPT.parent / "robustness.py"
+
+
+@pytest.mark.smoke
+def test_robustness_table_runs_and_names_the_first_loss(tmp_path: Path) -> None:
+    # Two scripted controllers under the mildest level of each fault, two seeds, a short budget.
+    done = subprocess.run(
+        [sys.executable, str(ROBUSTNESS), "--controller", "random", "--controller", "zero",
+         "--seeds", "2", "--levels", "1", "--max-steps", "60", "--workers", "1",
+         "--out", str(tmp_path)],
+        capture_output=True, text=True, timeout=QUICK_RUN_TIMEOUT_S, check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    result = json.loads((tmp_path / "robustness.json").read_text())
+    faults = {row["fault"] for row in result["rows"]}
+    assert faults == {"none", "position_noise_std", "d2_spread", "failure_rate", "message_loss"}
+    assert result["seeds"] == [20000, 20001]
+    table = (tmp_path / "robustness.md").read_text()
+    assert "First level at which a protected link is lost" in table
+    # zero never moves, so it never loses a link at any level.
+    summary = table.split("First level at which a protected link is lost")[1]
+    (zero_row,) = [line for line in summary.splitlines() if line.startswith("| `zero` |")]
+    assert zero_row.count("none up to") == 4

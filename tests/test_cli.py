@@ -109,6 +109,8 @@ def test_run_rejects_an_unknown_controller() -> None:
         (["evaluate", "--controller", "ppo:missing.zip"], "missing.zip"),
         (["evaluate", "--n-agents", "0"], "n_agents"),
         (["evaluate", "--env", "d3=1.0"], "d3"),
+        (["evaluate", "--fault", "noise=0.1"], "noise"),
+        (["evaluate", "--fault", "message_loss=2"], "message_loss"),
         (["train", "--total-timesteps", "0"], "total_timesteps"),
     ],
 )

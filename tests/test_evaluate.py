@@ -194,6 +194,7 @@ def _rollout(converged_step: int | None, band_triangles: Sequence[int]) -> Rollo
         "links_lost": np.r_[np.zeros(t - 1), 1.0],
         "new_links_dropped": np.r_[np.zeros(t - 1), 2.0],
         "min_distance": np.array([0.9, 0.5, 0.95][:t]),
+        "failed_agents": np.r_[np.zeros(t - 1), 1.0],
     }
     if band_triangles[-1]:
         metrics["triangle_angle_error_deg"][-1] = 3.5
@@ -202,6 +203,7 @@ def _rollout(converged_step: int | None, band_triangles: Sequence[int]) -> Rollo
         degrees=np.zeros((t, 3)), rewards=np.zeros((t, 3)), speeds=np.zeros((t - 1, 3)),
         confined_min=np.full(t, np.nan), confined_max=np.full(t, np.nan), n_steps=t - 1,
         dispersion_step=None, converged_step=converged_step, terminated=False, truncated=False,
+        final_metrics={"working_robots_connected": False},
     )
 
 
@@ -213,6 +215,7 @@ def test_episode_metrics_reads_the_final_step_and_the_run() -> None:
     assert episode["band_links"] == 2.0
     assert episode["triangle_angle_error_deg"] == 3.5
     assert episode["links_lost"] == 1.0 and episode["new_links_dropped"] == 2.0
+    assert episode["connected"] == 0.0 and episode["failed_agents"] == 1.0
     assert episode["converged"] == 1.0 and episode["time_to_converge_s"] == pytest.approx(2.0)
     assert episode["min_distance"] == 0.95 and episode["closest_approach"] == 0.5
 
@@ -378,6 +381,18 @@ def test_json_cli_end_to_end_with_scripted_controllers(
     zero = data["summary"]["zero"]["3"]
     assert zero["links_lost"]["mean"] == 0.0 and zero["new_links_dropped"]["mean"] == 0.0
     assert zero["converged"]["mean"] == 1.0
+
+
+def test_fault_option_reaches_the_env(capsys: pytest.CaptureFixture[str]) -> None:
+    # A failure rate high enough that robots fail within 40 steps, and they count.
+    code = cli_main([
+        "evaluate", "--controller", "zero", "--n-agents", "4", "--seeds", "2", "--max-steps",
+        "40", "--json", "--no-plot", "--fault", "failure_rate=5", "--fault",
+        "position_noise_std=0.01",
+    ])
+    assert code == 0
+    episodes = json.loads(capsys.readouterr().out)["episodes"]["zero"]["4"]
+    assert all(e["failed_agents"] > 0 for e in episodes)
 
 
 def test_a_checkpoint_on_the_wrong_observation_kind_is_named() -> None:

@@ -273,14 +273,18 @@ def test_failed_robots_stop_and_leave_the_agents_list() -> None:
     assert gone, "the rate should fail robots within the episode"
 
 
-def test_an_action_for_a_failed_robot_is_refused() -> None:
+def test_an_action_for_a_failed_robot_is_ignored() -> None:
     env = swarm_env.parallel_env(**FAILING)
     env.reset(seed=SEED)
     while len(env.agents) == env.n_agents:
         env.step(_zero(env))
     (left,) = sorted(set(env.possible_agents) - set(env.agents))[:1]
-    with pytest.raises(ValueError, match=f"left the episode.*{left}"):
-        env.step({left: np.zeros(2)})
+    i = env.possible_agents.index(left)
+    where = env.swarm_state.positions[0, i].copy()
+    env.step({a: np.ones(2) for a in env.possible_agents})
+    assert np.array_equal(env.swarm_state.positions[0, i], where)
+    with pytest.raises(ValueError, match=f"actions\\['{left}'\\] must be finite"):
+        env.step({left: np.array([np.nan, 0.0])})  # checked all the same
 
 
 def test_a_failed_robot_sends_no_reports() -> None:

@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from swarm_env.cli import check_output_path, user_input
+from swarm_env.cli import CommandLineError, check_output_path, user_input
 from training.args import (
     TRAIN_SEED_BASE,
     SeedsAction,
@@ -67,6 +67,19 @@ def _positive_int(raw: str) -> int:
     return value
 
 
+def _faults(items: Sequence[str]) -> dict[str, Any]:
+    """``--fault NAME=LEVEL`` items as config fields, each named one of the fault fields."""
+    from swarm_env.config import FAULT_FIELDS
+
+    faults = parse_key_values(items, "--fault")
+    unknown = [name for name in faults if name not in FAULT_FIELDS]
+    if unknown:
+        raise CommandLineError(
+            f"--fault: unknown fault(s) {', '.join(unknown)}; faults: {', '.join(FAULT_FIELDS)}"
+        )
+    return faults
+
+
 def _evaluate(ns: argparse.Namespace) -> int:
     from training.evaluate import evaluate, format_table, plot_learning_curves
 
@@ -80,6 +93,7 @@ def _evaluate(ns: argparse.Namespace) -> int:
     controllers = ns.controller or list(DEFAULT_CONTROLLERS)
     with user_input():
         env_overrides = parse_key_values(ns.env, "--env")
+        env_overrides.update(_faults(ns.fault))
         make_config(max_steps=ns.max_steps, **env_overrides)  # named errors before any run
         for spec in controllers:
             controller_factory(spec)
@@ -154,6 +168,9 @@ def add_evaluate_command(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument("--env", nargs="*", default=[], metavar="KEY=VALUE",
                         help="other swarm_env.EnvConfig overrides, e.g. d2=1.1 or "
                         "observation=local (for a checkpoint trained on it)")
+    parser.add_argument("--fault", action="append", default=[], metavar="NAME=LEVEL",
+                        help="a fault and its level, e.g. position_noise_std=0.02, d2_spread=0.1, "
+                        "failure_rate=0.01 (1/s) or message_loss=0.3; repeat it to combine")
     parser.add_argument("--out", type=Path, default=None,
                         help="folder for eval.json, eval.md and eval.png")
     parser.add_argument("--json", action="store_true",

@@ -15,7 +15,9 @@ those held since reset or CONFINED, that broke: Theorem 3.2's claim), ``new_link
 links that appeared and broke, each pair once); ``converged`` (the swarm settled: every commanded
 speed below ``convergence_speed`` for a window, the rule of :mod:`baselines.rollout`);
 ``time_to_converge_s`` (only for the episodes that converged); ``min_distance`` (final) and
-``closest_approach`` (the smallest robot distance over the run). Summaries are the mean and the
+``closest_approach`` (the smallest robot distance over the run); ``connected`` (1 when the
+robots that have not failed form one connected d2-graph at the end) and ``failed_agents`` (robots
+failed by the end, under ``failure_rate``). Summaries are the mean and the
 half-width of a two-sided 95 % Student-t confidence interval over the episodes where the value is
 finite (``n`` counts them).
 
@@ -60,6 +62,8 @@ EPISODE_METRICS: tuple[str, ...] = (
     "time_to_converge_s",
     "min_distance",
     "closest_approach",
+    "connected",
+    "failed_agents",
 )
 """Per-episode metrics, in table order."""
 HIGHER_IS_BETTER: dict[str, bool] = {
@@ -74,6 +78,8 @@ HIGHER_IS_BETTER: dict[str, bool] = {
     "time_to_converge_s": False,
     "min_distance": True,
     "closest_approach": True,
+    "connected": True,
+    "failed_agents": False,
 }
 """Direction of improvement of each metric (for the report's reading, not for any tuning)."""
 UNITS: dict[str, str] = {
@@ -83,9 +89,11 @@ UNITS: dict[str, str] = {
     "closest_approach": "m",
 }
 METRIC_RANGE: dict[str, tuple[float, float]] = {
-    **dict.fromkeys(("compactness", "in_G", "fraction_in_band_triangle", "converged"), (0.0, 1.0)),
+    **dict.fromkeys(("compactness", "in_G", "fraction_in_band_triangle", "converged",
+                     "connected"), (0.0, 1.0)),
     **dict.fromkeys(("band_links", "triangle_angle_error_deg", "links_lost", "new_links_dropped",
-                     "time_to_converge_s", "min_distance", "closest_approach"), (0.0, math.inf)),
+                     "time_to_converge_s", "min_distance", "closest_approach", "failed_agents"),
+                    (0.0, math.inf)),
 }
 """Values each metric can take; the plot clips its error bars to them (the table does not)."""
 VALIDATION_WEIGHTS: dict[str, float] = {"compactness": 1.0, "in_G": 1.0, "links_lost": -3.0}
@@ -183,6 +191,8 @@ def episode_metrics(run: Rollout, dt: float) -> dict[str, float]:
         "converged": float(converged),
         "time_to_converge_s": float(run.converged_step * dt) if converged else math.nan,
         "closest_approach": float(np.min(m["min_distance"])),
+        "connected": float(run.final_metrics["working_robots_connected"]),
+        "failed_agents": float(m["failed_agents"][-1]),
     }
 
 

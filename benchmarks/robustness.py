@@ -1,0 +1,147 @@
+"""Robustness table: controllers under each fault at three levels, on held-out seeds.
+
+For each controller, fault and level (plus the fault-free row), every episode runs through
+``training.evaluate.evaluate`` (the rollout loop every controller is scored by) with that fault
+as an env override, and the table gives the mean ± 95 % CI of the final compactness, the in_G
+rate, the protected links lost and whether the working robots' graph is connected at the end,
+plus the first level at which each controller loses a protected link.
+
+    python benchmarks/robustness.py                      # the README's table (~30 min, 2 cores)
+    python benchmarks/robustness.py --seeds 2 --levels 1 --max-steps 200 --out /tmp/r  # smoke
+
+Writes ``robustness.json`` (every episode) and ``robustness.md`` into ``--out``
+(default ``benchmarks/results/``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from training.args import report_seeds
+from training.evaluate import evaluate
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parent
+DEFAULT_CONTROLLERS = (
+    "sequential",
+    "extended",
+    f"ppo:{ROOT / 'training' / 'checkpoints' / 'ppo_scratch.zip'}",
+)
+FAULT_LEVELS: dict[str, tuple[float, ...]] = {
+    "position_noise_std": (0.005, 0.02, 0.05),  # m: 0.5, 2 and 5 % of d1
+    "d2_spread": (0.02, 0.05, 0.1),  # fraction of d2: 0.1 m = the whole d2 - d1 margin
+    "failure_rate": (0.0005, 0.002, 0.01),  # 1/s: over 150 s, 0.075 .. 1.5 failures per robot
+    "message_loss": (0.1, 0.3, 0.6),  # probability per report and step
+}
+"""Three levels per fault, mild to severe."""
+COLUMNS = ("compactness", "in_G", "links_lost", "connected", "failed_agents")
+N_AGENTS = 7
+HELD_OUT_SEEDS = 10
+
+
+def _label(spec: str) -> str:
+    return spec.split(":", 1)[0] + (f":{Path(spec.split(':', 1)[1]).name}" if ":" in spec else "")
+
+
+def _cell(summary: dict[str, Any]) -> str:
+    mean, ci = summary["mean"], summary["ci"]
+    if not math.isfinite(mean):
+        return "–"
+    return f"{mean:.2f}" if not math.isfinite(ci) else f"{mean:.2f} ± {ci:.2f}"
+
+
+def run(
+    controllers: list[str], seeds: list[int], levels: int, max_steps: int, workers: int
+) -> dict[str, Any]:
+    rows = []
+    settings: list[tuple[str, float]] = [("none", 0.0)]
+    for fault, values in FAULT_LEVELS.items():
+        settings += [(fault, v) for v in values[:levels]]
+    for fault, level in settings:
+        start = time.perf_counter()
+        overrides = {} if fault == "none" else {fault: level}
+        report = evaluate(
+            controllers, n_agents=[N_AGENTS], seeds=seeds, max_steps=max_steps,
+            env_overrides=overrides, plot=False, workers=workers,
+        )
+        for spec in controllers:
+            rows.append({
+                "controller": _label(spec),
+                "fault": fault,
+                "level": level,
+                "summary": {m: report.summary[spec][N_AGENTS][m] for m in COLUMNS},
+                "episodes": report.episodes[spec][N_AGENTS],
+            })
+        print(f"{fault}={level}: {time.perf_counter() - start:.0f} s", file=sys.stderr)
+    return {"n_agents": N_AGENTS, "seeds": seeds, "max_steps": max_steps, "rows": rows}
+
+
+def first_loss(rows: list[dict[str, Any]], controller: str, fault: str) -> str:
+    """The smallest level at which the controller loses a protected link in some episode."""
+    for row in rows:
+        mine = row["controller"] == controller and row["fault"] == fault
+        if mine and any(e["links_lost"] > 0 for e in row["episodes"]):
+            return f"{row['level']:g}"
+    tried = [r["level"] for r in rows if r["controller"] == controller and r["fault"] == fault]
+    return f"none up to {max(tried):g}" if tried else "–"
+
+
+def to_markdown(result: dict[str, Any]) -> str:
+    rows = result["rows"]
+    seeds = result["seeds"]
+    lines = [
+        f"N = {result['n_agents']}, random_cluster starts, {result['max_steps']}-step budget, "
+        f"{len(seeds)} held-out seeds {seeds[0]}–{seeds[-1]}; mean ± 95 % CI over episodes. "
+        "links_lost counts protected links; connected: the working robots form one d2-graph "
+        "at the end.",
+        "",
+        "| controller | fault | level | " + " | ".join(COLUMNS) + " |",
+        "|---|---|---|" + "---|" * len(COLUMNS),
+    ]
+    for row in rows:
+        cells = [_cell(row["summary"][m]) for m in COLUMNS]
+        level = "–" if row["fault"] == "none" else f"{row['level']:g}"
+        lines.append(f"| `{row['controller']}` | {row['fault']} | {level} | " + " | ".join(cells)
+                     + " |")
+    controllers = list(dict.fromkeys(r["controller"] for r in rows))
+    faults = [f for f in FAULT_LEVELS if any(r["fault"] == f for r in rows)]
+    lines += ["", "First level at which a protected link is lost (in any episode):", "",
+              "| controller | fault-free | " + " | ".join(faults) + " |",
+              "|---|---|" + "---|" * len(faults)]
+    for c in controllers:
+        base = first_loss(rows, c, "none")
+        free = "loses one" if base == "0" else "none"
+        lines.append(f"| `{c}` | {free} | " + " | ".join(first_loss(rows, c, f) for f in faults)
+                     + " |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--controller", action="append", default=None)
+    parser.add_argument("--seeds", type=int, default=HELD_OUT_SEEDS,
+                        help="the first SEEDS held-out report seeds (default: %(default)s)")
+    parser.add_argument("--levels", type=int, default=3, choices=(1, 2, 3))
+    parser.add_argument("--max-steps", type=int, default=3000)
+    parser.add_argument("--workers", type=int, default=2)
+    parser.add_argument("--out", type=Path, default=HERE / "results")
+    ns = parser.parse_args(argv)
+    seeds = report_seeds()[: ns.seeds]
+    result = run(ns.controller or list(DEFAULT_CONTROLLERS), seeds, ns.levels, ns.max_steps,
+                 ns.workers)
+    ns.out.mkdir(parents=True, exist_ok=True)
+    (ns.out / "robustness.json").write_text(json.dumps(result, indent=1, allow_nan=True) + "\n")
+    text = to_markdown(result)
+    (ns.out / "robustness.md").write_text(text)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
