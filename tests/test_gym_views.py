@@ -102,3 +102,18 @@ def test_bad_arguments_are_named() -> None:
         view.step(np.zeros(2))
     with pytest.raises(ValueError, match="not both"):
         OneRobotGymEnv(controller=dict, controller_factory=lambda env: dict, **SMALL)
+
+
+def test_one_robot_view_with_a_scripted_controller_factory() -> None:
+    from baselines import make_controller
+
+    view = OneRobotGymEnv(
+        "robot_0", scenario="paper_case_1",
+        controller_factory=lambda env: make_controller("sequential", env),
+    )
+    view.reset(seed=0)
+    start = view.parallel.swarm_state.positions[0].copy()
+    for _ in range(5):
+        view.step(np.zeros(2, np.float32))
+    moved = np.linalg.norm(view.parallel.swarm_state.positions[0] - start, axis=-1)
+    assert moved[0] == 0.0 and moved[1:].max() > 0.0  # the others disperse under eq. 3.2
