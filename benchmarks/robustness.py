@@ -8,6 +8,7 @@ plus the first level at which each controller loses a protected link.
 
     python benchmarks/robustness.py                      # the README's table (~30 min, 2 cores)
     python benchmarks/robustness.py --seeds 2 --levels 1 --max-steps 200 --out /tmp/r  # smoke
+    python benchmarks/robustness.py --controller lattice --merge     # add one controller's rows
 
 Writes ``robustness.json`` (every episode) and ``robustness.md`` into ``--out``
 (default ``benchmarks/results/``).
@@ -93,7 +94,11 @@ def first_loss(rows: list[dict[str, Any]], controller: str, fault: str) -> str:
 
 
 def to_markdown(result: dict[str, Any]) -> str:
-    rows = result["rows"]
+    controllers = list(dict.fromkeys(r["controller"] for r in result["rows"]))
+    order = ["none", *FAULT_LEVELS]
+    rows = sorted(result["rows"], key=lambda r: (
+        order.index(r["fault"]), r["level"], controllers.index(r["controller"])
+    ))
     seeds = result["seeds"]
     lines = [
         f"N = {result['n_agents']}, random_cluster starts, {result['max_steps']}-step budget, "
@@ -109,7 +114,6 @@ def to_markdown(result: dict[str, Any]) -> str:
         level = "–" if row["fault"] == "none" else f"{row['level']:g}"
         lines.append(f"| `{row['controller']}` | {row['fault']} | {level} | " + " | ".join(cells)
                      + " |")
-    controllers = list(dict.fromkeys(r["controller"] for r in rows))
     faults = [f for f in FAULT_LEVELS if any(r["fault"] == f for r in rows)]
     lines += ["", "First level at which a protected link is lost (in any episode):", "",
               "| controller | fault-free | " + " | ".join(faults) + " |",
@@ -131,11 +135,20 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--max-steps", type=int, default=3000)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=HERE / "results")
+    parser.add_argument("--merge", action="store_true",
+                        help="keep the other controllers' rows of an existing robustness.json "
+                        "(same seeds and budget) and replace or add these controllers'")
     ns = parser.parse_args(argv)
     seeds = report_seeds()[: ns.seeds]
     result = run(ns.controller or list(DEFAULT_CONTROLLERS), seeds, ns.levels, ns.max_steps,
                  ns.workers)
     ns.out.mkdir(parents=True, exist_ok=True)
+    if ns.merge and (ns.out / "robustness.json").exists():
+        old = json.loads((ns.out / "robustness.json").read_text())
+        if (old["seeds"], old["max_steps"]) != (result["seeds"], result["max_steps"]):
+            parser.error("--merge: the existing robustness.json has other seeds or budget")
+        mine = {row["controller"] for row in result["rows"]}
+        result["rows"] = [r for r in old["rows"] if r["controller"] not in mine] + result["rows"]
     (ns.out / "robustness.json").write_text(json.dumps(result, indent=1, allow_nan=True) + "\n")
     text = to_markdown(result)
     (ns.out / "robustness.md").write_text(text)
