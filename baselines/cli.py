@@ -202,8 +202,17 @@ def reproduce_command(args: argparse.Namespace) -> int:
     if args.workers < 1:
         raise CommandLineError(f"--workers must be >= 1, got {args.workers}")
     check_output_path("--out", Path(args.out) / "REPRODUCTION.md")
+    if args.ray_address is not None:
+        from baselines.tasks import connect_ray
+
+        with user_input():
+            connect_ray(args.ray_address)
     report = reproduce(
-        args.out, quick=args.quick, progress=not args.no_progress, workers=args.workers
+        args.out,
+        quick=args.quick,
+        progress=not args.no_progress,
+        workers=args.workers,
+        ray_address=args.ray_address,
     )
     print(f"report: {report}")
     return 0
@@ -226,4 +235,12 @@ def add_reproduce_command(subparsers: Any) -> None:
     )
     p.add_argument("--workers", type=int, default=1, help="processes for the extended table's runs")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument(
+        "--ray-address",
+        default=None,
+        metavar="ADDRESS",
+        help="run each claim and each extended-table run as a Ray task: auto or HOST:PORT joins "
+        "a cluster, local starts Ray here (needs the ray extra; the numbers are the same; "
+        "--workers is then unused)",
+    )
     p.set_defaults(func=reproduce_command)

@@ -23,7 +23,7 @@ README = REPO_ROOT / "README.md"
 CI_SCRIPT = REPO_ROOT / ".ci" / "run"
 
 DIST_NAME = "swarm-env"
-EXPECTED_EXTRAS = {"render", "train", "bench", "dev"}
+EXPECTED_EXTRAS = {"render", "train", "bench", "dev", "ray"}
 CONSOLE_SCRIPT = "swarm-env"
 CONSOLE_TARGET = "swarm_env.cli:main"
 # The README and .ci/run must run exactly these, so a green CI means the documented path works.
@@ -34,7 +34,7 @@ PINNED_TORCH = "2.13.0"
 HEAVY_MODULES = ("torch", "matplotlib")
 SUBPROCESS_TIMEOUT_S = 120
 OPTIONAL_ONLY = frozenset(
-    {"torch", "stable-baselines3", "tensorboard", "matplotlib", "imageio", "vmas", "mpe2"}
+    {"torch", "stable-baselines3", "tensorboard", "matplotlib", "imageio", "vmas", "mpe2", "ray"}
 )
 
 
@@ -80,6 +80,15 @@ def test_extras_are_declared(pyproject: dict[str, Any]) -> None:
     assert _names(extras["train"]) == {"stable-baselines3", "torch", "tqdm", "tensorboard"}
     assert _names(extras["bench"]) == {"vmas", "mpe2", "pygame-ce"}
     assert {"pytest", "hypothesis", "ruff"} <= _names(extras["dev"])
+
+
+def test_ray_extra_pins_rllib_and_pulls_train(pyproject: dict[str, Any]) -> None:
+    ray = [Requirement(r) for r in pyproject["project"]["optional-dependencies"]["ray"]]
+    (rllib,) = [r for r in ray if canonicalize_name(r.name) == "ray"]
+    # An exact pin: ray[rllib] pins gymnasium, and the README says which one this extra gets.
+    assert rllib.extras == {"rllib"} and str(rllib.specifier) == "==2.60.0", rllib
+    (self_ref,) = [r for r in ray if canonicalize_name(r.name) == DIST_NAME]
+    assert "train" in self_ref.extras
 
 
 def test_dev_extra_pulls_render_and_train(pyproject: dict[str, Any]) -> None:

@@ -36,6 +36,8 @@ from swarm_env.config import EnvConfig, make_config, make_reward_config
 from swarm_env.scenarios import SCENARIO_NAMES, make_scenario
 
 ALGOS: tuple[str, ...] = ("ppo", "sac")
+BACKENDS: tuple[str, ...] = ("sb3", "rllib")
+"""Training backends: Stable-Baselines3 on the batch engine, or RLlib's PPO on Ray."""
 ACTIVATIONS: tuple[str, ...] = ("relu", "tanh")
 POLICIES: tuple[str, ...] = ("slots", "mlp")
 KEY_VALUE_SEPARATOR = "="
@@ -185,6 +187,18 @@ class TrainArgs:
     """Write TensorBoard logs next to the CSV (needs the tensorboard package)."""
     verbose: int = 0
     """SB3 verbosity (1 also prints the logged table every update)."""
+    backend: str = "sb3"
+    """sb3 (Stable-Baselines3 on the batch engine) or rllib (RLlib's PPO on Ray, one shared
+    policy through the ParallelEnv: training.rllib). rllib trains RLlib's MLP (net_arch,
+    activation) and reads the reward, env, scenarios, n_agents, curriculum, max_steps and the PPO
+    fields; it refuses sac, bc, resume, deadband and target_kl, and ignores policy, slot_*,
+    log_std_init, n_envs and eval_every (SB3's)."""
+    ray_address: str | None = None
+    """rllib: Ray cluster to join, auto or HOST:PORT (None: start a local Ray)."""
+    num_env_runners: int = 1
+    """rllib: Ray actors sampling episodes (0: sample in the driver process)."""
+    envs_per_env_runner: int = 1
+    """rllib: environments stepped together by each env runner."""
 
     def __post_init__(self) -> None:
         self.out_dir = Path(self.out_dir)
@@ -201,6 +215,12 @@ class TrainArgs:
             raise ValueError(f"activation must be one of {ACTIVATIONS}, got {self.activation!r}")
         if self.algo not in ALGOS:
             raise ValueError(f"algo must be one of {ALGOS}, got {self.algo!r}")
+        if self.backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {self.backend!r}")
+        _check_int("num_env_runners", self.num_env_runners, minimum=0)
+        _check_int("envs_per_env_runner", self.envs_per_env_runner, minimum=1)
+        if self.backend == "rllib":
+            _check_rllib_fields(self)
         unknown = [s for s in self.scenarios if s not in SCENARIO_NAMES]
         if not self.scenarios or unknown:
             raise ValueError(
@@ -290,6 +310,23 @@ class TrainArgs:
     def save(self, path: Path) -> None:
         """Write :meth:`to_json` to ``path``."""
         path.write_text(json.dumps(self.to_json(), indent=2) + "\n")
+
+
+def _check_rllib_fields(args: TrainArgs) -> None:
+    """Refuse the SB3-only settings that would change a run, so none is silently dropped."""
+    refused = {
+        "algo": (args.algo != "ppo", "RLlib trains PPO only here"),
+        "bc": (args.bc, "behaviour cloning warms up an SB3 policy"),
+        "resume": (args.resume is not None, "resume loads an SB3 .zip"),
+        "deadband": (args.deadband != 0.0, "the deadband is part of SB3's SettlingPolicy"),
+        "target_kl": (args.target_kl is not None, "SB3's early stop has no RLlib twin here"),
+    }
+    bad = [f"{name} ({why})" for name, (hit, why) in refused.items() if hit]
+    if bad:
+        raise ValueError(
+            f"backend=rllib does not take {', '.join(bad)}; leave them at their defaults or "
+            "train with backend=sb3"
+        )
 
 
 def report_seeds() -> list[int]:

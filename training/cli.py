@@ -15,7 +15,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from swarm_env.cli import check_output_path, user_input
+from swarm_env.cli import CommandLineError, check_output_path, user_input
 from training.args import (
     TRAIN_SEED_BASE,
     SeedsAction,
@@ -31,23 +31,41 @@ DEFAULT_EVAL_N: tuple[int, ...] = (4, 7, 10)
 
 
 def _train(ns: argparse.Namespace) -> int:
-    from training.train import train
-
     with user_input():
         args = from_namespace(ns)
     check_output_path("--out-dir", Path(args.out_dir) / "args.json")
+    if args.backend == "rllib":
+        require_ray()
+        from training.rllib import train_rllib
+
+        path = train_rllib(args)
+        print(f"checkpoint: {path}")
+        return 0
+    from training.train import train
+
     path = train(args)
     print(f"model: {path}")
     return 0
+
+
+def require_ray() -> None:
+    """Fail with the install hint when Ray is missing (before any run starts)."""
+    import importlib.util
+
+    if importlib.util.find_spec("ray") is None:
+        raise CommandLineError(
+            "Ray is not installed: install the ray extra, "
+            '`pip install "torch==2.13.0" -e ".[train,ray]"`'
+        )
 
 
 def add_train_command(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``train`` (every :class:`training.args.TrainArgs` field is an option)."""
     parser = subparsers.add_parser(
         "train",
-        help="train a shared policy with PPO (or SAC) on the batch engine",
+        help="train a shared policy with PPO (or SAC) on the batch engine, or on Ray",
         description="Train one policy shared by every robot (Stable-Baselines3 on the batch "
-        "engine). Timesteps count robot steps.",
+        "engine, or RLlib's PPO on Ray with --backend rllib). Timesteps count robot steps.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter
         if False
         else argparse.HelpFormatter,
@@ -85,6 +103,10 @@ def _evaluate(ns: argparse.Namespace) -> int:
             controller_factory(spec)
         for n in ns.n_agents:
             make_config(scenario=ns.scenario, n_agents=n)
+        if ns.ray_address is not None:
+            from baselines.tasks import connect_ray
+
+            connect_ray(ns.ray_address)
     if ns.out is not None:
         check_output_path("--out", Path(ns.out) / "eval.json")
     # With --json, stdout carries the report alone: anything else printed goes to stderr.
@@ -101,6 +123,8 @@ def _evaluate(ns: argparse.Namespace) -> int:
             plot=not ns.no_plot,
             progress=(lambda line: print(line, file=sys.stderr)) if ns.verbose else None,
             workers=ns.workers,
+            ray_address=ns.ray_address,
+            progress_bar=True,
         )
         curves = None
         if ns.learning_curves:
@@ -165,6 +189,10 @@ def add_evaluate_command(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument("--workers", type=_positive_int, default=1,
                         help="processes scoring (controller, N) cells in parallel; the report "
                         "does not depend on it (default: %(default)s)")
+    parser.add_argument("--ray-address", default=None, metavar="ADDRESS",
+                        help="score each (controller, N, seed) episode as a Ray task: auto or "
+                        "HOST:PORT joins a cluster, local starts Ray here (needs the ray extra; "
+                        "the report is the same; --workers is then unused)")
     parser.add_argument("--threads", type=int, default=1,
                         help="torch threads for checkpoints (default: %(default)s)")
     parser.add_argument("--verbose", action="store_true",

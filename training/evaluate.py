@@ -40,6 +40,7 @@ from scipy import stats
 import swarm_env
 from baselines import controller_names, make_controller, rollout
 from baselines.rollout import Rollout
+from baselines.tasks import Progress, run_tasks
 from training.args import TRAIN_SEED_BASE, parse_seeds, report_seeds
 
 DEFAULT_SCENARIO = "random_cluster"
@@ -93,6 +94,8 @@ VALIDATION_WEIGHTS: dict[str, float] = {"compactness": 1.0, "in_G": 1.0, "links_
 lie in [0, 1], so one protected link lost per episode (weight 3) outweighs their whole range (2):
 the selected model first keeps its links (Theorem 3.2), then is the most compact."""
 SPEC_SEPARATOR = ":"
+RLLIB_ALGO = "rllib"
+"""``rllib:PATH``: a checkpoint of ``swarm-env train --backend rllib`` (:mod:`training.rllib`)."""
 PLOT_COLUMNS: int = 4
 PLOT_PANEL_SIZE: tuple[float, float] = (3.6, 2.8)
 """Inches per plot panel."""
@@ -241,6 +244,8 @@ ControllerFactory = Callable[[swarm_env.CompactFormationEnv], Any]
 def controller_factory(spec: str) -> ControllerFactory:
     """``env -> controller`` for a baseline name or ``ALGO:PATH`` (a checkpoint, loaded once)."""
     algo, sep, path = spec.partition(SPEC_SEPARATOR)
+    if sep and algo == RLLIB_ALGO:
+        return _rllib_factory(spec, path)
     if sep:
         from training.policy import ALGORITHMS, PolicyController
 
@@ -269,6 +274,29 @@ def controller_factory(spec: str) -> ControllerFactory:
             "ALGO:PATH for a checkpoint"
         )
     return lambda env: make_controller(spec, env)
+
+
+def _rllib_factory(spec: str, path: str) -> ControllerFactory:
+    """``env -> controller`` for ``rllib:PATH`` (an RLlib checkpoint, loaded once; needs Ray)."""
+    try:
+        from training.rllib import RLlibController
+    except ImportError as err:
+        raise ValueError(
+            f"controller {spec!r} needs Ray's RLlib ({err}); install the ray extra, "
+            '`pip install "torch==2.13.0" -e ".[train,ray]"`'
+        ) from err
+    policy = RLlibController.load(path, name=spec)
+
+    def checked(env: swarm_env.CompactFormationEnv) -> Any:
+        if policy.obs_dim != env.layout.size:
+            raise ValueError(
+                f"checkpoint {spec!r} reads observations of {policy.obs_dim} floats, but the "
+                f"env gives {env.layout.size} (observation={env.config.observation!r}); pass "
+                "the env fields it was trained with, e.g. --env observation=local"
+            )
+        return policy
+
+    return checked
 
 
 def score(
@@ -308,6 +336,8 @@ def evaluate(
     plot: bool = True,
     progress: Callable[[str], None] | None = None,
     workers: int = 1,
+    ray_address: str | None = None,
+    progress_bar: bool = False,
 ) -> EvalReport:
     """Score every controller at every N over the same seeds.
 
@@ -324,6 +354,10 @@ def evaluate(
         progress: called with a line per (controller, N) finished.
         workers: processes scoring (controller, N) cells at once; every episode is seeded, so
             the report is the same for any count.
+        ray_address: score each (controller, N, seed) episode as one Ray task there instead
+            (``auto``, ``HOST:PORT`` or ``local``: :func:`baselines.tasks.run_tasks`); the
+            report is the same as here. Needs the ``ray`` extra.
+        progress_bar: with ``ray_address``, a bar over the finished episodes on stderr.
     """
     seed_list = resolve_seeds(seeds)
     if not controllers:
@@ -350,7 +384,19 @@ def evaluate(
             progress(f"{spec} N={n}: {_row_text(report.summary[spec][n])}")
 
     options = {"scenario": scenario, "max_steps": max_steps, "env_overrides": env_overrides}
-    if workers == 1:
+    if ray_address is not None:
+        jobs = [(spec, n, seed, options) for spec, n in cells for seed in seed_list]
+        bar = Progress(len(jobs), enabled=progress_bar, desc="evaluate")
+        try:
+            episodes = run_tasks(
+                _score_episode, jobs, ray_address=ray_address,
+                on_done=lambda k, _: bar.advance(f"{jobs[k][0]} N={jobs[k][1]} seed {jobs[k][2]}"),
+            )
+        finally:
+            bar.close()
+        for c, (spec, n) in enumerate(cells):
+            record(spec, n, episodes[c * len(seed_list) : (c + 1) * len(seed_list)])
+    elif workers == 1:
         for spec, n in cells:
             record(spec, n, score(factories[spec], n, seed_list, **options))
     else:
@@ -379,6 +425,13 @@ def _score_cell(
     except ImportError:  # scripted controllers only
         pass
     return score(controller_factory(spec), n, seeds, **options)
+
+
+def _score_episode(
+    spec: str, n: int, seed: int, options: dict[str, Any]
+) -> dict[str, float]:
+    """:func:`score` of one (controller, N, seed) episode, as one Ray task (a one-thread torch)."""
+    return _score_cell(spec, n, [seed], options)[0]
 
 
 def _fmt(cell: Mapping[str, float], episodes: int | None = None) -> str:
