@@ -237,6 +237,16 @@ def test_rllib_trains_two_iterations_and_its_checkpoint_evaluates(
     assert len(report["episodes"][spec]["4"]) == 2
     with pytest.raises(CommandLineError, match="no RLlib policy"):
         main(["evaluate", "--controller", f"rllib:{tmp_path / 'nothing'}", "--seeds", "1"])
+    # The checkpoint restores the whole algorithm, which trains on from its step count.
+    from ray.rllib.algorithms.algorithm import Algorithm
+
+    from training.rllib import robot_steps
+
+    algo = Algorithm.from_checkpoint(str(run / "checkpoint"))
+    try:
+        assert robot_steps(algo.train()) == 2400
+    finally:
+        algo.stop()
 
 
 @needs_ray

@@ -45,7 +45,6 @@ from ray.rllib.algorithms.ppo import PPOConfig
 from ray.rllib.core.rl_module.default_model_config import DefaultModelConfig
 from ray.rllib.core.rl_module.rl_module import RLModule
 from ray.rllib.env.multi_agent_env import MultiAgentEnv
-from ray.tune.registry import register_env
 
 import swarm_env
 from swarm_env.config import EnvConfig
@@ -55,7 +54,6 @@ from training.evaluate import score, summarise, validation_score
 
 POLICY_ID = "shared"
 """The one RLModule every robot maps to (parameter sharing)."""
-ENV_NAME = "swarm_env_multi_agent"
 CHECKPOINT_DIR = "checkpoint"
 CHECKPOINTS_DIR = "checkpoints"
 RESULTS_FILE = "results.jsonl"
@@ -152,10 +150,6 @@ class SwarmMultiAgentEnv(MultiAgentEnv):
         return obs, rewards, terminated, truncated, infos
 
 
-def _make_env(env_config: Mapping[str, Any]) -> SwarmMultiAgentEnv:
-    return SwarmMultiAgentEnv(env_config)
-
-
 def env_stages(args: TrainArgs) -> list[list[EnvConfig]]:
     """The configurations of each training stage (the SB3 path's engines, without copy counts)."""
     return [[config for config, _ in engines] for engines, _ in args.stages()]
@@ -170,12 +164,13 @@ def ppo_config(args: TrainArgs) -> PPOConfig:
     at the iteration's env steps (RLlib checks its minibatch against the train batch counted in
     env steps, though each env step holds N samples).
     """
-    register_env(ENV_NAME, _make_env)
     runners = max(args.num_env_runners, 1)
     batch = args.n_steps * runners * args.envs_per_env_runner
     return (
         PPOConfig()
-        .environment(ENV_NAME, env_config={"stages": env_stages(args), "stage": 0})
+        # The class itself, not a registered name: a checkpoint restored in another process
+        # (Algorithm.from_checkpoint) finds it by its import path.
+        .environment(SwarmMultiAgentEnv, env_config={"stages": env_stages(args), "stage": 0})
         .framework("torch")
         .env_runners(
             num_env_runners=args.num_env_runners,
