@@ -153,6 +153,16 @@ def test_documented_commands_match_ci(path: Path) -> None:
     assert TEST_COMMAND in text, f"{path.name} lacks the test command {TEST_COMMAND!r}"
 
 
+def test_ci_tests_the_ray_extra_on_its_own_gymnasium() -> None:
+    # The main pass runs on the newest gymnasium; the ray extra pins gymnasium 1.2.2, so CI adds
+    # it afterwards and runs the Ray tests (and the gymnasium-facing ones) there too.
+    text = CI_SCRIPT.read_text(encoding="utf-8")
+    main_pass = text.index(INSTALL_COMMAND)
+    ray_pass = text.index('-e ".[dev,ray]"')
+    assert main_pass < ray_pass
+    assert "tests/test_ray.py" in text[ray_pass:]
+
+
 def _run_python(code: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [sys.executable, "-c", code],

@@ -280,3 +280,21 @@ def test_quick_reproduce_on_ray_equals_the_local_one(local_ray: Any, tmp_path: P
     figures = sorted(p.name for p in (tmp_path / "ray").glob("*.png"))
     assert figures == sorted(p.name for p in (tmp_path / "local").glob("*.png"))
     assert "as Ray tasks" in (tmp_path / "ray" / "REPRODUCTION.md").read_text()
+
+
+@needs_ray
+@pytest.mark.ray
+@pytest.mark.slow
+def test_rllib_curriculum_moves_the_env_runners_to_the_next_n(
+    local_ray: Any, tmp_path: Path
+) -> None:
+    from training.cli import main
+
+    run = tmp_path / "curriculum"
+    argv = [arg for arg in TINY_TRAIN if arg not in ("--n-agents", "4")]
+    assert main(["train", "--backend", "rllib", "--out-dir", str(run), *argv,
+                 "--curriculum", "3", "4", "--n-envs", "4", "--total-timesteps", "1400",
+                 "--eval-n-agents", "4"]) == 0
+    records = [json.loads(line) for line in (run / "results.jsonl").read_text().splitlines()]
+    assert records[0]["stage"] == 0 and records[0]["robots_sampled"] == 3
+    assert records[-1]["robots_sampled"] == 4

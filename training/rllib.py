@@ -19,8 +19,9 @@ Run folder (``args.out_dir``): ``args.json``; ``checkpoint/`` (the final
 ``Algorithm.save_to_path`` checkpoint, which ``Algorithm.from_checkpoint`` restores, its policy
 under ``checkpoint/learner_group/learner/rl_module/shared``); ``checkpoints/iter_<k>/`` every
 ``checkpoint_every`` timesteps; ``results.jsonl`` (one line per training iteration: timesteps,
-episode return, the env's ``metric/*`` means, timings) and ``summary.json`` (wall time, timesteps,
-the final evaluation with the shared rollout loop on the validation seeds). Ray's own logs stay
+curriculum stage, episode return and length, robots sampled, timings, losses) and
+``summary.json`` (wall time, timesteps, the final evaluation with the shared rollout loop on the
+validation seeds). Ray's own logs stay
 in Ray's session folder on each node (``/tmp/ray/session_latest/logs``).
 
 Seeding: ``args.seed`` seeds RLlib (torch and the env runners); each env runner's adapter seeds
@@ -227,6 +228,8 @@ def _result_record(result: Mapping[str, Any], timesteps: int, stage: int) -> dic
         "env_steps": int(runners.get("num_env_steps_sampled_lifetime", 0)),
         "episode_return_mean": runners.get("episode_return_mean"),
         "episode_len_mean": runners.get("episode_len_mean"),
+        # Distinct robot names sampled this iteration: the largest N the env runners stepped.
+        "robots_sampled": len(runners.get("num_agent_steps_sampled", {})),
         "time_this_iter_s": result.get("time_this_iter_s"),
         "sample_s": result.get("timers", {}).get("env_runner_sampling_timer"),
         "learn_s": result.get("timers", {}).get("learner_update_timer"),
