@@ -20,7 +20,9 @@ from typing import Any, TextIO, TypeVar
 R = TypeVar("R")
 
 LOCAL_RAY = "local"
-"""``--ray-address local``: start a Ray instance on this machine (as ``ray.init()`` does)."""
+"""``--ray-address local``: start a new Ray instance on this machine (``ray.init(address="local")``,
+which, unlike a bare ``ray.init()``, never joins a cluster that ``RAY_ADDRESS`` or ``ray start``
+point to)."""
 RAY_INSTALL_HINT = 'pip install "torch==2.13.0" -e ".[train,ray]"'
 
 
@@ -136,7 +138,7 @@ def connect_ray(address: str) -> Any:
         ) from err
     if not ray.is_initialized():
         if address == LOCAL_RAY:
-            ray.init(include_dashboard=False, log_to_driver=False)
+            ray.init(address=LOCAL_RAY, include_dashboard=False, log_to_driver=False)
         else:
             ray.init(address=address, log_to_driver=False)
     return ray

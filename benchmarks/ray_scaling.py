@@ -237,7 +237,7 @@ def main(argv: list[str] | None = None) -> int:
     import ray
 
     iterations = QUICK_ITERATIONS if ns.quick else ITERATIONS
-    ray.init(num_cpus=ns.num_cpus, include_dashboard=False, log_to_driver=False)
+    ray.init(address="local", num_cpus=ns.num_cpus, include_dashboard=False, log_to_driver=False)
     try:
         data: dict[str, Any] = {
             "machine": {"cpus": os.cpu_count(), "python": platform.python_version(),

@@ -43,7 +43,7 @@ def local_ray() -> Iterator[Any]:
     """One local Ray (num_cpus=2) for the module's Ray tests."""
     ray = pytest.importorskip("ray")
     if not ray.is_initialized():
-        ray.init(num_cpus=RAY_CPUS, include_dashboard=False, log_to_driver=False)
+        ray.init(address="local", num_cpus=RAY_CPUS, include_dashboard=False, log_to_driver=False)
     yield ray
     ray.shutdown()
 
