@@ -10,7 +10,7 @@ Measures, each with warm-up calls and the median of timed calls (actions are gen
 timer starts): the ParallelEnv ``step`` (full observations, rewards and per-step metrics in infos),
 the batch engine's env-steps/s, one env's step time as N grows with the fitted growth exponent,
 peak memory of the largest runs, the dense / k-d tree cross-over of the neighbour tables, and the
-peers (MPE2 ``simple_spread_v3``, VMAS ``dispersion`` on CPU, random actions) when importable
+peers (MPE2 ``simple_spread_v4``, VMAS ``dispersion`` on CPU, random actions) when importable
 (``pip install -e ".[bench]"``).
 """
 
@@ -18,7 +18,9 @@ from __future__ import annotations
 
 import argparse
 import gc
+import importlib
 import importlib.metadata
+import importlib.util
 import json
 import math
 import os
@@ -259,11 +261,10 @@ def bench_crossover(ns: tuple[int, ...], budget: Budget) -> list[dict[str, Any]]
 
 
 def bench_mpe2(n: int, budget: Budget) -> dict[str, Any]:
-    """MPE2 simple_spread_v3, parallel API, random discrete actions drawn before the timer."""
-    from mpe2 import simple_spread_v3
-
+    """MPE2 simple_spread (v4, else v3), parallel API, random discrete actions drawn before the
+    timer."""
     steps = calls_needed(budget)
-    env = simple_spread_v3.parallel_env(N=n, max_cycles=steps + 1)
+    env = mpe2_spread().parallel_env(N=n, max_cycles=steps + 1)
     env.reset(seed=SEED)
     for k, agent in enumerate(env.possible_agents):
         env.action_space(agent).seed(SEED + k)
@@ -272,6 +273,14 @@ def bench_mpe2(n: int, budget: Budget) -> dict[str, Any]:
     ]
     seconds, repeats = median_seconds(lambda t: env.step(action_dicts[t]), budget)
     return {"n": n, "seconds": seconds, "repeats": repeats}
+
+
+def mpe2_spread() -> Any:
+    """MPE2's simple_spread module: v4 in mpe2 >= 1.2, v3 before."""
+    for name in ("simple_spread_v4", "simple_spread_v3"):
+        if importlib.util.find_spec(f"mpe2.{name}") is not None:
+            return importlib.import_module(f"mpe2.{name}")
+    raise ImportError(f"mpe2 {importlib.metadata.version('mpe2')} has no simple_spread module")
 
 
 def bench_vmas(n: int, batch: int, budget: Budget) -> dict[str, Any]:
@@ -398,7 +407,7 @@ def run(plan: Plan) -> dict[str, Any]:
     if not plan.mpe2_ns:
         pass
     elif importable("mpe2"):
-        log("== MPE2 simple_spread_v3")
+        log("== MPE2 simple_spread")
         for n in plan.mpe2_ns:
             r = bench_mpe2(n, budget)
             results["mpe2"].append(r)
@@ -455,7 +464,7 @@ def markdown(results: dict[str, Any]) -> str:
         f"starts from `{SCENARIO}` with the default config (K = {results['slots']} slots, "
         f"{results['obs_size']} floats per robot).",
         "",
-        "## ParallelEnv step vs MPE2 simple_spread_v3",
+        "## ParallelEnv step vs MPE2 simple_spread",
         "",
         "| our N | ours (ms/step) | MPE2 N | MPE2 (ms/step) | speed-up | target | met |",
         "|---|---|---|---|---|---|---|",

@@ -30,7 +30,7 @@ def test_quick_benchmark_writes_its_reports(tmp_path: Path) -> None:
     assert all(r["seconds"] > 0 for r in results["parallel"])
     assert all(r["env_steps_per_s"] > 0 for r in results["batch"])
     report = (tmp_path / "results.md").read_text()
-    assert "## ParallelEnv step vs MPE2 simple_spread_v3" in report
+    assert "## ParallelEnv step vs MPE2 simple_spread" in report
     assert "## Batch engine vs VMAS dispersion (CPU)" in report
     pytest.importorskip("matplotlib")
     assert (tmp_path / "scaling.png").stat().st_size > 0
