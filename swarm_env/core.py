@@ -17,7 +17,7 @@ from functools import cached_property
 
 import numpy as np
 
-from swarm_env import faults, links
+from swarm_env import faults, kernels, links
 from swarm_env.config import EnvConfig, unknown_key_hints
 from swarm_env.dynamics import integrate
 from swarm_env.faults import StepFaults
@@ -342,36 +342,61 @@ def reset(
     if radii is None:
         radii = np.full((batch, n), config.d2)
     radii = np.array(radii, dtype=float)
-    radius = radii if config.d2_spread else config.d2
-    sensed = sense(config, positions, relay_positions, spec.relay_ranges, None, radius)
     zeros_b = np.zeros(batch, np.int64)
-    state = SwarmState(
-        positions=positions,
-        relay_positions=relay_positions,
-        link_ids=sensed.table.ids,
-        link_phase=sensed.phase,
-        link_initial=sensed.initial,
-        steps=zeros_b,
-        links_lost=zeros_b.copy(),
-        new_links_dropped=zeros_b.copy(),
-        dropped_pairs=np.zeros((0, 3), np.int64),
-        potential=potentials(
-            sensed.table, sensed.band, sensed.protected, config.d1, config.eta
-        ),
-        radii=radii,
-        alive=np.ones((batch, n), bool),
-    )
-    zeros = np.zeros((batch, n))
-    outcome = Outcome(
-        obs=(
+    if compiled(spec):
+        res = kernels.sense_step(
+            kernels.constants(config, spec.layout, spec.relay_ranges, spec.n_agents),
+            spec.layout, positions, relay_positions, None, None,
+        )
+        sensed = _sensed_of(res)
+        state = SwarmState(
+            positions=positions,
+            relay_positions=relay_positions,
+            link_ids=res.table.ids,
+            link_phase=res.phase,
+            link_initial=res.initial,
+            steps=zeros_b,
+            links_lost=zeros_b.copy(),
+            new_links_dropped=zeros_b.copy(),
+            dropped_pairs=np.zeros((0, 3), np.int64),
+            potential=res.potential,
+            radii=radii,
+            alive=np.ones((batch, n), bool),
+        )
+        obs = res.obs
+        metrics = kernels.ordered_metrics(res.metrics, state.links_lost, state.new_links_dropped)
+    else:
+        radius = radii if config.d2_spread else config.d2
+        sensed = sense(config, positions, relay_positions, spec.relay_ranges, None, radius)
+        state = SwarmState(
+            positions=positions,
+            relay_positions=relay_positions,
+            link_ids=sensed.table.ids,
+            link_phase=sensed.phase,
+            link_initial=sensed.initial,
+            steps=zeros_b,
+            links_lost=zeros_b.copy(),
+            new_links_dropped=zeros_b.copy(),
+            dropped_pairs=np.zeros((0, 3), np.int64),
+            potential=potentials(
+                sensed.table, sensed.band, sensed.protected, config.d1, config.eta
+            ),
+            radii=radii,
+            alive=np.ones((batch, n), bool),
+        )
+        obs = (
             observe_with_faults(spec, state, sensed, draws)
             if config.faults_on
             else observe(spec.layout, sensed)
-        ),
-        sensed=sensed,
-        metrics=step_metrics(
+        )
+        metrics = step_metrics(
             sensed.table, sensed.triplets, sensed.band, state.links_lost, state.new_links_dropped
-        ),
+        )
+    zeros = np.zeros((batch, n))
+    outcome = Outcome(
+        obs=obs,
+        sensed=sensed,
+        metrics=metrics,
         rewards=zeros,
         terms={name: zeros for name in config.reward.term_names},
         speeds=zeros,
@@ -379,6 +404,19 @@ def reset(
         truncated=np.zeros(batch, bool),
     )
     return state, outcome
+
+
+def compiled(spec: Spec) -> bool:
+    """Whether :func:`reset` and :func:`step` run the compiled kernel (:mod:`swarm_env.kernels`)
+    for this spec, or the numpy stages (numba missing, switched off, or a fault configured)."""
+    return kernels.enabled() and kernels.supports(spec.config)
+
+
+def _sensed_of(res: kernels.StepResult) -> Sensed:
+    return Sensed(
+        table=res.table, phase=res.phase, initial=res.initial, triplets=res.triplets,
+        hop=res.hop, band=res.band,
+    )
 
 
 def step(
@@ -413,6 +451,8 @@ def step(
         actions = np.where(alive[..., None], actions, 0.0)
     velocities = config.max_speed * actions
     positions = transition(config, state.positions, velocities)
+    if compiled(spec):
+        return _step_compiled(spec, state, actions, velocities, positions, obs_out)
     radius = state.radius(config)
     sensed = sense(config, positions, state.relay_positions, spec.relay_ranges, state, radius)
     prev_robot = (state.link_ids >= 0) & (state.link_ids < positions.shape[1])
@@ -465,6 +505,52 @@ def step(
         terminated=terminated,
         truncated=truncated,
         failed=failed,
+    )
+    return new_state, outcome
+
+
+def _step_compiled(
+    spec: Spec,
+    state: SwarmState,
+    actions: np.ndarray,
+    velocities: np.ndarray,
+    positions: np.ndarray,
+    obs_out: np.ndarray | None,
+) -> tuple[SwarmState, Outcome]:
+    """:func:`step` after the transition, by the compiled kernel (same state and outcome)."""
+    config = spec.config
+    res = kernels.sense_step(
+        kernels.constants(config, spec.layout, spec.relay_ranges, spec.n_agents),
+        spec.layout, positions, state.relay_positions,
+        (state.link_ids, state.link_phase, state.link_initial, state.potential), actions, obs_out,
+    )
+    dropped_count, dropped_pairs = _record_drops(state, res.lost.dropped)
+    new_state = SwarmState(
+        positions=positions,
+        relay_positions=state.relay_positions,
+        link_ids=res.table.ids,
+        link_phase=res.phase,
+        link_initial=res.initial,
+        steps=state.steps + 1,
+        links_lost=state.links_lost + res.lost.protected,
+        new_links_dropped=dropped_count,
+        dropped_pairs=dropped_pairs,
+        potential=res.potential,
+        radii=state.radii,
+        alive=state.alive,
+    )
+    metrics = kernels.ordered_metrics(res.metrics, new_state.links_lost, dropped_count)
+    speeds = np.linalg.norm(velocities, axis=-1)
+    terminated, truncated = terminal(config, metrics, speeds, new_state.steps)
+    outcome = Outcome(
+        obs=res.obs,
+        sensed=_sensed_of(res),
+        metrics=metrics,
+        rewards=res.rewards,
+        terms=res.terms,
+        speeds=speeds,
+        terminated=terminated,
+        truncated=truncated,
     )
     return new_state, outcome
 

@@ -10,7 +10,7 @@ import pytest
 from pettingzoo.test import parallel_api_test
 
 import swarm_env
-from swarm_env import faults, graph
+from swarm_env import faults, graph, kernels
 from swarm_env.config import make_config
 from swarm_env.geometry import neighbor_table, signed_angle
 from swarm_env.metrics import lost_links
@@ -18,6 +18,17 @@ from swarm_env.spatial import neighbor_table_kdtree
 from swarm_env.vector import ACTIVE_KEY, BatchEnv
 
 CLUSTER = {"scenario": "random_cluster", "n_agents": 10}
+
+
+def assert_same_infos(clean: dict, faulty: dict) -> None:
+    """The same infos, but for the atan2 ulps of the angle terms: the clean env runs the compiled
+    step and the faulty one the numpy stages (swarm_env.kernels.ANGLE_SUM_BOUND)."""
+    assert clean.keys() == faulty.keys()
+    for agent, info in clean.items():
+        assert info.keys() == faulty[agent].keys()
+        for key, value in info.items():
+            assert value == pytest.approx(faulty[agent][key], abs=kernels.ANGLE_SUM_BOUND), key
+
 NOISE_STD = 0.03  # m
 SPREAD = 0.2
 SEED = 5
@@ -99,7 +110,7 @@ def test_noise_changes_the_observed_positions_only() -> None:
             for name in ("nbr_valid", "nbr_phase", "hop_valid", "hop_is_self", "hop_phase"):
                 assert np.array_equal(layout.get(obs_c[agent], name),
                                       layout.get(obs_n[agent], name)), name
-        assert infos_c == infos_n  # metrics and rewards read the true positions
+        assert_same_infos(infos_c, infos_n)  # metrics and rewards read the true positions
         actions = _random_actions(clean, rng)
         obs_c, _, _, _, infos_c = clean.step(actions)
         obs_n, _, _, _, infos_n = noisy.step(actions)
@@ -213,7 +224,7 @@ def test_lost_messages_empty_the_reported_fields(observation: str) -> None:
                     assert not got.any(), name
                 else:
                     assert np.array_equal(got, want), name
-        assert infos_c == infos_l
+        assert_same_infos(infos_c, infos_l)
         # The link memory survives the lost messages.
         assert np.array_equal(clean.swarm_state.link_phase, lossy.swarm_state.link_phase)
         actions = _random_actions(clean, rng)

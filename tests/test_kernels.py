@@ -1,0 +1,249 @@
+"""The compiled step equals the numpy stages (its oracle): exact, or within the documented bounds.
+
+Every case runs :func:`swarm_env.core.reset` / :func:`swarm_env.core.step` twice from the same
+start and actions, once through :mod:`swarm_env.kernels` and once through the numpy stages, and
+compares every field of the state and the outcome. Only what is computed from ``atan2`` may
+differ (numpy's vectorised ``arctan2`` and the C library's differ by an ulp): the bounds are
+:data:`swarm_env.kernels.THETA_BOUND`, :data:`~swarm_env.kernels.THETA32_BOUND` and
+:data:`~swarm_env.kernels.ANGLE_SUM_BOUND`.
+"""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from contextlib import contextmanager
+from dataclasses import fields
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from swarm_env import core, kernels
+from swarm_env.config import make_config
+from swarm_env.geometry import NeighborTable, Triplets
+from swarm_env.metrics import Band
+from swarm_env.scenarios import Relay
+from swarm_env.vector import BatchEnv
+
+ANGLE_METRICS = ("triangle_angle_error_deg", "open_triplet_angle_error_deg")
+GRID_SIDE = 9
+"""Grid starts: n robots on distinct points of a GRID_SIDE x GRID_SIDE grid of spacing d2 / 2."""
+HOP_FIELDS = ("rows", "self_slot", "my_slot", "pair_slot", "is_my_neighbor", "theta")
+
+
+@contextmanager
+def path(compiled: bool):
+    kernels.set_enabled(compiled)
+    try:
+        yield
+    finally:
+        kernels.set_enabled(None)
+
+
+def assert_equal(a: np.ndarray, b: np.ndarray, name: str) -> None:
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.dtype == b.dtype, f"{name}: {a.dtype} != {b.dtype}"
+    assert a.shape == b.shape, f"{name}: {a.shape} != {b.shape}"
+    assert np.array_equal(a, b), f"{name}: {np.argwhere(a != b)[:5].tolist()}"
+
+
+def assert_close(a: np.ndarray, b: np.ndarray, atol: float, name: str) -> None:
+    a, b = np.asarray(a), np.asarray(b)
+    assert a.dtype == b.dtype and a.shape == b.shape, name
+    finite = np.isfinite(b)
+    assert np.array_equal(a[~finite], b[~finite]), name
+    assert np.all(np.abs(a[finite] - b[finite]) <= atol), (name, np.abs(a - b).max())
+
+
+def compare_outcomes(spec: core.Spec, got: core.Outcome, want: core.Outcome) -> None:
+    for f in fields(NeighborTable):
+        assert_equal(getattr(got.table, f.name), getattr(want.table, f.name), f"table.{f.name}")
+    assert_equal(got.sensed.phase, want.sensed.phase, "phase")
+    assert_equal(got.sensed.initial, want.sensed.initial, "initial")
+    assert_equal(got.sensed.protected, want.sensed.protected, "protected")
+    for f in fields(Triplets):
+        if f.name == "theta":
+            assert_close(got.triplets.theta, want.triplets.theta, kernels.THETA_BOUND, "theta")
+        else:
+            assert_equal(getattr(got.triplets, f.name), getattr(want.triplets, f.name), f.name)
+    for f in fields(Band):
+        assert_equal(getattr(got.sensed.band, f.name), getattr(want.sensed.band, f.name), f.name)
+    if want.sensed.hop is None:
+        assert got.sensed.hop is None
+    else:
+        for name in HOP_FIELDS:
+            a, b = getattr(got.sensed.hop, name), getattr(want.sensed.hop, name)
+            if name == "theta":
+                assert_close(a, b, kernels.THETA_BOUND, "hop.theta")
+            else:
+                assert_equal(a, b, f"hop.{name}")
+        for name in ("ids", "rel", "valid", "is_self", "phase", "my_phase", "pair_phase"):
+            assert_equal(getattr(got.sensed.hop, name), getattr(want.sensed.hop, name), name)
+    layout = spec.layout
+    for name in layout.slices:
+        a, b = layout.get(got.obs, name), layout.get(want.obs, name)
+        if name == "hop_theta":
+            assert_close(a, b, kernels.THETA32_BOUND, name)
+        else:
+            assert_equal(a, b, f"obs.{name}")
+    assert list(got.metrics) == list(want.metrics)
+    for name in want.metrics:
+        if name in ANGLE_METRICS:
+            assert_close(got.metrics[name], want.metrics[name],
+                         np.degrees(kernels.THETA_BOUND), name)
+        else:
+            assert_equal(got.metrics[name], want.metrics[name], name)
+    assert_close(got.rewards, want.rewards, kernels.ANGLE_SUM_BOUND, "rewards")
+    assert list(got.terms) == list(want.terms)
+    for name in want.terms:
+        assert_close(got.terms[name], want.terms[name], kernels.ANGLE_SUM_BOUND, name)
+    for name in ("speeds", "terminated", "truncated"):
+        assert_equal(getattr(got, name), getattr(want, name), name)
+
+
+def compare_states(got: core.SwarmState, want: core.SwarmState) -> None:
+    for f in fields(core.SwarmState):
+        a, b = getattr(got, f.name), getattr(want, f.name)
+        if f.name == "potential":
+            assert_equal(a[:, :2], b[:, :2], "potential band_links/spacing")
+            assert_close(a[:, 2], b[:, 2], kernels.ANGLE_SUM_BOUND, "potential angle")
+        else:
+            assert_equal(a, b, f.name)
+
+
+def run_both(spec, positions, relay_positions, actions) -> None:
+    """Reset and step both paths from ``positions`` with the (T, B, N, 2) ``actions``."""
+    runs = {}
+    for compiled in (True, False):
+        with path(compiled):
+            assert core.compiled(spec) == compiled
+            state, first = core.reset(spec, positions, relay_positions)
+            outcomes = [first]
+            states = [state]
+            for a in actions:
+                state, out = core.step(spec, state, a)
+                states.append(state)
+                outcomes.append(out)
+        runs[compiled] = (states, outcomes)
+    for got, want in zip(*(runs[c][1] for c in (True, False)), strict=True):
+        compare_outcomes(spec, got, want)
+    for got, want in zip(*(runs[c][0] for c in (True, False)), strict=True):
+        compare_states(got, want)
+
+
+@st.composite
+def cases(draw: st.DrawFn):
+    batch = draw(st.integers(1, 3))
+    n = draw(st.sampled_from([1, 2, 3, 4, 7, 12, 30, 70]))
+    r = draw(st.integers(0, 2))
+    k = draw(st.integers(1, 10))
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    d2 = draw(st.sampled_from([1.0, 1.1, 0.7]))
+    grid = draw(st.booleans())
+    if grid:  # many pairs at exactly d2 and at equal distances (ties), rel components of 0
+        cells = np.stack(np.meshgrid(np.arange(GRID_SIDE), np.arange(GRID_SIDE)), -1)
+        cells = cells.reshape(-1, 2) * (d2 / 2)
+        positions = np.stack([cells[rng.permutation(len(cells))[:n]] for _ in range(batch)])
+    else:
+        positions = rng.uniform(0.0, draw(st.floats(0.3, 8.0)) * max(1.0, np.sqrt(n) / 3),
+                                (batch, n, 2))
+    relay_positions = rng.uniform(-1.0, 3.0, (batch, r, 2))
+    relays = [
+        Relay(f"relay{m}", tuple(relay_positions[0, m].tolist()), float(rng.uniform(0.5, 3.0)))
+        for m in range(r)
+    ]
+    observation = draw(st.sampled_from(["two_hop", "local"]))
+    mode = draw(st.sampled_from(["shaped", "state"]))
+    config = make_config(
+        positions=positions[0], relays=relays, d2=d2, d1=0.8 * d2, eta=0.1 * d2,
+        max_neighbors=k, observation=observation, enforce_step_rule=False,
+        reward={"mode": mode, "team_ratio": draw(st.sampled_from([0.0, 0.25, 1.0]))},
+    )
+    relay_positions = np.repeat(relay_positions[:1], batch, axis=0)
+    speed = draw(st.sampled_from([0.0, 1.0, 30.0]))  # large moves break and make links
+    actions = rng.uniform(-1, 1, (3, batch, n, 2)) * min(speed, 1.0)
+    if speed > 1.0:
+        config = make_config(config, max_speed=speed)
+    return core.make_spec(config), positions, relay_positions, actions
+
+
+@settings(max_examples=150, deadline=None)
+@given(cases())
+def test_kernel_equals_numpy_on_random_configurations(case) -> None:
+    run_both(*case)
+
+
+@pytest.mark.parametrize("name", ["paper_case_1", "paper_case_2", "paper_case_3",
+                                  "paper_case_4", "paper_case_5"])
+@pytest.mark.parametrize("observation", ["two_hop", "local"])
+def test_kernel_equals_numpy_on_the_paper_cases(name: str, observation: str) -> None:
+    config = make_config(scenario=name, observation=observation)
+    spec = core.make_spec(config)
+    positions, relays = core.start_batch(config, [np.random.default_rng(0)])
+    relay_positions = np.array([x.position for x in relays], float).reshape(1, -1, 2)
+    actions = np.random.default_rng(1).uniform(-1, 1, (10, 1, spec.n_agents, 2))
+    run_both(spec, positions, relay_positions, actions)
+
+
+@pytest.mark.parametrize("n", [80, 300])
+def test_kernel_grid_equals_the_kdtree_path(n: int) -> None:
+    """Large swarms: the kernel's grid search against the numpy k-d tree path."""
+    config = make_config(scenario="random_cluster", n_agents=n)
+    spec = core.make_spec(config)
+    rng = np.random.default_rng(n)
+    starts, _ = core.start_batch(config, [rng, rng])
+    starts[1, 0] += 50.0  # an isolated robot: its nearest distance comes from the fallback
+    actions = rng.uniform(-1, 1, (4, 2, n, 2))
+    run_both(spec, starts, np.zeros((2, 0, 2)), actions)
+
+
+def test_auto_resets_equal_numpy() -> None:
+    """Batch engine with episodes ending inside the run: obs, rewards and infos agree."""
+    runs = {}
+    for compiled in (True, False):
+        with path(compiled):
+            env = BatchEnv(4, scenario="random_cluster", n_agents=5, max_steps=3)
+            obs, infos = env.reset(seed=7)
+            rng = np.random.default_rng(0)
+            log = [(obs.copy(), infos)]
+            for _ in range(8):
+                out = env.step(rng.uniform(-1, 1, (4, 5, 2)))
+                log.append((out[0].copy(), out[1], out[2], out[3], out[4]))
+        runs[compiled] = log
+    layout = core.make_spec(make_config(scenario="random_cluster", n_agents=5)).layout
+    theta = layout.slices["hop_theta"]
+    for got, want in zip(runs[True], runs[False], strict=True):
+        rest = [s for s in range(layout.size) if not theta.start <= s < theta.stop]
+        assert_equal(got[0][..., rest], want[0][..., rest], "obs")
+        assert_close(got[0][..., theta], want[0][..., theta], kernels.THETA32_BOUND, "hop_theta")
+        infos_got, infos_want = got[-1], want[-1]
+        assert set(infos_got) == set(infos_want)
+        if len(got) > 2:
+            assert_close(got[1], want[1], kernels.ANGLE_SUM_BOUND, "rewards")
+            assert_equal(got[2], want[2], "terminated")
+            assert_equal(got[3], want[3], "truncated")
+
+
+def test_import_does_not_load_numba_or_compile() -> None:
+    code = (
+        "import sys, swarm_env, swarm_env.core, swarm_env.vector, swarm_env.kernels;"
+        "bad = [m for m in ('numba', 'swarm_env.kernels._step', 'torch') if m in sys.modules];"
+        "print(bad); sys.exit(1 if bad else 0)"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_faults_take_the_numpy_path() -> None:
+    class Faulty:
+        position_noise_std = 0.1
+
+    assert not kernels.supports(Faulty())
+    assert kernels.supports(make_config())
+    for fault in ({"position_noise_std": 0.01}, {"d2_spread": 0.1}, {"failure_rate": 0.01},
+                  {"message_loss": 0.1}):
+        spec = core.make_spec(make_config(**fault))
+        assert not core.compiled(spec), fault
