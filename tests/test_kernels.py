@@ -4,7 +4,8 @@ Every case runs :func:`swarm_env.core.reset` / :func:`swarm_env.core.step` twice
 start and actions, once through :mod:`swarm_env.kernels` and once through the numpy stages, and
 compares every field of the state and the outcome. Only what is computed from ``atan2`` may
 differ (numpy's vectorised ``arctan2`` and the C library's differ by an ulp): the bounds are
-:data:`swarm_env.kernels.THETA_BOUND`, :data:`~swarm_env.kernels.THETA32_BOUND` and
+:data:`swarm_env.kernels.THETA_BOUND`, :data:`~swarm_env.kernels.DEGREE_BOUND`,
+:data:`~swarm_env.kernels.THETA32_BOUND` and
 :data:`~swarm_env.kernels.ANGLE_SUM_BOUND`.
 """
 
@@ -91,8 +92,7 @@ def compare_outcomes(spec: core.Spec, got: core.Outcome, want: core.Outcome) -> 
     assert list(got.metrics) == list(want.metrics)
     for name in want.metrics:
         if name in ANGLE_METRICS:
-            assert_close(got.metrics[name], want.metrics[name],
-                         np.degrees(kernels.THETA_BOUND), name)
+            assert_close(got.metrics[name], want.metrics[name], kernels.DEGREE_BOUND, name)
         else:
             assert_equal(got.metrics[name], want.metrics[name], name)
     assert_close(got.rewards, want.rewards, kernels.ANGLE_SUM_BOUND, "rewards")

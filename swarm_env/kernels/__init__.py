@@ -16,7 +16,8 @@ Equality with the numpy stages (``tests/test_kernels.py``): integers, booleans, 
 observations other than ``hop_theta``, metrics other than the angle errors, and the band and
 spacing potentials are bit-identical. Angles are the exception: numpy's ``arctan2`` may run a
 vectorised (SVML) implementation that differs from the C library's ``atan2``, which numba calls,
-by an ulp, so ``theta`` fields and the angle errors differ by at most :data:`THETA_BOUND`,
+by an ulp, so ``theta`` fields differ by at most :data:`THETA_BOUND`, the angle errors by
+:data:`DEGREE_BOUND`,
 ``hop_theta`` by :data:`THETA32_BOUND`, and the angle potential and the rewards by
 :data:`ANGLE_SUM_BOUND`.
 
@@ -43,8 +44,10 @@ ENV_SWITCH = "SWARM_ENV_KERNELS"
 """Environment variable: ``0`` runs the numpy stages instead of the compiled step."""
 THETA_BOUND: float = 2.0 * float(np.spacing(np.pi))
 """Largest difference (rad) between a compiled and a numpy angle (``theta`` fields): two float64
-ulps of pi (an ulp from each ``atan2``); the angle-error metrics, in degrees, are bounded by it
-times 180 / pi."""
+ulps of pi (an ulp from each ``atan2``)."""
+DEGREE_BOUND: float = float(np.degrees(THETA_BOUND) + 2.0 * np.spacing(180.0))
+"""Largest difference (degrees) of the angle-error metrics: THETA_BOUND in degrees plus the
+rounding of the conversion (two ulps at 180 degrees)."""
 THETA32_BOUND: float = float(np.spacing(np.float32(np.pi)))
 """Largest difference (rad) of ``hop_theta``: one float32 ulp of pi (the float64 angles round
 to neighbouring float32 values)."""
@@ -244,6 +247,7 @@ def sense_step(
         _check_out(obs_out, (batch, n, layout.size))
         obs = obs_out
     rowstats = np.empty((batch, n, 3))
+    ang = np.empty(pairs)
     use_grid = n >= GRID_MIN_ROBOTS
     grid_rows = n if use_grid else 0
     grid_ok = np.empty(batch, bool)
@@ -264,7 +268,7 @@ def sense_step(
         prev_init, use_grid, grid_ok, cell, order, keys, gy_of, ids, rel, beta, valid, is_relay,
         degree, n_in_range, nearest, phase, initial, link, counts, potential, two_hop, ttheta,
         pair, complete, triangle, self_slot, my_slot, pair_slot, is_my_nb, htheta, obs,
-        const.offsets, rowstats,
+        const.offsets, rowstats, ang,
     )
     metrics_i = np.empty((len(_INT_METRICS), batch), np.int64)
     metrics_f = np.empty((len(_FLOAT_METRICS), batch))

@@ -39,6 +39,11 @@ after the rounding of their cell coordinates."""
 GRID_MAX_CELLS_PER_AXIS = 2**31
 """Beyond this many cells on an axis (a swarm spread over 2e9 d2) a copy is searched densely."""
 
+ROW_CHUNK = 64
+"""Robots per parallel work item (their scratch rows are allocated once per item)."""
+W_BETA, W_X, W_Y, W_SPACING, W_BEARING, W_GAPS, W_TERMS, W_ROWS = 0, 1, 2, 3, 4, 5, 6, 7
+"""Rows of a work item's (W_ROWS, K) float64 scratch."""
+
 # Parameter vector (see swarm_env.kernels.step_params).
 P_D2SQ, P_PHASE_LO, P_PHASE_HI, P_BAND_LO, P_BAND_HI, P_D1, P_ETA = 0, 1, 2, 3, 4, 5, 6
 P_TEAM_RATIO, P_SHAPED, P_W0 = 7, 8, 9
@@ -175,13 +180,10 @@ def _insert(kb, kid, kx, ky, m, kmax, beta, node, qx, qy):
 
 @njit(cache=True)
 def _row_table(b, i, pos, relay, r2, d2sq, grid_ok, cell, order, keys, gy_of,
-               ids, rel, beta, valid, is_relay, degree, n_in_range, nearest):
+               ids, rel, beta, valid, is_relay, degree, n_in_range, nearest, work, kid):
     n = pos.shape[1]
     kmax = ids.shape[2]
-    kb = np.empty(kmax)
-    kid = np.empty(kmax, np.int64)
-    kx = np.empty(kmax)
-    ky = np.empty(kmax)
+    kb, kx, ky = work[W_BETA], work[W_X], work[W_Y]
     m = 0
     deg = 0
     total = 0
@@ -287,13 +289,12 @@ def _row_links(b, i, has_prev, prev_ids, prev_phase, prev_init, ids, beta, valid
 
 @njit(cache=True)
 def _row_potentials(b, i, rel, beta, valid, is_relay, phase, initial, params, link, counts,
-                    potential):
+                    potential, work):
     """band_of's links, and rewards.potentials (band_links, spacing, angle) of one robot."""
     kmax = beta.shape[2]
     blo, bhi = params[P_BAND_LO], params[P_BAND_HI]
     d1, eta = params[P_D1], params[P_ETA]
-    spacing = np.empty(kmax)
-    bearing = np.empty(kmax)
+    spacing, bearing = work[W_SPACING], work[W_BEARING]
     n_band = 0
     m = 0
     for s in range(kmax):
@@ -318,7 +319,8 @@ def _row_potentials(b, i, rel, beta, valid, is_relay, phase, initial, params, li
     counts[1, b, i] = n_band
     potential[b, 0, i] = HALF * n_band
     potential[b, 1, i] = -HALF * _pairwise(spacing, 0, kmax)
-    gaps = np.zeros(kmax)
+    gaps = work[W_GAPS]
+    gaps[:] = 0.0
     if m >= 2:
         for s in range(m):
             if s + 1 >= m:
@@ -329,7 +331,7 @@ def _row_potentials(b, i, rel, beta, valid, is_relay, phase, initial, params, li
     for s in range(kmax):
         if gaps[s] > gaps[widest]:
             widest = s
-    terms = np.empty(kmax)
+    terms = work[W_TERMS]
     for s in range(kmax):
         weight = 0.0
         if s < m and m >= 2:
@@ -340,6 +342,28 @@ def _row_potentials(b, i, rel, beta, valid, is_relay, phase, initial, params, li
         err = gaps[s] - TARGET_ANGLE
         terms[s] = weight * err * err
     potential[b, 2, i] = -_pairwise(terms, 0, kmax)
+
+
+@njit(cache=True)
+def _row_angles(b, i, rel, valid, ang):
+    """geometry.slot_angles of one robot: the signed angle from slot s to slot t where both hold
+    a node, 0 elsewhere. atan2 is odd in y and cross(t, s) is exactly -cross(s, t), so the lower
+    triangle is the upper one negated (half the atan2 calls), except where the cross product is
+    zero (0 or pi both ways)."""
+    kmax = rel.shape[2]
+    for s in range(kmax):
+        ang[b, i, s, s] = 0.0
+        xs, ys = rel[b, i, s, 0], rel[b, i, s, 1]
+        for t in range(s + 1, kmax):
+            theta = 0.0
+            cross = 0.0
+            if valid[b, i, s] and valid[b, i, t]:
+                xt, yt = rel[b, i, t, 0], rel[b, i, t, 1]
+                cross = (xs * yt - ys * xt) + 0.0
+                theta = math.atan2(cross, (xs * xt + ys * yt) + 0.0)
+            ang[b, i, s, t] = theta
+            # A zero cross product is +0.0 both ways (0 or pi either way round).
+            ang[b, i, t, s] = theta if cross == 0.0 else -theta
 
 
 # -- phase B: triplets, band triangles, the two-hop table and observation (per row) ---------------
@@ -355,7 +379,7 @@ def _slot_in(ids, b, row, node):
 @njit(cache=True)
 def _row_triplets(b, i, pos, relay, r2, d2sq, params, ids, rel, valid, is_relay, n_in_range,
                   phase, link, two_hop, ttheta, pair, complete, triangle, self_slot, my_slot,
-                  pair_slot, is_my_nb, htheta, obs, offs, counts, rowstats):
+                  pair_slot, is_my_nb, htheta, obs, offs, counts, rowstats, ang):
     kmax = ids.shape[2]
     blo, bhi = params[P_BAND_LO], params[P_BAND_HI]
     n_complete = 0
@@ -385,10 +409,7 @@ def _row_triplets(b, i, pos, relay, r2, d2sq, params, ids, rel, valid, is_relay,
             pair[b, i, s, t] = is_pair
             complete[b, i, s, t] = is_complete
             n_complete += is_complete
-            theta = 0.0
-            if is_pair:
-                xt, yt = rel[b, i, t, 0], rel[b, i, t, 1]
-                theta = math.atan2((xs * yt - ys * xt) + 0.0, (xs * xt + ys * yt) + 0.0)
+            theta = ang[b, i, s, t] if is_pair else 0.0
             ttheta[b, i, s, t] = theta
             error = abs(abs(theta) - TARGET_ANGLE)
             tri = False
@@ -408,7 +429,7 @@ def _row_triplets(b, i, pos, relay, r2, d2sq, params, ids, rel, valid, is_relay,
         if two_hop:
             _row_hop(b, i, s, robot_s, j, my_overflow, pos, relay, r2, d2sq, ids, rel, valid,
                      is_relay, phase, complete, self_slot, my_slot, pair_slot, is_my_nb, htheta,
-                     obs, offs)
+                     obs, offs, ang)
     counts[2, b, i] = n_triangle // 2
     rowstats[b, i, 0] = n_complete // 2
     rowstats[b, i, 1] = tri_err
@@ -435,7 +456,7 @@ def _one_hot(obs, b, i, at, ph):
 
 @njit(cache=True)
 def _row_hop(b, i, s, robot_s, j, my_overflow, pos, relay, r2, d2sq, ids, rel, valid, is_relay,
-             phase, complete, self_slot, my_slot, pair_slot, is_my_nb, htheta, obs, offs):
+             phase, complete, self_slot, my_slot, pair_slot, is_my_nb, htheta, obs, offs, ang):
     """Row s of geometry._hop for robot i, and its two-hop observation entries."""
     n = pos.shape[1]
     kmax = ids.shape[2]
@@ -444,6 +465,9 @@ def _row_hop(b, i, s, robot_s, j, my_overflow, pos, relay, r2, d2sq, ids, rel, v
         me = _slot_in(ids, b, j, i)
     self_slot[b, i, s] = me
     ax, ay = -rel[b, i, s, 0], -rel[b, i, s, 1]
+    # j's own angle from i to its t-th node is theta_ijk, bit for bit, unless j's table dropped i
+    # or a component of q_ij is 0 (its sign of zero could differ): then it is measured here.
+    measure = me == 0 or ax == 0.0 or ay == 0.0
     for t in range(kmax):
         st = s * kmax + t
         other = robot_s and valid[b, j, t] and ids[b, j, t] != i
@@ -453,8 +477,11 @@ def _row_hop(b, i, s, robot_s, j, my_overflow, pos, relay, r2, d2sq, ids, rel, v
         if other:
             k = ids[b, j, t]
             mine = _slot_in(ids, b, i, k)
-            bx, by = rel[b, j, t, 0], rel[b, j, t, 1]
-            theta = math.atan2((ax * by - ay * bx) + 0.0, (ax * bx + ay * by) + 0.0)
+            if measure:
+                bx, by = rel[b, j, t, 0], rel[b, j, t, 1]
+                theta = math.atan2((ax * by - ay * bx) + 0.0, (ax * bx + ay * by) + 0.0)
+            else:
+                theta = ang[b, j, me - 1, t]
             linked = mine > 0
             if not linked and my_overflow:
                 if k < n:
@@ -641,61 +668,79 @@ def _phases_serial(pos, relay, r2, params, has_prev, prev_ids, prev_phase, prev_
                    grid_ok, cell, order, keys, gy_of, ids, rel, beta, valid, is_relay, degree,
                    n_in_range, nearest, phase, initial, link, counts, potential, two_hop, ttheta,
                    pair, complete, triangle, self_slot, my_slot, pair_slot, is_my_nb, htheta, obs,
-                   offs, rowstats):
-    batch, n = pos.shape[0], pos.shape[1]
+                   offs, rowstats, ang):
+    batch, n, kmax = ids.shape
+    rows = batch * n
+    chunks = (rows + ROW_CHUNK - 1) // ROW_CHUNK
     d2sq = params[P_D2SQ]
     for b in range(batch):
         grid_ok[b] = use_grid and _grid(pos[b], math.sqrt(d2sq), cell[b], order[b], keys[b],
                                         gy_of[b])
-    for row in range(batch * n):
-        b, i = row // n, row % n
-        _row_table(b, i, pos, relay, r2, d2sq, grid_ok, cell, order, keys, gy_of, ids, rel, beta,
-                   valid, is_relay, degree, n_in_range, nearest)
-        _row_links(b, i, has_prev, prev_ids, prev_phase, prev_init, ids, beta, valid, is_relay,
-                   params, phase, initial)
-        _row_potentials(b, i, rel, beta, valid, is_relay, phase, initial, params, link, counts,
-                        potential)
-    for row in range(batch * n):
-        b, i = row // n, row % n
-        _row_triplets(b, i, pos, relay, r2, d2sq, params, ids, rel, valid, is_relay, n_in_range,
-                      phase, link, two_hop, ttheta, pair, complete, triangle, self_slot, my_slot,
-                      pair_slot, is_my_nb, htheta, obs, offs, counts, rowstats)
-    if not two_hop:
-        for row in range(batch * n):
+    for c in range(chunks):
+        work = np.empty((W_ROWS, kmax))
+        kid = np.empty(kmax, np.int64)
+        for row in range(c * ROW_CHUNK, min((c + 1) * ROW_CHUNK, rows)):
             b, i = row // n, row % n
-            _row_local(b, i, ids, rel, valid, is_relay, phase, initial, complete, counts, obs,
-                       offs)
+            _row_table(b, i, pos, relay, r2, d2sq, grid_ok, cell, order, keys, gy_of, ids, rel,
+                       beta, valid, is_relay, degree, n_in_range, nearest, work, kid)
+            _row_links(b, i, has_prev, prev_ids, prev_phase, prev_init, ids, beta, valid,
+                       is_relay, params, phase, initial)
+            _row_potentials(b, i, rel, beta, valid, is_relay, phase, initial, params, link,
+                            counts, potential, work)
+            _row_angles(b, i, rel, valid, ang)
+    for c in range(chunks):
+        for row in range(c * ROW_CHUNK, min((c + 1) * ROW_CHUNK, rows)):
+            b, i = row // n, row % n
+            _row_triplets(b, i, pos, relay, r2, d2sq, params, ids, rel, valid, is_relay,
+                          n_in_range, phase, link, two_hop, ttheta, pair, complete, triangle,
+                          self_slot, my_slot, pair_slot, is_my_nb, htheta, obs, offs, counts,
+                          rowstats, ang)
+    if not two_hop:
+        for c in range(chunks):
+            for row in range(c * ROW_CHUNK, min((c + 1) * ROW_CHUNK, rows)):
+                b, i = row // n, row % n
+                _row_local(b, i, ids, rel, valid, is_relay, phase, initial, complete, counts,
+                           obs, offs)
 
 
 @njit(cache=True, parallel=True)
 def _phases_parallel(pos, relay, r2, params, has_prev, prev_ids, prev_phase, prev_init, use_grid,
                      grid_ok, cell, order, keys, gy_of, ids, rel, beta, valid, is_relay, degree,
                      n_in_range, nearest, phase, initial, link, counts, potential, two_hop, ttheta,
-                     pair, complete, triangle, self_slot, my_slot, pair_slot, is_my_nb, htheta,
-                     obs, offs, rowstats):
-    batch, n = pos.shape[0], pos.shape[1]
+                     pair, complete, triangle, self_slot, my_slot, pair_slot, is_my_nb, htheta, obs,
+                     offs, rowstats, ang):
+    batch, n, kmax = ids.shape
+    rows = batch * n
+    chunks = (rows + ROW_CHUNK - 1) // ROW_CHUNK
     d2sq = params[P_D2SQ]
     for b in prange(batch):
         grid_ok[b] = use_grid and _grid(pos[b], math.sqrt(d2sq), cell[b], order[b], keys[b],
                                         gy_of[b])
-    for row in prange(batch * n):
-        b, i = row // n, row % n
-        _row_table(b, i, pos, relay, r2, d2sq, grid_ok, cell, order, keys, gy_of, ids, rel, beta,
-                   valid, is_relay, degree, n_in_range, nearest)
-        _row_links(b, i, has_prev, prev_ids, prev_phase, prev_init, ids, beta, valid, is_relay,
-                   params, phase, initial)
-        _row_potentials(b, i, rel, beta, valid, is_relay, phase, initial, params, link, counts,
-                        potential)
-    for row in prange(batch * n):
-        b, i = row // n, row % n
-        _row_triplets(b, i, pos, relay, r2, d2sq, params, ids, rel, valid, is_relay, n_in_range,
-                      phase, link, two_hop, ttheta, pair, complete, triangle, self_slot, my_slot,
-                      pair_slot, is_my_nb, htheta, obs, offs, counts, rowstats)
-    if not two_hop:
-        for row in prange(batch * n):
+    for c in prange(chunks):
+        work = np.empty((W_ROWS, kmax))
+        kid = np.empty(kmax, np.int64)
+        for row in range(c * ROW_CHUNK, min((c + 1) * ROW_CHUNK, rows)):
             b, i = row // n, row % n
-            _row_local(b, i, ids, rel, valid, is_relay, phase, initial, complete, counts, obs,
-                       offs)
+            _row_table(b, i, pos, relay, r2, d2sq, grid_ok, cell, order, keys, gy_of, ids, rel,
+                       beta, valid, is_relay, degree, n_in_range, nearest, work, kid)
+            _row_links(b, i, has_prev, prev_ids, prev_phase, prev_init, ids, beta, valid,
+                       is_relay, params, phase, initial)
+            _row_potentials(b, i, rel, beta, valid, is_relay, phase, initial, params, link,
+                            counts, potential, work)
+            _row_angles(b, i, rel, valid, ang)
+    for c in prange(chunks):
+        for row in range(c * ROW_CHUNK, min((c + 1) * ROW_CHUNK, rows)):
+            b, i = row // n, row % n
+            _row_triplets(b, i, pos, relay, r2, d2sq, params, ids, rel, valid, is_relay,
+                          n_in_range, phase, link, two_hop, ttheta, pair, complete, triangle,
+                          self_slot, my_slot, pair_slot, is_my_nb, htheta, obs, offs, counts,
+                          rowstats, ang)
+    if not two_hop:
+        for c in prange(chunks):
+            for row in range(c * ROW_CHUNK, min((c + 1) * ROW_CHUNK, rows)):
+                b, i = row // n, row % n
+                _row_local(b, i, ids, rel, valid, is_relay, phase, initial, complete, counts,
+                           obs, offs)
 
 
 @njit(cache=True)
