@@ -343,11 +343,9 @@ def reset(
         radii = np.full((batch, n), config.d2)
     radii = np.array(radii, dtype=float)
     zeros_b = np.zeros(batch, np.int64)
-    if compiled(spec):
-        res = kernels.sense_step(
-            kernels.constants(config, spec.layout, spec.relay_ranges, spec.n_agents),
-            spec.layout, positions, relay_positions, None, None,
-        )
+    const = _kernel_constants(spec)
+    if const is not None:
+        res = kernels.sense_step(const, spec.layout, positions, relay_positions)
         sensed = _sensed_of(res)
         state = SwarmState(
             positions=positions,
@@ -409,7 +407,13 @@ def reset(
 def compiled(spec: Spec) -> bool:
     """Whether :func:`reset` and :func:`step` run the compiled kernel (:mod:`swarm_env.kernels`)
     for this spec, or the numpy stages (numba missing, switched off, or a fault configured)."""
-    return kernels.enabled() and kernels.supports(spec.config)
+    return _kernel_constants(spec) is not None
+
+
+def _kernel_constants(spec: Spec) -> kernels.Constants | None:
+    if not kernels.enabled():
+        return None
+    return kernels.constants(spec.config, spec.layout, spec.relay_ranges, spec.n_agents)
 
 
 def _sensed_of(res: kernels.StepResult) -> Sensed:
@@ -439,6 +443,9 @@ def step(
         draws: this step's fault draws (:func:`swarm_env.faults.draw_step`); None when no
             per-step fault is on.
     """
+    const = _kernel_constants(spec)
+    if const is not None:
+        return _step_compiled(spec, const, state, actions, obs_out)
     config = spec.config
     actions = np.clip(actions, -1.0, 1.0)
     alive, failed = state.alive, None
@@ -451,8 +458,6 @@ def step(
         actions = np.where(alive[..., None], actions, 0.0)
     velocities = config.max_speed * actions
     positions = transition(config, state.positions, velocities)
-    if compiled(spec):
-        return _step_compiled(spec, state, actions, velocities, positions, obs_out)
     radius = state.radius(config)
     sensed = sense(config, positions, state.relay_positions, spec.relay_ranges, state, radius)
     prev_robot = (state.link_ids >= 0) & (state.link_ids < positions.shape[1])
@@ -511,19 +516,18 @@ def step(
 
 def _step_compiled(
     spec: Spec,
+    const: kernels.Constants,
     state: SwarmState,
     actions: np.ndarray,
-    velocities: np.ndarray,
-    positions: np.ndarray,
     obs_out: np.ndarray | None,
 ) -> tuple[SwarmState, Outcome]:
-    """:func:`step` after the transition, by the compiled kernel (same state and outcome)."""
+    """:func:`step` by the compiled kernel, transition included (the same state and outcome)."""
     config = spec.config
     res = kernels.sense_step(
-        kernels.constants(config, spec.layout, spec.relay_ranges, spec.n_agents),
-        spec.layout, positions, state.relay_positions,
+        const, spec.layout, state.positions, state.relay_positions,
         (state.link_ids, state.link_phase, state.link_initial, state.potential), actions, obs_out,
     )
+    positions, speeds = res.positions, res.speeds
     dropped_count, dropped_pairs = _record_drops(state, res.lost.dropped)
     new_state = SwarmState(
         positions=positions,
@@ -540,7 +544,6 @@ def _step_compiled(
         alive=state.alive,
     )
     metrics = kernels.ordered_metrics(res.metrics, new_state.links_lost, dropped_count)
-    speeds = np.linalg.norm(velocities, axis=-1)
     terminated, truncated = terminal(config, metrics, speeds, new_state.steps)
     outcome = Outcome(
         obs=res.obs,

@@ -120,7 +120,7 @@ def supports(config: EnvConfig) -> bool:
 class Constants:
     """What the kernel reads of a configuration, built once per spec."""
 
-    params: np.ndarray  # (9 + T,) float64, see swarm_env.kernels._step P_*
+    params: np.ndarray  # (11 + T,) float64, see swarm_env.kernels._step P_*
     relay_r2: np.ndarray  # (R,) squared relay ranges (m^2)
     offsets: np.ndarray  # (F,) int64 start of each observation field
     two_hop: bool
@@ -133,23 +133,27 @@ _CONSTANTS_SIZE = 64
 
 def constants(
     config: EnvConfig, layout: ObservationLayout, relay_ranges: np.ndarray, n_agents: int
-) -> Constants:
-    """The kernel's :class:`Constants` of a spec (cached by the layout object's identity)."""
+) -> Constants | None:
+    """The kernel's :class:`Constants` of a spec, None when it does not :func:`support
+    <supports>` the configuration (cached by the layout object's identity)."""
     key = id(layout)
     hit = _CONSTANTS.get(key)
     if hit is not None and hit[0][0] is layout and hit[0][1] is config:
         return hit[1]
+    if not supports(config):
+        return None
     d1, d2, eta, tol = config.d1, config.d2, config.eta, config.switch_tol
     reward = config.reward
     params = np.array(
         [d2 * d2, (d1 - tol) ** 2, (d1 + tol) ** 2, (d1 - eta) ** 2, (d1 + eta) ** 2, d1, eta,
-         reward.team_ratio, 1.0 if reward.mode == "shaped" else 0.0, *weights(reward).tolist()],
+         reward.team_ratio, 1.0 if reward.mode == "shaped" else 0.0, config.max_speed,
+         config.dt, *weights(reward).tolist()],
         dtype=np.float64,
     )
     names = TWO_HOP_FIELDS if layout.kind == "two_hop" else LOCAL_FIELDS
     if tuple(layout.slices) != names:
         raise RuntimeError(f"observation layout {tuple(layout.slices)} is not the kernel's {names}")
-    out = Constants(
+    out: Constants | None = Constants(
         params=params,
         relay_r2=np.asarray(relay_ranges, float) ** 2,
         offsets=np.array([layout.slices[name].start for name in names], np.int64),
@@ -178,12 +182,19 @@ class StepResult:
     lost: LostLinks | None  # None at reset
     rewards: np.ndarray | None  # (B, N), None at reset
     terms: dict[str, np.ndarray] | None
+    positions: np.ndarray  # (B, N, 2) positions after the step (the start at reset)
+    speeds: np.ndarray  # (B, N) commanded speeds (m/s), empty at reset
 
 
-_EMPTY_U8 = np.zeros((0, 0, 0, 0), np.uint8)
-_EMPTY_U8_3 = np.zeros((0, 0, 0), np.uint8)
-_EMPTY_BOOL = np.zeros((0, 0, 0, 0), bool)
-_EMPTY_F8 = np.zeros((0, 0, 0, 0))
+_NO_GRID_BOOL = np.zeros(0, bool)
+_NO_GRID_CELL = np.zeros((0, 0, 2), np.int64)
+_NO_GRID_ROWS = np.zeros((0, 0), np.int64)
+_NO_STEP_2 = np.zeros((0, 0), np.float64)
+_NO_STEP_3 = np.zeros((0, 0, 0), np.float64)
+_NO_STEP_3I = np.zeros((0, 0, 0), np.int64)
+_NO_PREV_I = np.zeros((0, 0, 0), np.int64)
+_NO_PREV_P = np.zeros((0, 0, 0), np.int8)
+_NO_PREV_B = np.zeros((0, 0, 0), bool)
 
 
 def sense_step(
@@ -191,137 +202,118 @@ def sense_step(
     layout: ObservationLayout,
     positions: np.ndarray,
     relay_positions: np.ndarray,
-    prev: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None,
-    actions: np.ndarray | None,
+    prev: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
+    actions: np.ndarray | None = None,
     obs_out: np.ndarray | None = None,
 ) -> StepResult:
-    """The compiled step after the transition.
+    """The compiled reset (``prev`` None) or step, in one kernel call.
 
     Args:
         const: :func:`constants` of the spec.
         layout: the observation layout.
-        positions: (B, N, 2) float64 C-contiguous robot positions after the transition (m).
+        positions: (B, N, 2) float64 robot positions (m): the start at reset, the state's
+            positions before the step otherwise.
         relay_positions: (B, R, 2) float64 relay positions (m).
-        prev: the previous link memory and potentials ``(link_ids, link_phase, link_initial,
-            potential)``, None at reset.
-        actions: (B, N, 2) clipped normalised actions (None at reset).
+        prev: the state's link memory and potentials ``(link_ids, link_phase, link_initial,
+            potential)``; None at reset.
+        actions: (B, N, 2) float64 finite normalised actions (clipped here), with ``prev``.
         obs_out: optional caller-owned C-contiguous (B, N, D) float32 observation buffer.
     """
     from swarm_env.kernels import _step
 
     batch, n = positions.shape[:2]
     k = layout.max_neighbors
-    two_hop = const.two_hop
     shape = (batch, n, k)
     pairs = (batch, n, k, k)
-    ids = np.empty(shape, np.int64)
+    has_prev = prev is not None
+    state_pos = np.ascontiguousarray(positions, dtype=np.float64)
+    if has_prev:
+        pos = np.empty((batch, n, 2))
+        act = np.empty((batch, n, 2))
+        speeds = np.empty((batch, n))
+        prev_ids, prev_phase, prev_init, before = (np.ascontiguousarray(a) for a in prev)
+        raw_actions = np.ascontiguousarray(actions, dtype=np.float64)
+        dropped = np.empty((batch, n * k, 3), np.int64)
+        stacked = np.empty((batch, len(TERM_NAMES), n))
+        total = np.empty((batch, n))
+    else:
+        pos = state_pos
+        act = raw_actions = state_pos
+        speeds = total = _NO_STEP_2
+        prev_ids, prev_phase, prev_init = _NO_PREV_I, _NO_PREV_P, _NO_PREV_B
+        before = stacked = _NO_STEP_3
+        dropped = _NO_STEP_3I
+    i3 = np.empty((2,) + shape, np.int64)  # ids, hop rows
     rel = np.empty(shape + (2,))
     beta = np.empty(shape)
-    valid = np.empty(shape, bool)
-    is_relay = np.empty(shape, bool)
-    degree = np.empty((batch, n), np.int64)
-    n_in_range = np.empty((batch, n), np.int64)
-    nearest = np.empty((batch, n))
+    b3 = np.empty((4,) + shape, bool)  # valid, is_relay, initial, band link
     phase = np.empty(shape, np.int8)
-    initial = np.empty(shape, bool)
-    link = np.empty(shape, bool)
-    counts = np.empty((3, batch, n), np.int64)
+    self_slot = np.empty(shape, np.uint8)
+    i2 = np.empty((6, batch, n), np.int64)  # degree, n_in_range, 3 counts, protected losses
+    f2 = np.empty((4, batch, n))  # nearest, 3 per-robot metric summaries
     potential = np.empty((batch, 3, n))
-    ttheta = np.empty(pairs)
-    pair = np.empty(pairs, bool)
-    complete = np.empty(pairs, bool)
-    triangle = np.empty(pairs, bool)
-    if two_hop:
-        self_slot = np.empty(shape, np.uint8)
-        my_slot = np.empty(pairs, np.uint8)
-        pair_slot = np.empty(pairs, np.uint8)
-        is_my_nb = np.empty(pairs, bool)
-        htheta = np.empty(pairs)
-    else:
-        self_slot, my_slot, pair_slot, is_my_nb, htheta = (
-            _EMPTY_U8_3, _EMPTY_U8, _EMPTY_U8, _EMPTY_BOOL, _EMPTY_F8
-        )
+    b4 = np.empty((4,) + pairs, bool)  # pair, complete, band triangle, hop is_my_neighbor
+    u4 = np.empty((2,) + pairs, np.uint8)  # hop my_slot, pair_slot
+    f4 = np.empty((3,) + pairs)  # triplet theta, hop theta, slot angles
     if obs_out is None:
         obs = np.empty((batch, n, layout.size), np.float32)
     else:
         _check_out(obs_out, (batch, n, layout.size))
         obs = obs_out
-    rowstats = np.empty((batch, n, 3))
-    ang = np.empty(pairs)
     use_grid = n >= GRID_MIN_ROBOTS
-    grid_rows = n if use_grid else 0
-    grid_ok = np.empty(batch, bool)
-    cell = np.empty((batch, grid_rows, 2), np.int64)
-    order = np.empty((batch, grid_rows), np.int64)
-    keys = np.empty((batch, grid_rows), np.int64)
-    gy_of = np.empty((batch, 1), np.int64)
-    has_prev = prev is not None
-    if has_prev:
-        prev_ids, prev_phase, prev_init, before = (np.ascontiguousarray(a) for a in prev)
+    if use_grid:
+        grid_ok = np.empty(batch, bool)
+        cell = np.empty((batch, n, 2), np.int64)
+        order = np.empty((batch, n), np.int64)
+        keys = np.empty((batch, n), np.int64)
+        gy_of = np.empty((batch, 1), np.int64)
     else:
-        prev_ids, prev_phase, prev_init = ids, phase, initial  # never read
-        before = potential
-    parallel = batch * n >= PARALLEL_MIN_ROWS
-    phases = _step._phases_parallel if parallel else _step._phases_serial
-    phases(
-        positions, relay_positions, const.relay_r2, const.params, has_prev, prev_ids, prev_phase,
-        prev_init, use_grid, grid_ok, cell, order, keys, gy_of, ids, rel, beta, valid, is_relay,
-        degree, n_in_range, nearest, phase, initial, link, counts, potential, two_hop, ttheta,
-        pair, complete, triangle, self_slot, my_slot, pair_slot, is_my_nb, htheta, obs,
-        const.offsets, rowstats, ang,
-    )
-    metrics_i = np.empty((len(_INT_METRICS), batch), np.int64)
+        grid_ok = np.zeros(batch, bool)
+        cell, order, keys, gy_of = _NO_GRID_CELL, _NO_GRID_ROWS, _NO_GRID_ROWS, _NO_GRID_ROWS
+    metrics_i = np.empty((len(_INT_METRICS) + 2, batch), np.int64)
     metrics_f = np.empty((len(_FLOAT_METRICS), batch))
-    if has_prev:
-        per_robot = np.empty((batch, n), np.int64)
-        lost_total = np.empty(batch, np.int64)
-        dropped = np.empty((batch, n * k, 3), np.int64)
-        n_dropped = np.empty(batch, np.int64)
-        stacked = np.empty((batch, len(TERM_NAMES), n))
-        total = np.empty((batch, n))
-        act = actions
-    else:
-        # Placeholders of the right types, never read or written without a previous step.
-        per_robot = degree
-        lost_total = n_dropped = np.empty(batch, np.int64)
-        dropped = cell
-        stacked = potential
-        total = nearest
-        act = positions
-    copies = _step._copies_parallel if parallel else _step._copies_serial
-    copies(
-        positions, const.params, has_prev, prev_ids, prev_phase, prev_init, ids, valid, link,
-        degree, n_in_range, nearest, counts, rowstats, const.bound, metrics_i, metrics_f,
-        per_robot, lost_total, dropped, n_dropped, before, potential, act, stacked, total,
+    kernel = _step.step_parallel if batch * n >= PARALLEL_MIN_ROWS else _step.step_serial
+    kernel(
+        state_pos, raw_actions, relay_positions, const.relay_r2, const.params, has_prev,
+        has_prev, prev_ids, prev_phase, prev_init, before, use_grid, grid_ok, cell, order, keys,
+        gy_of, pos, act, speeds, i3, rel, beta, b3, phase, self_slot, i2, f2, potential, b4, u4,
+        f4, const.two_hop, obs, const.offsets, const.bound, metrics_i, metrics_f, dropped,
+        stacked, total,
     )
+    valid, is_relay, initial, link = b3
     table = NeighborTable(
-        ids=ids, rel=rel, beta=beta, valid=valid, is_relay=is_relay, degree=degree,
-        n_in_range=n_in_range, nearest=nearest,
+        ids=i3[0], rel=rel, beta=beta, valid=valid, is_relay=is_relay, degree=i2[0],
+        n_in_range=i2[1], nearest=f2[0],
     )
-    triplets = Triplets(theta=ttheta, pair=pair, complete=complete)
+    pair, complete, triangle, is_my_nb = b4
+    triplets = Triplets(theta=f4[0], pair=pair, complete=complete)
     hop = None
-    if two_hop:
+    if const.two_hop:
         hop = HopTable(
-            rows=np.where(table.robot, ids + (np.arange(batch) * n)[:, None, None], batch * n),
-            self_slot=self_slot, my_slot=my_slot, pair_slot=pair_slot, is_my_neighbor=is_my_nb,
-            theta=htheta, source=table, source_phase=phase,
+            rows=i3[1], self_slot=self_slot, my_slot=u4[0], pair_slot=u4[1],
+            is_my_neighbor=is_my_nb, theta=f4[1], source=table, source_phase=phase,
         )
-    metrics = dict(zip(_INT_METRICS, metrics_i, strict=True))
+    metrics = dict(zip(_INT_METRICS, metrics_i, strict=False))
     metrics.update(zip(_FLOAT_METRICS, metrics_f, strict=True))
     lost = rewards = terms = None
     if has_prev:
+        n_dropped = metrics_i[-1]
         if n_dropped.any():
             rows = np.concatenate([dropped[b, : n_dropped[b]] for b in np.flatnonzero(n_dropped)])
         else:
-            rows = np.zeros((0, 3), np.int64)
-        lost = LostLinks(per_robot, lost_total, rows)
+            rows = _NO_DROPS
+        lost = LostLinks(i2[5], metrics_i[-2], rows)
         rewards = total
-        terms = {name: stacked[:, t] for t, name in enumerate(TERM_NAMES)}
+        terms = dict(zip(TERM_NAMES, stacked.transpose(1, 0, 2), strict=True))
     return StepResult(
         table=table, phase=phase, initial=initial, triplets=triplets, hop=hop,
         band=Band(link=link, triangle=triangle), obs=obs, potential=potential, metrics=metrics,
-        lost=lost, rewards=rewards, terms=terms,
+        lost=lost, rewards=rewards, terms=terms, positions=pos, speeds=speeds,
     )
+
+
+_NO_DROPS = np.zeros((0, 3), np.int64)
+_NO_DROPS.flags.writeable = False
 
 
 def ordered_metrics(

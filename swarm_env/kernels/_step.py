@@ -46,9 +46,11 @@ W_BETA, W_X, W_Y, W_SPACING, W_BEARING, W_GAPS, W_TERMS, W_ROWS = 0, 1, 2, 3, 4,
 
 # Parameter vector (see swarm_env.kernels.step_params).
 P_D2SQ, P_PHASE_LO, P_PHASE_HI, P_BAND_LO, P_BAND_HI, P_D1, P_ETA = 0, 1, 2, 3, 4, 5, 6
-P_TEAM_RATIO, P_SHAPED, P_W0 = 7, 8, 9
+P_TEAM_RATIO, P_SHAPED, P_MAX_SPEED, P_DT, P_W0 = 7, 8, 9, 10, 11
 # Metric rows.
-MI_LINKS, MI_BAND_LINKS, MI_BAND_TRIANGLES, MI_COMPLETE, MI_OVERFLOW = 0, 1, 2, 3, 4
+MI_LINKS, MI_BAND_LINKS, MI_BAND_TRIANGLES, MI_COMPLETE, MI_OVERFLOW, MI_LOST, MI_DROPPED = (
+    0, 1, 2, 3, 4, 5, 6,
+)
 MF_COMPACTNESS, MF_IN_G, MF_FRACTION, MF_TRI_ERR, MF_OPEN_ERR, MF_MEAN_DEGREE, MF_MIN_DIST = (
     0, 1, 2, 3, 4, 5, 6,
 )
@@ -366,6 +368,30 @@ def _row_angles(b, i, rel, valid, ang):
             ang[b, i, t, s] = theta if cross == 0.0 else -theta
 
 
+@njit(cache=True)
+def _row_transition(b, i, state_pos, actions, params, pos, act, speeds):
+    """core.step's np.clip, velocity scaling, dynamics.integrate and speed norm of one robot."""
+    vmax, dt = params[P_MAX_SPEED], params[P_DT]
+    ax = min(max(actions[b, i, 0], -1.0), 1.0)
+    ay = min(max(actions[b, i, 1], -1.0), 1.0)
+    act[b, i, 0] = ax
+    act[b, i, 1] = ay
+    vx, vy = vmax * ax, vmax * ay
+    pos[b, i, 0] = state_pos[b, i, 0] + dt * vx
+    pos[b, i, 1] = state_pos[b, i, 1] + dt * vy
+    speeds[b, i] = math.sqrt(vx * vx + vy * vy)
+
+
+@njit(cache=True, inline="always")
+def _row_hop_rows(b, i, ids, valid, is_relay, rows):
+    """geometry.neighbor_rows of one robot."""
+    n = ids.shape[1]
+    batch = ids.shape[0]
+    for s in range(ids.shape[2]):
+        robot = valid[b, i, s] and not is_relay[b, i, s]
+        rows[b, i, s] = ids[b, i, s] + b * n if robot else batch * n
+
+
 # -- phase B: triplets, band triangles, the two-hop table and observation (per row) ---------------
 @njit(cache=True, inline="always")
 def _slot_in(ids, b, row, node):
@@ -431,9 +457,9 @@ def _row_triplets(b, i, pos, relay, r2, d2sq, params, ids, rel, valid, is_relay,
                      is_relay, phase, complete, self_slot, my_slot, pair_slot, is_my_nb, htheta,
                      obs, offs, ang)
     counts[2, b, i] = n_triangle // 2
-    rowstats[b, i, 0] = n_complete // 2
-    rowstats[b, i, 1] = tri_err
-    rowstats[b, i, 2] = open_err
+    rowstats[0, b, i] = n_complete // 2
+    rowstats[1, b, i] = tri_err
+    rowstats[2, b, i] = open_err
     if two_hop:
         _row_obs_nbr(b, i, rel, valid, is_relay, phase, obs, offs)
 
@@ -454,7 +480,7 @@ def _one_hot(obs, b, i, at, ph):
     obs[b, i, at + 2] = ph == NEW
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _row_hop(b, i, s, robot_s, j, my_overflow, pos, relay, r2, d2sq, ids, rel, valid, is_relay,
              phase, complete, self_slot, my_slot, pair_slot, is_my_nb, htheta, obs, offs, ang):
     """Row s of geometry._hop for robot i, and its two-hop observation entries."""
@@ -517,7 +543,7 @@ def _row_hop(b, i, s, robot_s, j, my_overflow, pos, relay, r2, d2sq, ids, rel, v
         _one_hot(obs, b, i, offs[13] + 3 * st, phase[b, i, mine - 1] if mine > 0 else NONE)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _row_obs_nbr(b, i, rel, valid, is_relay, phase, obs, offs):
     """The nbr_rel_pos, nbr_valid, nbr_is_relay and nbr_phase fields (both layouts)."""
     for s in range(rel.shape[2]):
@@ -614,9 +640,9 @@ def _copy_metrics(b, ids, valid, link, degree, n_in_range, nearest, counts, rows
         overflow += n_in_range[b, i] - _valid_count(valid, b, i)
         band_tri += counts[2, b, i]
         in_tri += counts[2, b, i] > 0
-        complete += np.int64(rowstats[b, i, 0])
-        tri_err = max(tri_err, rowstats[b, i, 1])
-        open_err = max(open_err, rowstats[b, i, 2])
+        complete += np.int64(rowstats[0, b, i])
+        tri_err = max(tri_err, rowstats[1, b, i])
+        open_err = max(open_err, rowstats[2, b, i])
         min_dist = min(min_dist, nearest[b, i])
     metrics_i[MI_LINKS, b] = deg_sum // 2
     metrics_i[MI_BAND_LINKS, b] = band_links
@@ -664,15 +690,26 @@ def _copy_rewards(b, params, before, after, per_robot, actions, stacked, total):
 
 # -- drivers ---------------------------------------------------------------------------------------
 @njit(cache=True)
-def _phases_serial(pos, relay, r2, params, has_prev, prev_ids, prev_phase, prev_init, use_grid,
-                   grid_ok, cell, order, keys, gy_of, ids, rel, beta, valid, is_relay, degree,
-                   n_in_range, nearest, phase, initial, link, counts, potential, two_hop, ttheta,
-                   pair, complete, triangle, self_slot, my_slot, pair_slot, is_my_nb, htheta, obs,
-                   offs, rowstats, ang):
-    batch, n, kmax = ids.shape
+def step_serial(state_pos, actions, relay, r2, params, moved, has_prev, prev_ids, prev_phase,
+                prev_init, before, use_grid, grid_ok, cell, order, keys, gy_of, pos, act, speeds,
+                i3, rel, beta, b3, phase, self_slot, i2, f2, potential, b4, u4, f4, two_hop, obs,
+                offs, bound, metrics_i, metrics_f, dropped, stacked, total):
+    batch, n, kmax = beta.shape
     rows = batch * n
     chunks = (rows + ROW_CHUNK - 1) // ROW_CHUNK
     d2sq = params[P_D2SQ]
+    ids, hop_rows = i3[0], i3[1]
+    valid, is_relay, initial, link = b3[0], b3[1], b3[2], b3[3]
+    degree, n_in_range, counts, per_robot = i2[0], i2[1], i2[2:5], i2[5]
+    nearest, rowstats = f2[0], f2[1:4]
+    pair, complete, triangle, is_my_nb = b4[0], b4[1], b4[2], b4[3]
+    my_slot, pair_slot = u4[0], u4[1]
+    ttheta, htheta, ang = f4[0], f4[1], f4[2]
+    lost_total, n_dropped = metrics_i[MI_LOST], metrics_i[MI_DROPPED]
+    if moved:
+        for c in range(chunks):
+            for row in range(c * ROW_CHUNK, min((c + 1) * ROW_CHUNK, rows)):
+                _row_transition(row // n, row % n, state_pos, actions, params, pos, act, speeds)
     for b in range(batch):
         grid_ok[b] = use_grid and _grid(pos[b], math.sqrt(d2sq), cell[b], order[b], keys[b],
                                         gy_of[b])
@@ -683,6 +720,7 @@ def _phases_serial(pos, relay, r2, params, has_prev, prev_ids, prev_phase, prev_
             b, i = row // n, row % n
             _row_table(b, i, pos, relay, r2, d2sq, grid_ok, cell, order, keys, gy_of, ids, rel,
                        beta, valid, is_relay, degree, n_in_range, nearest, work, kid)
+            _row_hop_rows(b, i, ids, valid, is_relay, hop_rows)
             _row_links(b, i, has_prev, prev_ids, prev_phase, prev_init, ids, beta, valid,
                        is_relay, params, phase, initial)
             _row_potentials(b, i, rel, beta, valid, is_relay, phase, initial, params, link,
@@ -701,18 +739,36 @@ def _phases_serial(pos, relay, r2, params, has_prev, prev_ids, prev_phase, prev_
                 b, i = row // n, row % n
                 _row_local(b, i, ids, rel, valid, is_relay, phase, initial, complete, counts,
                            obs, offs)
+    for b in range(batch):
+        if has_prev:
+            _copy_lost(b, pos, prev_ids, prev_phase, prev_init, d2sq, per_robot, lost_total,
+                       dropped, n_dropped)
+            _copy_rewards(b, params, before, potential, per_robot, act, stacked, total)
+        _copy_metrics(b, ids, valid, link, degree, n_in_range, nearest, counts, rowstats, bound,
+                      metrics_i, metrics_f)
 
 
 @njit(cache=True, parallel=True)
-def _phases_parallel(pos, relay, r2, params, has_prev, prev_ids, prev_phase, prev_init, use_grid,
-                     grid_ok, cell, order, keys, gy_of, ids, rel, beta, valid, is_relay, degree,
-                     n_in_range, nearest, phase, initial, link, counts, potential, two_hop, ttheta,
-                     pair, complete, triangle, self_slot, my_slot, pair_slot, is_my_nb, htheta, obs,
-                     offs, rowstats, ang):
-    batch, n, kmax = ids.shape
+def step_parallel(state_pos, actions, relay, r2, params, moved, has_prev, prev_ids, prev_phase,
+                  prev_init, before, use_grid, grid_ok, cell, order, keys, gy_of, pos, act, speeds,
+                  i3, rel, beta, b3, phase, self_slot, i2, f2, potential, b4, u4, f4, two_hop, obs,
+                  offs, bound, metrics_i, metrics_f, dropped, stacked, total):
+    batch, n, kmax = beta.shape
     rows = batch * n
     chunks = (rows + ROW_CHUNK - 1) // ROW_CHUNK
     d2sq = params[P_D2SQ]
+    ids, hop_rows = i3[0], i3[1]
+    valid, is_relay, initial, link = b3[0], b3[1], b3[2], b3[3]
+    degree, n_in_range, counts, per_robot = i2[0], i2[1], i2[2:5], i2[5]
+    nearest, rowstats = f2[0], f2[1:4]
+    pair, complete, triangle, is_my_nb = b4[0], b4[1], b4[2], b4[3]
+    my_slot, pair_slot = u4[0], u4[1]
+    ttheta, htheta, ang = f4[0], f4[1], f4[2]
+    lost_total, n_dropped = metrics_i[MI_LOST], metrics_i[MI_DROPPED]
+    if moved:
+        for c in prange(chunks):
+            for row in range(c * ROW_CHUNK, min((c + 1) * ROW_CHUNK, rows)):
+                _row_transition(row // n, row % n, state_pos, actions, params, pos, act, speeds)
     for b in prange(batch):
         grid_ok[b] = use_grid and _grid(pos[b], math.sqrt(d2sq), cell[b], order[b], keys[b],
                                         gy_of[b])
@@ -723,6 +779,7 @@ def _phases_parallel(pos, relay, r2, params, has_prev, prev_ids, prev_phase, pre
             b, i = row // n, row % n
             _row_table(b, i, pos, relay, r2, d2sq, grid_ok, cell, order, keys, gy_of, ids, rel,
                        beta, valid, is_relay, degree, n_in_range, nearest, work, kid)
+            _row_hop_rows(b, i, ids, valid, is_relay, hop_rows)
             _row_links(b, i, has_prev, prev_ids, prev_phase, prev_init, ids, beta, valid,
                        is_relay, params, phase, initial)
             _row_potentials(b, i, rel, beta, valid, is_relay, phase, initial, params, link,
@@ -741,31 +798,10 @@ def _phases_parallel(pos, relay, r2, params, has_prev, prev_ids, prev_phase, pre
                 b, i = row // n, row % n
                 _row_local(b, i, ids, rel, valid, is_relay, phase, initial, complete, counts,
                            obs, offs)
-
-
-@njit(cache=True)
-def _copies_serial(pos, params, has_prev, prev_ids, prev_phase, prev_init, ids, valid, link,
-                   degree, n_in_range, nearest, counts, rowstats, bound, metrics_i, metrics_f,
-                   per_robot, lost_total, dropped, n_dropped, before, potential, actions, stacked,
-                   total):
-    for b in range(pos.shape[0]):
+    for b in prange(batch):
         if has_prev:
-            _copy_lost(b, pos, prev_ids, prev_phase, prev_init, params[P_D2SQ], per_robot,
-                       lost_total, dropped, n_dropped)
-            _copy_rewards(b, params, before, potential, per_robot, actions, stacked, total)
-        _copy_metrics(b, ids, valid, link, degree, n_in_range, nearest, counts, rowstats, bound,
-                      metrics_i, metrics_f)
-
-
-@njit(cache=True, parallel=True)
-def _copies_parallel(pos, params, has_prev, prev_ids, prev_phase, prev_init, ids, valid, link,
-                     degree, n_in_range, nearest, counts, rowstats, bound, metrics_i, metrics_f,
-                     per_robot, lost_total, dropped, n_dropped, before, potential, actions,
-                     stacked, total):
-    for b in prange(pos.shape[0]):
-        if has_prev:
-            _copy_lost(b, pos, prev_ids, prev_phase, prev_init, params[P_D2SQ], per_robot,
-                       lost_total, dropped, n_dropped)
-            _copy_rewards(b, params, before, potential, per_robot, actions, stacked, total)
+            _copy_lost(b, pos, prev_ids, prev_phase, prev_init, d2sq, per_robot, lost_total,
+                       dropped, n_dropped)
+            _copy_rewards(b, params, before, potential, per_robot, act, stacked, total)
         _copy_metrics(b, ids, valid, link, degree, n_in_range, nearest, counts, rowstats, bound,
                       metrics_i, metrics_f)
