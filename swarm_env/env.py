@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import itertools
+import functools
 import weakref
 from typing import Any
 
@@ -12,7 +12,7 @@ from pettingzoo import ParallelEnv
 
 from swarm_env import core, faults
 from swarm_env.config import EnvConfig, make_config
-from swarm_env.metrics import graph_metrics
+from swarm_env.metrics import STEP_METRICS, graph_metrics
 from swarm_env.scenarios import custom_scenario
 
 AGENT_PREFIX = "robot_"
@@ -410,23 +410,50 @@ class CompactFormationEnv(ParallelEnv):
         return {agent: obs[i] for agent, i in zip(self.agents, rows, strict=True)}
 
     def _infos(self) -> dict[str, dict[str, Any]]:
+        """Each live robot's info dict: its reward terms, the team metrics, its degree.
+
+        The team metrics are read once per step into a template that every robot's dict is a
+        copy of (a C-level copy of references: the values are shared, not rebuilt per robot);
+        only the robot's own entries are then set.
+        """
         out = self._outcome
-        team = {f"metric/{k}": v[0].item() for k, v in out.metrics.items()}
-        keys = [f"reward/{name}" for name in out.terms] + list(team) + ["metric/degree"]
-        # Per-robot values as columns (terms, then the shared team values, then the degree),
-        # zipped once into rows: one dict per robot, no per-key look-ups.
+        template = {key: None for key in self._term_keys}
+        template.update(
+            (self._metric_key(name), value[0].item()) for name, value in out.metrics.items()
+        )
+        template["metric/degree"] = None
         columns = [v[0].tolist() for v in out.terms.values()]
-        columns += [itertools.repeat(value) for value in team.values()]
-        columns.append(out.table.degree[0].tolist())
-        rows = zip(*columns, strict=False)  # the repeated team values end with the shortest
+        degree = out.table.degree[0].tolist()
         live = self._live_rows()
-        if live is not None:
-            every = list(rows)
-            rows = [every[i] for i in live]
-        return {
-            agent: dict(zip(keys, row, strict=True))
-            for agent, row in zip(self.agents, rows, strict=True)
-        }
+        rows = range(self.n_agents) if live is None else live
+        term_keys = self._term_keys
+        infos = {}
+        for agent, i in zip(self.agents, rows, strict=True):
+            info = template.copy()
+            for key, column in zip(term_keys, columns, strict=True):
+                info[key] = column[i]
+            info["metric/degree"] = degree[i]
+            infos[agent] = info
+        return infos
+
+    @property
+    def _term_keys(self) -> tuple[str, ...]:
+        return _term_keys(self.config.reward.term_names)
+
+    @staticmethod
+    def _metric_key(name: str) -> str:
+        key = _METRIC_KEYS.get(name)
+        return f"metric/{name}" if key is None else key
+
+
+_METRIC_KEYS: dict[str, str] = {name: f"metric/{name}" for name in STEP_METRICS}
+"""``infos`` key of each per-step metric, built once."""
+
+
+@functools.lru_cache(maxsize=64)
+def _term_keys(names: tuple[str, ...]) -> tuple[str, ...]:
+    """``reward/<term>`` keys, built once per set of terms."""
+    return tuple(f"reward/{name}" for name in names)
 
 
 def parallel_env(render_mode: str | None = None, **config: Any) -> CompactFormationEnv:

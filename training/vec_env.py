@@ -214,14 +214,14 @@ class SwarmVecEnv(VecEnv):
             done = term | trunc
             dones[start:stop] = np.repeat(done, n)
             step_infos = b_infos[FINAL_INFO_KEY] if done.any() else b_infos
+            limits = np.repeat(trunc & ~term, n).tolist()
             if self.full_infos:
                 block_infos = _robot_infos(step_infos)
+                for info, limit in zip(block_infos, limits, strict=True):
+                    info[TIME_LIMIT_KEY] = limit
             else:
-                block_infos = [{} for _ in range(stop - start)]
-            for info, limit in zip(
-                block_infos, np.repeat(trunc & ~term, n).tolist(), strict=True
-            ):
-                info[TIME_LIMIT_KEY] = limit
+                # One small dict per robot is what SB3's API asks for; nothing else goes in.
+                block_infos = [{TIME_LIMIT_KEY: limit} for limit in limits]
             for b in np.flatnonzero(done):
                 # The engine's final observations live apart from `out` (overwritten by the
                 # reset); the copy gives each robot its own array, as DummyVecEnv does.
