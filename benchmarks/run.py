@@ -22,7 +22,6 @@ import importlib
 import importlib.metadata
 import importlib.util
 import json
-import math
 import os
 import platform
 import resource
@@ -54,7 +53,7 @@ SEED = 0
 PARALLEL_NS = (4, 20, 100)
 BATCH_NS = (4, 20)
 BATCH_SIZES = (1, 32, 1024, 8192)
-SCALING_NS = (100, 1_000, 10_000)
+SCALING_NS = (100, 1_000, 10_000, 100_000)
 CROSSOVER_NS = (16, 32, 48, 64, 80, 96, 128, 192, 256)
 MPE2_NS = (3, 20)
 VMAS_NS = (4, 20)
@@ -77,8 +76,24 @@ TARGET_BATCH_VS_VMAS = {(4, 8192): 2.0, (20, 8192): 10.0}
 TARGET_LARGE_N = 10_000
 TARGET_LARGE_STEP_S = 0.050
 """One env of 10 000 robots steps in under 50 ms."""
-TARGET_GROWTH_EXPONENT = 1.2
-"""Growth exponent of the step time between N = 1 000 and 10 000 (N log N is about 1.1)."""
+TARGET_GROWTH_EXPONENT = 1.1
+"""Growth exponent of the step time between N = 1 000 and 100 000 (N log N is about 1.1)."""
+GROWTH_FROM_N = 1_000
+"""Smallest N of the growth-exponent fit (the fit runs to the largest N measured)."""
+TARGET_BANDWIDTH_MULTIPLE = 2.0
+"""The two-hop batch step at B = 8192 within this multiple of its memory-bandwidth floor."""
+TARGET_ADAPTER_OVERHEAD = 0.20
+"""The SB3 adapter's step at most this fraction slower than the raw batch engine's."""
+FLOOR_BATCH = 8192
+"""B of the floors and of the bandwidth comparison."""
+BANDWIDTH_BYTES = 512 * 2**20
+"""Buffer written to measure the write bandwidth (larger than any cache)."""
+SB3_COPIES = 64
+"""Copies (of N = 4 robots: 256 SB3 sub-envs) of the SB3 collection measurement."""
+SB3_ROLLOUT_STEPS = 32
+"""PPO n_steps of the collection measurement."""
+NUMPY_PATH_ROWS = ((4, 1), (20, 1), (4, 1024))
+"""(N, B) at which the numpy stages (the kernel's oracle, SWARM_ENV_KERNELS=0) are also timed."""
 ISSUE_PEER_REFERENCE = {
     "mpe2 N=3 ms/step": 0.27,
     "mpe2 N=20 ms/step": 6.0,
@@ -101,7 +116,7 @@ class Budget:
     """Timed calls stop after this long, once ``min_repeats`` are done."""
 
 
-FULL = Budget(warmup=3, min_repeats=5, max_repeats=200, seconds=4.0)
+FULL = Budget(warmup=3, min_repeats=5, max_repeats=200, seconds=3.0)
 QUICK = Budget(warmup=1, min_repeats=3, max_repeats=20, seconds=0.2)
 
 
@@ -118,6 +133,10 @@ class Plan:
     vmas_ns: tuple[int, ...]
     budget: Budget
     notes: list[str] = field(default_factory=list)
+    floor_batch: int = FLOOR_BATCH
+    sb3_copies: int = SB3_COPIES
+    cold_start: bool = True
+    numpy_rows: tuple[tuple[int, int], ...] = NUMPY_PATH_ROWS
 
 
 def full_plan() -> Plan:
@@ -126,7 +145,10 @@ def full_plan() -> Plan:
 
 
 def quick_plan() -> Plan:
-    return Plan((4, 20), BATCH_NS, (1, 32), (100, 1_000), (16, 128), MPE2_NS, VMAS_NS, QUICK)
+    plan = Plan((4, 20), BATCH_NS, (1, 32), (100, 1_000), (16, 128), MPE2_NS, VMAS_NS, QUICK)
+    plan.floor_batch, plan.sb3_copies, plan.cold_start = 32, 4, False
+    plan.numpy_rows = ((4, 1),)
+    return plan
 
 
 # -- timing -------------------------------------------------------------------------------------
@@ -254,6 +276,146 @@ def bench_crossover(ns: tuple[int, ...], budget: Budget) -> list[dict[str, Any]]
         dense, _ = median_seconds(lambda t, a=args: geometry.neighbor_table(*a), budget)
         tree, _ = median_seconds(lambda t, a=args: spatial.neighbor_table_kdtree(*a), budget)
         out.append({"n": n, "dense_seconds": dense, "kdtree_seconds": tree})
+    return out
+
+
+def bench_batch_into_buffer(n: int, batch: int, budget: Budget) -> dict[str, Any]:
+    """The batch step writing into a caller-owned observation buffer (``step(out=...)``, as the
+    SB3 adapter does): no fresh (B, N, D) array, hence no first-touch page faults."""
+    steps = calls_needed(budget)
+    engine = BatchEnv(batch, scenario=SCENARIO, n_agents=n, max_steps=steps + 1)
+    engine.reset(seed=SEED)
+    action = np.random.default_rng(SEED).uniform(-1.0, 1.0, (2, batch, n, 2))
+    out = np.empty((batch, n, engine.layout.size), np.float32)
+    seconds, repeats = median_seconds(lambda t: engine.step(action[t % 2], out=out), budget)
+    return {"n": n, "batch": batch, "seconds": seconds, "env_steps_per_s": batch / seconds,
+            "repeats": repeats}
+
+
+def bench_floors(n: int, batch: int, budget: Budget) -> dict[str, Any]:
+    """What any step of B copies of N robots costs at least, measured the same way.
+
+    ``obs_fresh``: allocating and writing a (B, N, D) float32 array (what a step that returns a
+    new observation array must do); ``obs_buffer``: writing the same bytes into an existing one;
+    ``bare``: q_dot = u for dt and one k-d tree query of the robot pairs within d2 (all copies in
+    one tree, each shifted far from the others), with nothing else.
+    """
+    from scipy.spatial import cKDTree
+
+    config = swarm_env.make_config(scenario=SCENARIO, n_agents=n)
+    size = BatchEnv(1, config).layout.size
+    buffer = np.empty((batch, n, size), np.float32)
+    fresh, _ = median_seconds(lambda t: np.empty((batch, n, size), np.float32).fill(t), budget)
+    into, _ = median_seconds(lambda t: buffer.fill(t), budget)
+    rng = np.random.default_rng(SEED)
+    starts, _ = core.start_batch(config, [rng] * min(batch, 64))
+    positions = np.resize(starts, (batch, n, 2)).copy()
+    shift = (np.arange(batch) * (10.0 * config.d2 * n))[:, None, None] * np.array([1.0, 0.0])
+    actions = rng.uniform(-1.0, 1.0, (2, batch, n, 2))
+
+    def bare(t: int) -> None:
+        moved = positions + config.dt * (config.max_speed * actions[t % 2])
+        cKDTree((moved + shift).reshape(-1, 2)).query_pairs(config.d2, output_type="ndarray")
+
+    bare_seconds, _ = median_seconds(bare, budget)
+    return {"n": n, "batch": batch, "obs_bytes": buffer.nbytes, "obs_fresh_seconds": fresh,
+            "obs_buffer_seconds": into, "bare_seconds": bare_seconds}
+
+
+def bench_bandwidth(budget: Budget) -> dict[str, Any]:
+    """Write bandwidth of this machine: filling a buffer larger than any cache."""
+    buffer = np.empty(BANDWIDTH_BYTES // 4, np.float32)
+    buffer.fill(0.0)  # first touch outside the timer
+    seconds, _ = median_seconds(lambda t: buffer.fill(t), budget)
+    return {"bytes": buffer.nbytes, "seconds": seconds, "bytes_per_s": buffer.nbytes / seconds}
+
+
+def bench_numpy_path(n: int, batch: int, budget: Budget) -> dict[str, Any]:
+    """The batch step through the numpy stages (the kernel's test oracle), for the record."""
+    from swarm_env import kernels
+
+    kernels.set_enabled(False)
+    try:
+        if batch == 1:
+            return {"n": n, "batch": 1, "seconds": bench_parallel(n, budget)["seconds"],
+                    "api": "ParallelEnv"}
+        r = bench_batch(n, batch, budget)
+        return {"n": n, "batch": batch, "seconds": r["seconds"], "api": "BatchEnv"}
+    finally:
+        kernels.set_enabled(None)
+
+
+def bench_sb3(copies: int, budget: Budget) -> dict[str, Any] | None:
+    """The SB3 adapter over the batch engine: its step against the raw engine's (the overhead),
+    and PPO's rollout collection in env-steps/s (N = 4 robots per copy, one sub-env each)."""
+    try:
+        from stable_baselines3 import PPO
+
+        from training.vec_env import SwarmVecEnv
+    except ImportError:
+        return None
+    n = 4
+    engine = BatchEnv(copies, scenario=SCENARIO, n_agents=n)
+    engine.reset(seed=SEED)
+    action = np.random.default_rng(SEED).uniform(-1.0, 1.0, (2, copies, n, 2))
+    out = np.empty((copies, n, engine.layout.size), np.float32)
+    raw, _ = median_seconds(lambda t: engine.step(action[t % 2], out=out), budget)
+    venv = SwarmVecEnv(BatchEnv(copies, scenario=SCENARIO, n_agents=n))
+    venv.seed(SEED)
+    venv.reset()
+    flat = action.reshape(2, copies * n, 2).astype(np.float32)
+
+    def adapter(t: int) -> None:
+        venv.step_async(flat[t % 2])
+        venv.step_wait()
+
+    wrapped, _ = median_seconds(adapter, budget)
+    model = PPO("MlpPolicy", venv, n_steps=SB3_ROLLOUT_STEPS, batch_size=copies * n,
+                n_epochs=1, device="cpu", seed=SEED, verbose=0)
+    model.learn(total_timesteps=1)  # builds the rollout buffer and the logger
+    from stable_baselines3.common.callbacks import CallbackList
+
+    callback = CallbackList([])
+    callback.init_callback(model)
+    begin = time.perf_counter()
+    model.collect_rollouts(venv, callback, model.rollout_buffer, SB3_ROLLOUT_STEPS)
+    collect = time.perf_counter() - begin
+    return {
+        "n": n,
+        "copies": copies,
+        "raw_seconds": raw,
+        "adapter_seconds": wrapped,
+        "overhead": wrapped / raw - 1.0,
+        "ppo_collect_seconds": collect,
+        "ppo_env_steps_per_s": SB3_ROLLOUT_STEPS * copies / collect,
+        "ppo_robot_steps_per_s": SB3_ROLLOUT_STEPS * copies * n / collect,
+    }
+
+
+FIRST_STEP_CODE = """
+import time
+begin = time.perf_counter()
+import swarm_env
+env = swarm_env.parallel_env(scenario="random_cluster", n_agents=4)
+env.reset(seed=0)
+env.step({a: [0.0, 0.0] for a in env.agents})
+print(time.perf_counter() - begin)
+"""
+
+
+def bench_first_step() -> dict[str, Any]:
+    """Seconds from ``import swarm_env`` to the first step done, in a fresh process: with an
+    empty numba cache (compilation included) and again with the cache it left."""
+    import subprocess
+    import tempfile
+
+    out: dict[str, Any] = {}
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "NUMBA_CACHE_DIR": cache}
+        for label in ("cold", "cached"):
+            done = subprocess.run([sys.executable, "-c", FIRST_STEP_CODE], env=env,
+                                  capture_output=True, text=True, check=True)
+            out[f"{label}_seconds"] = float(done.stdout.split()[-1])
     return out
 
 
@@ -396,6 +558,30 @@ def run(plan: Plan) -> dict[str, Any]:
             f" peak {r['peak_step_bytes'] / BYTES_PER_MIB:.0f} MiB")
     results["growth_exponent"] = growth_exponent(results["scaling"])
 
+    log("== floors, bandwidth, buffer")
+    results["floors"] = []
+    for n in plan.batch_ns:
+        for batch in (1, plan.floor_batch):
+            results["floors"].append(bench_floors(n, batch, budget))
+    for n in plan.parallel_ns:
+        if n not in plan.batch_ns:
+            results["floors"].append(bench_floors(n, 1, budget))
+    results["bandwidth"] = bench_bandwidth(budget)
+    results["batch_buffer"] = [bench_batch_into_buffer(n, plan.floor_batch, budget)
+                               for n in plan.batch_ns]
+    log(f"write bandwidth {results['bandwidth']['bytes_per_s'] / 2**30:.1f} GiB/s")
+
+    log("== numpy stages (oracle)")
+    results["numpy_path"] = [bench_numpy_path(n, b, budget) for n, b in plan.numpy_rows]
+
+    log("== SB3 adapter")
+    results["sb3"] = bench_sb3(plan.sb3_copies, budget)
+    if results["sb3"] is None:
+        plan.notes.append("stable_baselines3 not importable: no SB3 measurement")
+    if plan.cold_start:
+        log("== first step, cold and cached numba cache")
+        results["first_step"] = bench_first_step()
+
     log("== neighbour-table cross-over (B = 1)")
     results["crossover"] = bench_crossover(plan.crossover_ns, budget)
     for r in results["crossover"]:
@@ -431,11 +617,16 @@ def run(plan: Plan) -> dict[str, Any]:
 
 
 def growth_exponent(scaling: list[dict[str, Any]]) -> float | None:
-    """Slope of log(step time) against log(N) between the two largest N measured."""
-    if len(scaling) < 2:
+    """Least-squares slope of log(step time) against log(N) from GROWTH_FROM_N to the largest N
+    (the two largest when fewer reach it)."""
+    rows = [r for r in scaling if r["n"] >= GROWTH_FROM_N]
+    if len(rows) < 2:
+        rows = scaling[-2:]
+    if len(rows) < 2:
         return None
-    a, b = scaling[-2], scaling[-1]
-    return math.log(b["env_seconds"] / a["env_seconds"]) / math.log(b["n"] / a["n"])
+    x = np.log([r["n"] for r in rows])
+    y = np.log([r["env_seconds"] for r in rows])
+    return float(np.polyfit(x, y, 1)[0])
 
 
 # -- reports ------------------------------------------------------------------------------------
@@ -513,9 +704,11 @@ def markdown(results: dict[str, Any]) -> str:
     large = _find(results["scaling"], n=TARGET_LARGE_N)
     lines += [""]
     if exponent is not None:
-        a, b = results["scaling"][-2]["n"], results["scaling"][-1]["n"]
+        fitted = [r["n"] for r in results["scaling"] if r["n"] >= GROWTH_FROM_N]
+        a, b = (fitted[0], fitted[-1]) if len(fitted) > 1 else (
+            results["scaling"][-2]["n"], results["scaling"][-1]["n"])
         lines.append(
-            f"Growth exponent of the ParallelEnv step between N = {a:,} and {b:,}: "
+            f"Growth exponent of the ParallelEnv step (least squares) from N = {a:,} to {b:,}: "
             f"**{exponent:.2f}** (target <= {TARGET_GROWTH_EXPONENT}: "
             f"{_met(exponent, TARGET_GROWTH_EXPONENT, higher_is_better=False)})."
         )
@@ -525,6 +718,7 @@ def markdown(results: dict[str, Any]) -> str:
             f"(target < {TARGET_LARGE_STEP_S * MS_PER_S:.0f} ms: "
             f"{_met(large['env_seconds'], TARGET_LARGE_STEP_S, higher_is_better=False)})."
         )
+    lines += floor_lines(results)
     lines += ["", "## Peak memory", ""]
     for r in results.get("batch_memory", []):
         lines.append(
@@ -587,6 +781,109 @@ def markdown(results: dict[str, Any]) -> str:
     if results["notes"]:
         lines += ["", "## Notes", ""] + [f"* {n}" for n in results["notes"]]
     return "\n".join(lines) + "\n"
+
+
+def _floor(results: dict[str, Any], n: int, batch: int) -> dict[str, Any] | None:
+    return _find(results.get("floors", []), n=n, batch=batch)
+
+
+def floor_lines(results: dict[str, Any]) -> list[str]:
+    """The floors, the bandwidth comparison, the numpy path, SB3 and the first step."""
+    lines = [
+        "",
+        "## Each figure as a multiple of its floor",
+        "",
+        "Floor = writing the step's observation bytes into a fresh array + a bare q_dot = u step "
+        "with one k-d tree query of the pairs within d2 (`bench_floors`).",
+        "",
+        "| figure | ours (ms) | obs write (ms) | bare step + k-d (ms) | multiple of floor |",
+        "|---|---|---|---|---|",
+    ]
+    rows = [(f"ParallelEnv N = {r['n']}", r["n"], 1, r["seconds"]) for r in results["parallel"]]
+    rows += [(f"batch N = {r['n']}, B = {r['batch']}", r["n"], r["batch"], r["seconds"])
+             for r in results["batch"]]
+    for label, n, batch, seconds in rows:
+        f = _floor(results, n, batch)
+        if f is None:
+            continue
+        floor = f["obs_fresh_seconds"] + f["bare_seconds"]
+        lines.append(
+            f"| {label} | {seconds * MS_PER_S:.3f} | {f['obs_fresh_seconds'] * MS_PER_S:.3f} | "
+            f"{f['bare_seconds'] * MS_PER_S:.3f} | {seconds / floor:.1f}x |"
+        )
+    bw = results.get("bandwidth")
+    if bw:
+        lines += [
+            "",
+            "## Two-hop observation vs the memory-bandwidth floor",
+            "",
+            f"Write bandwidth (filling {bw['bytes'] / 2**20:.0f} MiB): "
+            f"{bw['bytes_per_s'] / 2**30:.1f} GiB/s.",
+            "",
+            "| N | B | obs bytes per step (MiB) | bandwidth floor (ms) | step, fresh array (ms) | "
+            "step, into a buffer (ms) | multiple (buffer) | target | met |",
+            "|---|---|---|---|---|---|---|---|---|",
+        ]
+        for r in results.get("batch_buffer", []):
+            f = _floor(results, r["n"], r["batch"])
+            fresh = _find(results["batch"], n=r["n"], batch=r["batch"])
+            if f is None:
+                continue
+            fresh_cell = "-" if fresh is None else f"{fresh['seconds'] * MS_PER_S:.1f}"
+            floor = f["obs_bytes"] / bw["bytes_per_s"]
+            multiple = r["seconds"] / floor
+            lines.append(
+                f"| {r['n']} | {r['batch']} | {f['obs_bytes'] / 2**20:.0f} | "
+                f"{floor * MS_PER_S:.1f} | "
+                f"{fresh_cell} | "
+                f"{r['seconds'] * MS_PER_S:.1f} | {multiple:.1f}x | "
+                f"<= {TARGET_BANDWIDTH_MULTIPLE:.0f}x | "
+                f"{_met(multiple, TARGET_BANDWIDTH_MULTIPLE, higher_is_better=False)} |"
+            )
+    if results.get("numpy_path"):
+        lines += [
+            "",
+            "## Compiled step vs the numpy stages (the kernel's oracle, same run)",
+            "",
+            "| API | N | B | numpy stages (ms/step) | compiled (ms/step) | speed-up |",
+            "|---|---|---|---|---|---|",
+        ]
+        for r in results["numpy_path"]:
+            if r["batch"] == 1:
+                ours = _find(results["parallel"], n=r["n"])
+            else:
+                ours = _find(results["batch"], n=r["n"], batch=r["batch"])
+            if ours is None:
+                continue
+            lines.append(
+                f"| {r['api']} | {r['n']} | {r['batch']} | {r['seconds'] * MS_PER_S:.3f} | "
+                f"{ours['seconds'] * MS_PER_S:.3f} | {r['seconds'] / ours['seconds']:.1f}x |"
+            )
+    sb3 = results.get("sb3")
+    if sb3:
+        lines += [
+            "",
+            "## SB3 adapter (training/vec_env.py) over the batch engine",
+            "",
+            f"N = {sb3['n']}, {sb3['copies']} copies ({sb3['n'] * sb3['copies']} SB3 sub-envs): "
+            f"raw `BatchEnv.step(out=)` {sb3['raw_seconds'] * MS_PER_S:.2f} ms, adapter step "
+            f"{sb3['adapter_seconds'] * MS_PER_S:.2f} ms: overhead **{sb3['overhead']:.0%}** "
+            f"(target <= {TARGET_ADAPTER_OVERHEAD:.0%}: "
+            f"{_met(sb3['overhead'], TARGET_ADAPTER_OVERHEAD, higher_is_better=False)}). "
+            f"PPO rollout collection (MlpPolicy, n_steps = {SB3_ROLLOUT_STEPS}, policy forward "
+            f"passes included): {sb3['ppo_env_steps_per_s']:,.0f} env-steps/s "
+            f"({sb3['ppo_robot_steps_per_s']:,.0f} robot-steps/s).",
+        ]
+    first = results.get("first_step")
+    if first:
+        lines += [
+            "",
+            "## First step latency (fresh process: import, build, reset, one step)",
+            "",
+            f"* empty numba cache (compiles the kernel): {first['cold_seconds']:.1f} s",
+            f"* with the cache that run left: {first['cached_seconds']:.2f} s",
+        ]
+    return lines
 
 
 def plot(results: dict[str, Any], path: Path) -> bool:
