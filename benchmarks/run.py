@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/run.py                 # the full run (about 10 minutes on 2 cores)
+    python benchmarks/run.py                 # the full run (about 20 minutes on 2 cores)
     python benchmarks/run.py --quick         # the CI smoke version (< 30 s)
     python benchmarks/run.py --out DIR       # write results.{md,json} and scaling.png to DIR
 
@@ -481,7 +481,7 @@ def importable(module: str) -> bool:
 
 def machine() -> dict[str, Any]:
     versions = {}
-    for dist in ("swarm-env", "numpy", "scipy", "torch", "mpe2", "vmas", "pettingzoo"):
+    for dist in ("swarm-env", "numpy", "numba", "scipy", "torch", "mpe2", "vmas", "pettingzoo"):
         try:
             versions[dist] = importlib.metadata.version(dist)
         except importlib.metadata.PackageNotFoundError:
@@ -498,6 +498,7 @@ def machine() -> dict[str, Any]:
         "python": platform.python_version(),
         "platform": platform.platform(),
         "versions": versions,
+        "load_average": os.getloadavg(),
     }
 
 
@@ -613,6 +614,13 @@ def run(plan: Plan) -> dict[str, Any]:
     else:
         plan.notes.append("VMAS not importable: install the bench extra to compare")
     results["maxrss_bytes"] = maxrss_bytes()
+    results["load_average_end"] = os.getloadavg()
+    try:
+        import numba
+
+        results["numba_threading_layer"] = numba.threading_layer()
+    except (ImportError, ValueError):  # no parallel kernel ran
+        results["numba_threading_layer"] = None
     return results
 
 
@@ -630,6 +638,10 @@ def growth_exponent(scaling: list[dict[str, Any]]) -> float | None:
 
 
 # -- reports ------------------------------------------------------------------------------------
+
+
+def _load(values: Any) -> str:
+    return "n/a" if not values else ", ".join(f"{x:.1f}" for x in values)
 
 
 def _find(rows: list[dict[str, Any]], **keys: Any) -> dict[str, Any] | None:
@@ -650,7 +662,11 @@ def markdown(results: dict[str, Any]) -> str:
         "# swarm_env benchmarks",
         "",
         f"Machine: {m['cpu']}, {m['cpus']} CPUs; Python {m['python']}; numpy {v['numpy']}, "
+        f"numba {v.get('numba')} (threading layer {results.get('numba_threading_layer')}), "
         f"scipy {v['scipy']}, torch {v['torch']}, mpe2 {v['mpe2']}, vmas {v['vmas']}. "
+        f"Load average (1, 5, 15 min) at the start {_load(m.get('load_average'))}, at the end "
+        f"{_load(results.get('load_average_end'))}: the machine is shared, so compare rows of one "
+        "run only. "
         "Medians of timed calls after warm-up; random actions drawn before the timer; swarm_env "
         f"starts from `{SCENARIO}` with the default config (K = {results['slots']} slots, "
         f"{results['obs_size']} floats per robot).",

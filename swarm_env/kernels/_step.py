@@ -18,9 +18,18 @@ in the parallel driver) or over copies, each reading only what earlier phases wr
 from __future__ import annotations
 
 import math
+import os
 
+import numba
 import numpy as np
 from numba import njit, prange
+
+THREADING_LAYER = "workqueue"
+"""numba's threading layer unless ``NUMBA_THREADING_LAYER`` says otherwise: numba prefers OpenMP,
+whose idle workers spin, which cost a shared 2-core machine a quarter to a third of the parallel
+step (``benchmarks/results/threading_layer.md``)."""
+if "NUMBA_THREADING_LAYER" not in os.environ:
+    numba.config.THREADING_LAYER = THREADING_LAYER
 
 EMPTY = -1
 NONE, DISPERSING, CONFINED, NEW = 0, 1, 2, 3
