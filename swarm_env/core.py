@@ -6,6 +6,9 @@ The ParallelEnv (B = 1) and the batch engine both run :func:`reset` and :func:`s
     -> lost links -> observe -> measure (metrics) -> reward -> terminal
 
 and each stage is a function here or in its own module, computed once per step and passed on.
+Those numpy stages are the reference; without faults, :func:`reset` and :func:`step` run them as
+one compiled call instead (:mod:`swarm_env.kernels`, :func:`compiled`), which gives the same
+state and outcome (``tests/test_kernels.py``).
 """
 
 from __future__ import annotations
@@ -344,7 +347,7 @@ def reset(
     radii = np.array(radii, dtype=float)
     zeros_b = np.zeros(batch, np.int64)
     const = _kernel_constants(spec)
-    if const is not None:
+    if const is not None and draws is None:
         res = kernels.sense_step(const, spec.layout, positions, relay_positions)
         sensed = _sensed_of(res)
         state = SwarmState(
@@ -444,7 +447,7 @@ def step(
             per-step fault is on.
     """
     const = _kernel_constants(spec)
-    if const is not None:
+    if const is not None and draws is None:
         return _step_compiled(spec, const, state, actions, obs_out)
     config = spec.config
     actions = np.clip(actions, -1.0, 1.0)

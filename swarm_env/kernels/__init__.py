@@ -1,6 +1,7 @@
-"""The compiled step: one fused kernel call for every stage after the transition.
+"""The compiled step: one fused kernel call for every stage of a step, for the whole batch.
 
-:func:`sense_step` does in a couple of numba calls what :func:`swarm_env.core.sense`,
+:func:`sense_step` does in one numba call what :func:`swarm_env.core.transition`,
+:func:`swarm_env.core.sense`,
 :func:`swarm_env.metrics.lost_links`, :func:`swarm_env.core.observe`,
 :func:`swarm_env.metrics.step_metrics`, :func:`swarm_env.rewards.potentials` and
 :func:`swarm_env.rewards.compute_rewards` do in numpy, for the whole batch, and returns the same
@@ -17,13 +18,13 @@ observations other than ``hop_theta``, metrics other than the angle errors, and 
 spacing potentials are bit-identical. Angles are the exception: numpy's ``arctan2`` may run a
 vectorised (SVML) implementation that differs from the C library's ``atan2``, which numba calls,
 by an ulp, so ``theta`` fields differ by at most :data:`THETA_BOUND`, the angle errors by
-:data:`DEGREE_BOUND`,
-``hop_theta`` by :data:`THETA32_BOUND`, and the angle potential and the rewards by
-:data:`ANGLE_SUM_BOUND`.
+:data:`DEGREE_BOUND`, ``hop_theta`` by :data:`THETA32_BOUND`, and the angle potential and the
+rewards by :data:`ANGLE_SUM_BOUND`.
 
-Faults and other configurations the kernel does not model take the numpy path:
-:func:`supports` is the one test (it reads the fault fields by name, so a configuration class
-without them is supported).
+Faults take the numpy path, which models them: :func:`supports` is the one test
+(``EnvConfig.faults_on``; per-robot radii, failures, noise and message loss are not in the
+kernel). Its signature leaves room for them: the tables read one squared radius per robot pair
+test, so per-robot radii (the min rule) and an ``alive`` mask would be extra arrays.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""The fused step, compiled by numba: every stage of :func:`swarm_env.core.sense` onwards.
+"""The fused step, compiled by numba: the transition and every stage after it.
 
 Imported only by :mod:`swarm_env.kernels` on the first compiled step (never by ``import
 swarm_env``). Each function reproduces the numpy stage it names, operation for operation, so
@@ -10,7 +10,8 @@ bounded by ulps rather than equal (``tests/test_kernels.py`` states the bounds).
 Rows are flat robot indices ``b * N + i``. A step runs as phases, each a loop over rows (``prange``
 in the parallel driver) or over copies, each reading only what earlier phases wrote:
 
-    grid (per copy, large N) -> tables + link memory + band links + potentials (per row)
+    transition (per row) -> grid (per copy, N >= 64)
+    -> tables + link memory + band links + potentials + slot angles (per row)
     -> triplets, band triangles, two-hop table and its observation (per row)
     -> local observation (per row) -> lost links, metrics, rewards (per copy)
 """
