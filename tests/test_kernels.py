@@ -200,6 +200,19 @@ def test_kernel_grid_equals_the_kdtree_path(n: int) -> None:
     run_both(spec, starts, np.zeros((2, 0, 2)), actions)
 
 
+def test_kernel_searches_densely_when_the_swarm_spans_too_many_grid_cells() -> None:
+    """Two clusters 1e12 m apart: more cells than the grid takes, so the copy is searched pair by
+    pair (kernels._step.GRID_MAX_CELLS_PER_AXIS); the tables still equal numpy's."""
+    n = 70
+    config = make_config(scenario="random_cluster", n_agents=n)
+    spec = core.make_spec(config)
+    rng = np.random.default_rng(3)
+    starts, _ = core.start_batch(config, [rng])
+    starts[0, n // 2:, 0] += 1e12
+    actions = rng.uniform(-1, 1, (3, 1, n, 2))
+    run_both(spec, starts, np.zeros((1, 0, 2)), actions)
+
+
 def test_auto_resets_equal_numpy() -> None:
     """Batch engine with episodes ending inside the run: obs, rewards and infos agree."""
     runs = {}
