@@ -11,6 +11,7 @@ differ (numpy's vectorised ``arctan2`` and the C library's differ by an ulp): th
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 from contextlib import contextmanager
@@ -248,6 +249,15 @@ def test_import_does_not_load_numba_or_compile() -> None:
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert result.returncode == 0, result.stdout + result.stderr
+
+
+def test_the_environment_switch_selects_the_numpy_stages() -> None:
+    code = (
+        "from swarm_env import core; from swarm_env.config import make_config;"
+        "import sys; sys.exit(1 if core.compiled(core.make_spec(make_config())) else 0)"
+    )
+    env = {**os.environ, kernels.ENV_SWITCH: "0"}
+    assert subprocess.run([sys.executable, "-c", code], env=env).returncode == 0
 
 
 def test_faults_take_the_numpy_path() -> None:
