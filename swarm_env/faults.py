@@ -78,7 +78,7 @@ def draw_step(
         failures: draw failures (False for the observation that a reset returns).
     """
     k = config.max_neighbors
-    fail_p = failure_probability(config) if failures else 0.0
+    fail_p = failure_probability(config) if failures and config.failure_rate > 0 else 0.0
     std, loss = config.position_noise_std, config.message_loss
     if fail_p == 0 and std == 0 and loss == 0:
         return None

@@ -261,10 +261,6 @@ def test_the_environment_switch_selects_the_numpy_stages() -> None:
 
 
 def test_faults_take_the_numpy_path() -> None:
-    class Faulty:
-        position_noise_std = 0.1
-
-    assert not kernels.supports(Faulty())
     assert kernels.supports(make_config())
     for fault in ({"position_noise_std": 0.01}, {"d2_spread": 0.1}, {"failure_rate": 0.01},
                   {"message_loss": 0.1}):

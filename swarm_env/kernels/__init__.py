@@ -61,14 +61,6 @@ of comparing every pair (O(N^2)); both give the same table."""
 PARALLEL_MIN_ROWS: int = 4096
 """Robots (B * N) from which the parallel drivers run: below, a thread launch costs more than the
 step."""
-FAULT_FIELDS: tuple[tuple[str, Any], ...] = (
-    ("position_noise_std", 0.0),
-    ("d2_spread", 0.0),
-    ("failure_rate", 0.0),
-    ("message_loss", 0.0),
-)
-"""Fault fields (name, value when off): a configuration with any of them on takes the numpy
-path, which models them."""
 
 TWO_HOP_FIELDS: tuple[str, ...] = (
     "nbr_rel_pos", "nbr_valid", "nbr_is_relay", "nbr_phase", "nbr_pair_linked", "nbr_pair_phase",
@@ -110,11 +102,9 @@ def set_enabled(value: bool | None) -> None:
 
 
 def supports(config: EnvConfig) -> bool:
-    """Whether the compiled step models ``config`` (no fault switched on)."""
-    on = getattr(config, "faults_on", None)
-    if on is not None:
-        return not on
-    return all(getattr(config, name, off) == off for name, off in FAULT_FIELDS)
+    """Whether the compiled step models ``config``: no fault switched on (the numpy stages model
+    the faults)."""
+    return not config.faults_on
 
 
 @dataclass(frozen=True)
