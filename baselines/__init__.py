@@ -3,12 +3,14 @@
 ``make_controller(name, env, **params)`` builds one from the env's public ``layout`` and
 ``config``; :func:`rollout` runs any controller (or learned policy) through the one shared loop.
 Names: ``sequential`` (eq. 5.2, constant gain), ``sequential-variable`` (variable gain, eq. 4.4),
-``extended`` (beyond the paper), ``dispersion`` (eq. 3.2 only), ``bishop``, ``zero``, ``random``.
+``extended`` and ``lattice`` (beyond the paper), ``dispersion`` (eq. 3.2 only), ``bishop``,
+``zero``, ``random``.
 """
 
 from baselines.bishop import BishopController
 from baselines.dispersion import DispersionController
 from baselines.extended import ExtendedController
+from baselines.lattice import LatticeController
 from baselines.protocol import (
     Controller,
     ObservationController,
@@ -25,6 +27,7 @@ __all__ = [
     "Controller",
     "DispersionController",
     "ExtendedController",
+    "LatticeController",
     "ObservationController",
     "RandomController",
     "Rollout",

@@ -1190,7 +1190,15 @@ def formation_outcome(
         "new_links_dropped": int(m["new_links_dropped"]),
         "centroid_drift": centroid_drift(r),
         "converge_time_s": None if r.converged_step is None else r.converged_step * dt,
+        "confined_min_m": _nan_to_none(np.nanmin(r.confined_min, initial=np.inf)),
+        "confined_max_m": _nan_to_none(np.nanmax(r.confined_max, initial=-np.inf)),
+        "start_clique_of_four": has_k4(r.positions[0]),
+        "final_positions": r.final_positions.tolist(),
     }
+
+
+def _nan_to_none(value: float) -> float | None:
+    return float(value) if np.isfinite(value) else None
 
 
 def extended_no_drift(

@@ -6,8 +6,8 @@ observation dict (agent -> flat float32 vector), returning an action in ``[-1, 1
 ones here. Scripted controllers act on observations only: they are built from the env's public
 ``env.layout`` (where each field sits) and ``env.config`` (radii and ``max_speed``), never from its
 state, and they read fields by name through :class:`swarm_env.observations.ObservationLayout`.
-The compactness laws (``sequential``, ``sequential-variable``, ``extended``) read the two-hop
-fields and refuse, at construction, a layout of another kind (``observation="local"``);
+The compactness laws (``sequential``, ``sequential-variable``, ``extended``, ``lattice``) read the
+two-hop fields and refuse, at construction, a layout of another kind (``observation="local"``);
 ``dispersion``, ``bishop``, ``zero`` and ``random`` read the neighbour slots only and work on
 every kind.
 
@@ -38,6 +38,7 @@ BUILTIN_MODULES: tuple[str, ...] = (
     "baselines.dispersion",
     "baselines.sequential",
     "baselines.extended",
+    "baselines.lattice",
     "baselines.bishop",
 )
 """Modules whose import registers the built-in controllers."""
@@ -280,7 +281,7 @@ def make_controller(name: str, env: Any, **params: Any) -> ObservationController
 
     Args:
         name: one of :func:`controller_names` (``sequential``, ``sequential-variable``,
-            ``extended``, ``dispersion``, ``bishop``, ``zero``, ``random``).
+            ``extended``, ``lattice``, ``dispersion``, ``bishop``, ``zero``, ``random``).
         env: anything with ``layout`` (:class:`ObservationLayout`) and ``config``
             (:class:`EnvConfig`) attributes, e.g. a :class:`swarm_env.CompactFormationEnv`.
         **params: the controller's own keyword parameters (gains); unknown ones raise.

@@ -1,0 +1,287 @@
+"""Beyond the paper: a compactness controller for any N, built on the paper's potentials.
+
+Registry name ``lattice``; off by default and kept apart from the faithful controller
+(``sequential`` stays exactly eq. 5.2). It acts on the two-hop observation only, like every
+scripted controller (:mod:`baselines.protocol`). The paper's theory stops at N = 4; this law keeps
+its structure -- a dispersion part built on gamma and psi (eq. 3.2) weighted by alpha, and an
+angle part toward pi/3 (eq. 4.2) weighted by lambda << alpha -- and changes four things, each
+aimed at one way the faithful and the ``extended`` laws jam beyond N = 4.
+
+Per robot ``i``, with ``q_ij = q_j - q_i`` over its robot neighbour slots ``j``:
+
+    v_i = S_i D_i [ alpha sum_j 2 c_ij q_ij + lambda (u_i2^adj + r_i) ]
+
+1. Pair coefficient ``c_ij`` by the link's phase (compare :func:`baselines.potentials.
+   pair_force_coefficient`, eq. 3.2):
+
+   * DISPERSING (``t < t*_ij``): ``dgamma/dbeta``, its pair speed ``2 |c| |q_ij|`` capped at
+     ``gamma_speed``. gamma is unbounded as robots close in; uncapped, a frustrated pair (one that
+     cannot reach ``d1`` without breaking a confined link, e.g. inside four mutually linked
+     robots) saturates both robots at full speed against psi's barrier and chatters. Capped, the
+     barrier (unbounded) always wins and the pair rests.
+   * CONFINED (after ``t*_ij`` / ``t**_ij``): ``dgamma/dbeta + dpsi/dbeta`` as in eq. (3.2), so
+     every confined link keeps psi's barrier ``(d1 - eta, d1 + eta)``: Theorem 3.2's guarantee.
+   * NEW: ``dgamma/dbeta + k_new (beta - d1**2) / d1**2`` for ``beta > d1**2``: a lattice-seeking
+     spring to ``d1`` over all of ``(d1, d2]``. psi^h is constant beyond ``d1 + eta`` (Section
+     3.1), so under eq. (3.2) a new link that appears in ``(d1 + eta, d2]`` is parked there
+     (claim 2's seed 8); the spring pulls it to ``d1 + switch_tol``, where the env hands it to
+     psi (``t**_ij``). At the hand-over the spring's coefficient, ``k_new ((1 + tol)**2 - 1)``,
+     is of the order of psi's (0.020 vs 0.035 1/s at the defaults).
+
+2. Angle term between angularly adjacent neighbours, with reaction (:mod:`baselines.extended`):
+   a triplet ``(i, j, k)`` acts when ``i`` and ``k`` are consecutive around ``j`` (empty sector
+   below pi), links ``j-i`` and ``j-k`` are CONFINED and ``i-k`` is not, with eq. (4.2)'s
+   ``chi = K (theta - sign(theta) pi/3)``; the central agent takes minus the force on the ends,
+   so the swarm's centroid does not drift.
+
+3. ``D_i``, the damping of the sampled loop: ``D_i = 1 / max(1, 2 dt H_i)`` with
+   ``H_i = sum_j |d(2 c_ij r_ij)/dr_ij|``, the radial stiffness of robot ``i``'s links. The env
+   integrates with explicit Euler at ``dt``; near psi's barriers the stiffness is unbounded and the
+   plain gradient step overshoots (the period-two chatter of :mod:`baselines.dispersion`'s
+   "known limit"). Dividing by the Jacobi diagonal makes the step matrix ``dt D H`` of every
+   Laplacian-like link system have eigenvalues in ``[0, 1]`` (Gershgorin, counting both ends of
+   each link): no overshoot, no chatter. Where the stiffness is below ``1 / (2 dt)`` (10 1/s at
+   the default ``dt``; a confined link near ``d1`` has 6.2) the law is the unscaled gradient.
+
+4. ``S_i``, the barrier safeguard: the step ``dt min(|v_i|, max_speed)`` is scaled down to at most
+   ``(1 - safety) m_i / 2``, with ``m_i`` the smallest margin of robot ``i``'s protected-by-phase
+   links: a CONFINED link's distance to the nearer barrier ``d1 -+ eta``, a DISPERSING link's
+   distance to ``d2``. Each end of a link then moves by less than half its margin, so by the
+   triangle inequality no CONFINED link crosses psi's barrier and no DISPERSING link leaves
+   ``d2`` in one step, whatever the other end does: Theorem 3.2's margin kept by construction in
+   the sampled loop, not only in continuous time. (A link held since reset but first seen NEW,
+   beyond ``d1 + switch_tol``, is not visible as protected in the two-hop observation; the only
+   such link in the paper, Case 2's A2-A3 at 1.044 m, is CONFINED two steps in.)
+
+Finally a deadband: a robot whose velocity is below ``deadband`` (m/s) stays still, so residual
+forces below the loop's convergence threshold do not keep a settled formation creeping.
+
+Defaults (:data:`DEFAULT_K_NEW`, :data:`DEFAULT_GAMMA_SPEED`, ...) were chosen on the tuning
+seeds recorded in ``docs/beyond_the_paper.md`` and scored on disjoint held-out seeds there.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from baselines.compactness import (
+    STAR_ANGLE,
+    ConstantGain,
+    Gain,
+    VariableGain,
+    compactness_velocity,
+)
+from baselines.dispersion import (
+    DEFAULT_ALPHA,
+    DEFAULT_GAMMA_SCALE,
+    DEFAULT_PSI_SCALE,
+    MIN_BETA,
+    _positive,
+)
+from baselines.extended import adjacent, reaction_velocity
+from baselines.potentials import dgamma_dbeta, dpsi_dbeta
+from baselines.protocol import ObservationController, ObsView, read_view, register
+from baselines.sequential import DEFAULT_LAMBDA, sequential_gate
+from swarm_env.config import EnvConfig
+from swarm_env.links import CONFINED, DISPERSING, NEW
+from swarm_env.metrics import TARGET_ANGLE
+from swarm_env.observations import ObservationLayout
+
+DEFAULT_K_NEW: float = 0.5
+"""Spring coefficient of a NEW link beyond ``d1`` (1/s per unit of ``beta / d1**2 - 1``)."""
+DEFAULT_K_DISPERSING: float = 0.2
+"""Outward spring of a DISPERSING link below ``d1`` (1/s per unit of ``1 - beta / d1**2``)."""
+DEFAULT_GAMMA_SPEED: float = 0.1
+"""Cap (m/s) on the pair speed ``2 |dgamma/dbeta| |q_ij|`` of a DISPERSING link."""
+DEFAULT_GAIN_AT_TARGET: float = 3.0
+"""K(pi/3) of the angle term's variable gain (1/(s rad)): the closing rate of a nearly closed
+triangle is ``2 lambda K(pi/3) = 0.3`` 1/s, 20 times slower than a confined link relaxes."""
+DEFAULT_WIDTH: float = math.radians(24.0)
+"""Decay width w of the variable gain (rad), below the pi/3 that Theorem 4.4 needs; with it
+``chi = K (theta - pi/3)`` peaks at ``pi/3 + w = 84`` degrees, so a robot alone in a sector of pi
+between two neighbours (90 degrees each side) is pulled to the nearer one instead of resting."""
+DEFAULT_SAFETY: float = 0.1
+"""Fraction of each link's half margin the safeguard keeps in reserve (dimensionless)."""
+DEFAULT_DEADBAND: float = 2.0e-4
+"""Speed (m/s) below which a robot does not move; below the env's ``convergence_speed``."""
+STIFFNESS_STEP: float = 1.0e-6
+"""Relative step of the central difference that measures ``dc/dbeta`` (dimensionless)."""
+
+
+def pair_coefficient(
+    beta: np.ndarray,
+    phase: np.ndarray,
+    *,
+    d1: float,
+    eta: float,
+    gamma_scale: float,
+    psi_scale: float,
+    k_new: float,
+    k_dispersing: float,
+    gamma_speed: float,
+) -> np.ndarray:
+    """``c_ij`` (1/s) of item 1 of the module docstring, elementwise; 0 where ``phase`` is NONE."""
+    b = np.maximum(beta, MIN_BETA)
+    g = dgamma_dbeta(b, d1, gamma_scale)
+    # Pair speed 2 |c| r capped: |c| <= gamma_speed / (2 r).
+    g_dispersing = np.maximum(g, -gamma_speed / (2.0 * np.sqrt(b)))
+    psi = dpsi_dbeta(b, d1, eta, psi_scale)
+    # The lattice spring acts on every link inside (d1 - eta, d2]: outward below d1, inward above.
+    x = b / d1**2 - 1.0
+    spring = np.where(b > (d1 - eta) ** 2, k_new * x, 0.0)
+    push = k_dispersing * np.minimum(x, 0.0)
+    return np.select(
+        [phase == DISPERSING, phase == CONFINED, phase == NEW],
+        [g_dispersing + push, g + psi + spring, g + spring],
+        0.0,
+    )
+
+
+def lattice_gate(view: ObsView) -> np.ndarray:
+    """(N, K, K) bool: adjacent triplets acting on this robot as their end (item 2)."""
+    return sequential_gate(view) & adjacent(view.hop_theta, view.hop_robot)
+
+
+@register("lattice")
+class LatticeController(ObservationController):
+    """Compactness at any N (module docstring); beyond the paper.
+
+    Args:
+        layout: the env's observation layout (two-hop kind).
+        config: the env's configuration.
+        alpha: weight of the pair part (dimensionless).
+        lam: weight lambda of the angle part (dimensionless), ``alpha >> lam``.
+        gain: angle gain K(pi/3) (1/(s rad)).
+        width: the variable gain's decay width (rad); ``None`` for the constant gain ``gain``.
+        gamma_scale: gain of gamma (m^2/s).
+        psi_scale: gain of psi (m^2/s).
+        k_new: NEW-link spring (1/s).
+        gamma_speed: cap on a dispersing pair's speed (m/s).
+        safety: reserve fraction of the barrier safeguard, in [0, 1).
+        deadband: speed below which a robot stays still (m/s), ``>= 0``.
+        safeguard: apply the barrier safeguard ``S_i`` (item 4).
+        damping: apply the stiffness damping ``D_i`` (item 3).
+    """
+
+    needs_two_hop = True
+
+    def __init__(
+        self,
+        layout: ObservationLayout,
+        config: EnvConfig,
+        *,
+        alpha: float = DEFAULT_ALPHA,
+        lam: float = DEFAULT_LAMBDA,
+        gain: float = DEFAULT_GAIN_AT_TARGET,
+        width: float | None = DEFAULT_WIDTH,
+        gamma_scale: float = DEFAULT_GAMMA_SCALE,
+        psi_scale: float = DEFAULT_PSI_SCALE,
+        k_new: float = DEFAULT_K_NEW,
+        k_dispersing: float = DEFAULT_K_DISPERSING,
+        gamma_speed: float = DEFAULT_GAMMA_SPEED,
+        safety: float = DEFAULT_SAFETY,
+        deadband: float = DEFAULT_DEADBAND,
+        safeguard: bool = True,
+        damping: bool = True,
+    ) -> None:
+        super().__init__(layout, config)
+        self.alpha = _positive("alpha", alpha)
+        self.lam = _positive("lam", lam)
+        gain = _positive("gain", gain)
+        if width is None:
+            self.gain: Gain = ConstantGain(gain)
+        else:
+            # VariableGain is parametrised by its value at 2 pi/3 (baselines.compactness).
+            at_star = gain * math.exp(-(STAR_ANGLE - TARGET_ANGLE) / _positive("width", width))
+            self.gain = VariableGain(at_star, width)
+        self.gamma_scale = _positive("gamma_scale", gamma_scale)
+        self.psi_scale = _positive("psi_scale", psi_scale)
+        self.k_new = _positive("k_new", k_new)
+        self.k_dispersing = _positive("k_dispersing", k_dispersing)
+        self.gamma_speed = _positive("gamma_speed", gamma_speed)
+        if not 0.0 <= safety < 1.0:
+            raise ValueError(f"safety must lie in [0, 1), got {safety!r}")
+        if not deadband >= 0.0:
+            raise ValueError(f"deadband must be >= 0 m/s, got {deadband!r}")
+        self.safety = float(safety)
+        self.deadband = float(deadband)
+        self.safeguard = bool(safeguard)
+        self.damping = bool(damping)
+
+    def _coefficient(self, beta: np.ndarray, phase: np.ndarray) -> np.ndarray:
+        c = self.config
+        return pair_coefficient(
+            beta,
+            phase,
+            d1=c.d1,
+            eta=c.eta,
+            gamma_scale=self.gamma_scale,
+            psi_scale=self.psi_scale,
+            k_new=self.k_new,
+            k_dispersing=self.k_dispersing,
+            gamma_speed=self.gamma_speed,
+        )
+
+    def pair_velocity(self, view: ObsView) -> tuple[np.ndarray, np.ndarray]:
+        """(N, 2) unweighted pair part ``sum_j 2 c_ij q_ij`` (m/s) and (N,) stiffness H_i (1/s)."""
+        rel, phase = view.nbr_rel, view.nbr_phase
+        beta = np.maximum(np.einsum("nkd,nkd->nk", rel, rel), MIN_BETA)
+        coeff = self._coefficient(beta, phase)
+        velocity = 2.0 * np.einsum("nk,nkd->nd", coeff, rel)
+        h = STIFFNESS_STEP * beta
+        dc = (self._coefficient(beta + h, phase) - self._coefficient(beta - h, phase)) / (2 * h)
+        # d(2 c r)/dr = 2 c + 2 r dc/dbeta 2 r.
+        stiffness = np.abs(2.0 * coeff + 4.0 * beta * dc)
+        return velocity, np.where(phase > 0, stiffness, 0.0).sum(axis=-1)
+
+    def angle_velocity(self, view: ObsView) -> np.ndarray:
+        """(N, 2) unweighted angle part: adjacent triplets as ends, plus the centre's reaction."""
+        ends = compactness_velocity(view.nbr_rel, view.hop_theta, lattice_gate(view), self.gain)
+        return ends + reaction_velocity(view, self.gain)
+
+    def margins(self, view: ObsView) -> np.ndarray:
+        """(N,) smallest margin (m) of each robot's CONFINED and DISPERSING links (inf: none)."""
+        c = self.config
+        r = np.linalg.norm(view.nbr_rel, axis=-1)
+        confined = np.minimum(r - (c.d1 - c.eta), (c.d1 + c.eta) - r)
+        margin = np.where(
+            view.nbr_phase == CONFINED,
+            confined,
+            np.where(view.nbr_phase == DISPERSING, c.d2 - r, np.inf),
+        )
+        return margin.min(axis=-1, initial=np.inf)
+
+    def velocities(self, obs: np.ndarray) -> np.ndarray:
+        view = read_view(self.layout, obs)
+        pair, stiffness = self.pair_velocity(view)
+        v = self.alpha * pair + self.lam * self.angle_velocity(view)
+        dt, vmax = self.config.dt, self.config.max_speed
+        if self.damping:
+            v = v / np.maximum(1.0, 2.0 * dt * self.alpha * stiffness)[:, None]
+        speed = np.linalg.norm(v, axis=-1)
+        if self.safeguard:
+            # The env moves a robot by dt min(|v|, max_speed) (direction-preserving saturation):
+            # cap that speed itself, so the saturation cannot undo the safeguard.
+            allowed = (1.0 - self.safety) * np.maximum(self.margins(view), 0.0) / (2.0 * dt)
+            capped = np.minimum(np.minimum(speed, vmax), allowed)
+            v = v * np.where(speed > capped, capped / np.maximum(speed, 1e-300), 1.0)[:, None]
+            speed = np.minimum(speed, capped)
+        return np.where((speed < self.deadband)[:, None], 0.0, v)
+
+    def params(self) -> dict[str, object]:
+        return {
+            "alpha": self.alpha,
+            "lam": self.lam,
+            "gain": self.gain,
+            "gamma_scale": self.gamma_scale,
+            "psi_scale": self.psi_scale,
+            "k_new": self.k_new,
+            "k_dispersing": self.k_dispersing,
+            "gamma_speed": self.gamma_speed,
+            "safety": self.safety,
+            "deadband": self.deadband,
+            "safeguard": self.safeguard,
+            "damping": self.damping,
+        }

@@ -1,0 +1,89 @@
+"""Held-out scoring of the any-N controller (``lattice``) against the faithful law (``sequential``).
+
+Runs every cell of :data:`SCHEDULE` on the held-out seeds :data:`HELD_OUT_SEEDS` (disjoint from the
+tuning seeds :data:`TUNING_SEEDS` the ``lattice`` defaults were chosen on), one process, one run
+at a time, appending each run's outcome (:func:`baselines.claims.formation_outcome`) as a JSON
+line to ``benchmarks/results/beyond_the_paper.jsonl``; a run already in the file is skipped, so
+an interrupted job resumes. ``swarm-env reproduce --beyond FILE`` builds its
+"beyond the paper" table from such a file.
+
+    python benchmarks/beyond_the_paper.py
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from baselines.claims import formation_outcome
+
+RESULTS = Path(__file__).parent / "results" / "beyond_the_paper.jsonl"
+TUNING_SEEDS: tuple[int, ...] = tuple(range(1000, 1020))
+"""Seeds the ``lattice`` defaults were tuned on, never scored: 1000-1009 for random clusters of
+N = 7, 10, 20, 1000-1002 for N = 50, 1000-1004 for chains and stars of N = 10."""
+HELD_OUT_SEEDS: tuple[int, ...] = tuple(range(5000, 5020))
+"""Seeds the table reports."""
+SCHEDULE: tuple[tuple[str, str, int, int], ...] = (
+    ("lattice", "random_cluster", 7, 20),
+    ("lattice", "random_cluster", 10, 20),
+    ("lattice", "random_cluster", 20, 20),
+    ("lattice", "random_cluster", 50, 10),
+    ("lattice", "random_cluster", 100, 10),
+    ("lattice", "chain", 10, 10),
+    ("lattice", "star", 10, 10),
+    ("lattice", "chain", 20, 10),
+    ("lattice", "star", 20, 10),
+    ("sequential", "random_cluster", 7, 10),
+    ("sequential", "random_cluster", 10, 10),
+    ("sequential", "random_cluster", 20, 10),
+    ("sequential", "random_cluster", 50, 5),
+    ("sequential", "random_cluster", 100, 5),
+    ("lattice", "random_cluster", 50, 20),
+    ("lattice", "random_cluster", 100, 20),
+    ("sequential", "random_cluster", 7, 20),
+    ("sequential", "random_cluster", 10, 20),
+    ("sequential", "random_cluster", 20, 20),
+)
+"""(controller, scenario, N, held-out seeds) in the order they run: the cells the issue's
+targets name first, the faithful comparison after, more seeds last (the job resumes)."""
+BUDGET = 3000
+"""Steps per run (150 s at the default dt)."""
+
+
+def done(path: Path) -> set[tuple[str, str, int, int]]:
+    """(scenario, controller, N, seed) of the runs already in ``path``."""
+    if not path.exists():
+        return set()
+    rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+    return {(r["scenario"], r["controller"], r["n_agents"], r["seed"]) for r in rows}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, default=RESULTS)
+    args = parser.parse_args()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    have = done(args.out)
+    for controller, scenario, n, seeds in SCHEDULE:
+        for seed in HELD_OUT_SEEDS[:seeds]:
+            if (scenario, controller, n, seed) in have:
+                continue
+            row = formation_outcome(scenario, controller, n, seed, BUDGET)
+            have.add((scenario, controller, n, seed))
+            with args.out.open("a") as f:
+                f.write(json.dumps(row) + "\n")
+                print(
+                    scenario,
+                    controller,
+                    n,
+                    seed,
+                    row["in_G"],
+                    round(row["compactness"], 3),
+                    row["links_lost"],
+                    flush=True,
+                )
+
+
+if __name__ == "__main__":
+    main()

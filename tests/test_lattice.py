@@ -1,0 +1,120 @@
+"""Tests of the any-N compactness controller (baselines.lattice): its pair coefficient by phase,
+the barrier safeguard (Theorem 3.2's margin kept in one sampled step, by construction), the
+stiffness damping, and short rollouts on the closest paper case and on tuning seeds."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import swarm_env
+from baselines import lattice
+from baselines.potentials import dgamma_dbeta, dpsi_dbeta
+from baselines.protocol import make_controller, read_view
+from baselines.rollout import rollout
+from swarm_env.links import CONFINED, DISPERSING, NEW, NONE
+from swarm_env.observations import PHASES, one_hot_phase
+
+CONFIG = swarm_env.EnvConfig()
+D1, D2, ETA, TOL = CONFIG.d1, CONFIG.d2, CONFIG.eta, CONFIG.switch_tol
+CASE_2_SEQUENTIAL_CLOSEST_M = 0.9214
+"""Closest approach of a confined link to psi's inner barrier under the faithful law, Case 2 (m):
+1.4 mm inside 0.92; the lattice law must keep a wider margin there."""
+
+
+def _coeff(beta: float, phase: int) -> float:
+    c = lattice.LatticeController(swarm_env.parallel_env().layout, CONFIG)
+    return float(c._coefficient(np.array([beta]), np.array([phase], np.int8))[0])
+
+
+def test_registered_and_refuses_the_local_layout() -> None:
+    env = swarm_env.parallel_env()
+    assert isinstance(make_controller("lattice", env), lattice.LatticeController)
+    with pytest.raises(ValueError, match="'local'"):
+        make_controller("lattice", swarm_env.parallel_env(observation="local"))
+
+
+@pytest.mark.parametrize(
+    ("name", "value"), [("lam", 0.0), ("k_new", -1.0), ("safety", 1.0), ("deadband", -1.0)]
+)
+def test_bad_parameters_are_rejected(name: str, value: float) -> None:
+    with pytest.raises(ValueError, match=name):
+        make_controller("lattice", swarm_env.parallel_env(), **{name: value})
+
+
+def test_pair_coefficient_by_phase() -> None:
+    c = make_controller("lattice", swarm_env.parallel_env())
+    # NONE: nothing; NEW beyond d1 + eta (psi^h flat there): the spring still pulls in.
+    assert _coeff(1.0, NONE) == 0.0
+    far = 1.09**2
+    assert _coeff(far, NEW) == pytest.approx(c.k_new * (far / D1**2 - 1.0))
+    # CONFINED: eq. (3.2)'s gamma + psi, plus the spring, zero at d1.
+    assert _coeff(D1**2, CONFINED) == pytest.approx(0.0, abs=1e-12)
+    b = 1.05**2
+    expected = dpsi_dbeta(b, D1, ETA, c.psi_scale) + c.k_new * (b - 1.0)
+    assert _coeff(b, CONFINED) == pytest.approx(float(expected))
+    # DISPERSING: gamma's pair speed capped, plus the outward push.
+    b = 0.3**2
+    g = float(dgamma_dbeta(b, D1, c.gamma_scale))
+    capped = max(g, -c.gamma_speed / (2 * 0.3))
+    assert capped > g
+    assert _coeff(b, DISPERSING) == pytest.approx(capped + c.k_dispersing * (b - 1.0))
+
+
+def _pair_view(length: float, phase: int) -> tuple[lattice.LatticeController, np.ndarray]:
+    """A two-robot start with the link at ``length``, its phase forced, and the observations."""
+    env = swarm_env.parallel_env(positions=((0.0, 0.0), (length, 0.0)))
+    obs, _ = env.reset(seed=0)
+    ctrl = make_controller("lattice", env)
+    stacked = np.stack([obs[a] for a in env.agents]).copy()
+    sl = env.layout.slices["nbr_phase"]
+    phases = stacked[:, sl].reshape(len(stacked), -1, len(PHASES))
+    phases[:, 0] = one_hot_phase(np.array(phase, np.int8))
+    stacked[:, sl] = phases.reshape(len(stacked), -1)
+    return ctrl, stacked
+
+
+@pytest.mark.parametrize("length", [D1 - ETA + 0.004, D1 + ETA - 0.004])
+def test_safeguard_keeps_half_the_barrier_margin_per_step(length: float) -> None:
+    ctrl, stacked = _pair_view(length, CONFINED)
+    margin = min(length - (D1 - ETA), (D1 + ETA) - length)
+    v = ctrl.velocities(stacked)
+    step = np.minimum(np.linalg.norm(v, axis=-1), CONFIG.max_speed) * CONFIG.dt
+    assert (step <= (1 - ctrl.safety) * margin / 2 + 1e-12).all()
+    assert (step > 0).all()
+    # Without the safeguard the same state would move each end by more.
+    unguarded = make_controller("lattice", swarm_env.parallel_env(), safeguard=False, damping=False)
+    raw = np.linalg.norm(unguarded.velocities(stacked), axis=-1)
+    assert (np.minimum(raw, CONFIG.max_speed) * CONFIG.dt > step).all()
+
+
+def test_damping_divides_by_the_link_stiffness() -> None:
+    ctrl, stacked = _pair_view(D1 + ETA - 0.01, CONFINED)
+    pair, stiffness = ctrl.pair_velocity(read_view(ctrl.layout, stacked))
+    assert (2 * CONFIG.dt * stiffness > 1).all()  # this close to the barrier the link is stiff
+    free = make_controller("lattice", swarm_env.parallel_env(), safeguard=False, deadband=0.0)
+    v = free.velocities(stacked)
+    expected = pair * ctrl.alpha / (2 * CONFIG.dt * ctrl.alpha * stiffness)[:, None]
+    np.testing.assert_allclose(v, expected, rtol=1e-9)
+
+
+def test_case_2_keeps_a_wider_barrier_margin_than_the_faithful_law() -> None:
+    env = swarm_env.parallel_env(scenario="paper_case_2")
+    r = rollout(env, make_controller("lattice", env), seed=0)
+    closest = float(np.nanmin(r.confined_min))
+    assert closest > CASE_2_SEQUENTIAL_CLOSEST_M + 0.01
+    assert float(np.nanmax(r.confined_max)) < D1 + ETA
+    m = r.final_metrics
+    assert m["links_lost"] == 0 and m["in_G"] and m["compactness"] == 1.0
+    assert r.converged
+
+
+@pytest.mark.parametrize("seed", [1002, 1003])
+def test_tuning_seeds_of_seven_reach_g_without_chatter(seed: int) -> None:
+    env = swarm_env.parallel_env(scenario="random_cluster", n_agents=7)
+    r = rollout(env, make_controller("lattice", env), seed=seed)
+    m = r.final_metrics
+    assert m["in_G"] and m["links_lost"] == 0 and m["new_links_dropped"] == 0
+    assert r.converged
+    assert float(np.nanmin(r.confined_min)) > D1 - ETA
+    assert float(np.nanmax(r.confined_max)) < D1 + ETA
