@@ -201,9 +201,15 @@ def reproduce_command(args: argparse.Namespace) -> int:
 
     if args.workers < 1:
         raise CommandLineError(f"--workers must be >= 1, got {args.workers}")
+    if args.beyond is not None and not args.beyond.is_file():
+        raise CommandLineError(f"--beyond must be a recorded outcomes file, got {args.beyond}")
     check_output_path("--out", Path(args.out) / "REPRODUCTION.md")
     report = reproduce(
-        args.out, quick=args.quick, progress=not args.no_progress, workers=args.workers
+        args.out,
+        quick=args.quick,
+        progress=not args.no_progress,
+        workers=args.workers,
+        beyond=args.beyond,
     )
     print(f"report: {report}")
     return 0
@@ -225,5 +231,12 @@ def add_reproduce_command(subparsers: Any) -> None:
         help="fewer seeds, N = 5 and short budgets: a pipeline check, labelled as quick",
     )
     p.add_argument("--workers", type=int, default=1, help="processes for the extended table's runs")
+    p.add_argument(
+        "--beyond",
+        type=Path,
+        default=None,
+        help="JSON-lines outcomes (benchmarks/beyond_the_paper.py) for the 'beyond the paper' "
+        "table instead of running its cells",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     p.set_defaults(func=reproduce_command)

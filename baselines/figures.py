@@ -177,3 +177,69 @@ DRAWERS: dict[str, Drawer] = {
     "case-5": fig_12_case_5,
 }
 """Claim id -> the figure that illustrates it."""
+
+
+def fig_final_formations(
+    outcomes: Sequence[dict[str, Any]], path: Path, *, agents: Sequence[int] = (20, 100)
+) -> Path | None:
+    """Final random-cluster formations per controller at each N in ``agents``, and the lattice.
+
+    One row per N: the first recorded seed of each controller (outcomes of
+    :func:`baselines.claims.formation_outcome`, which keep ``final_positions``), then the densest
+    patch of the triangular lattice at spacing d1 (:func:`swarm_env.formations.lattice`). Links
+    within d2 are drawn, in psi's band (d1 - eta, d1 + eta) dark, others light.
+
+    Returns:
+        ``path``, or ``None`` when no outcome of those sizes holds final positions.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    from swarm_env.config import EnvConfig
+    from swarm_env.formations import lattice
+    from swarm_env.metrics import max_unit_pairs
+
+    config = EnvConfig()
+    grid: list[list[tuple[str, np.ndarray]]] = []
+    for n in agents:
+        runs = [
+            o
+            for o in outcomes
+            if o["scenario"] == "random_cluster" and o["n_agents"] == n and "final_positions" in o
+        ]
+        controllers = list(dict.fromkeys(o["controller"] for o in runs))
+        row = []
+        for name in controllers:
+            first = min((o for o in runs if o["controller"] == name), key=lambda o: o["seed"])
+            title = f"{name}, N = {n}, seed {first['seed']}: compactness {first['compactness']:.2f}"
+            row.append((title, np.asarray(first["final_positions"])))
+        if row:
+            best = f"densest lattice, N = {n}: {max_unit_pairs(n)} links at d1"
+            row.append((best, lattice(n, config.d1)))
+            grid.append(row)
+    if not grid:
+        return None
+    ncols = max(len(r) for r in grid)
+    fig = Figure(figsize=(PANEL_WIDTH_IN * ncols, PANEL_WIDTH_IN * len(grid)), dpi=FIGURE_DPI)
+    FigureCanvasAgg(fig)
+    axes = fig.subplots(len(grid), ncols, squeeze=False)
+    for r, row in enumerate(grid):
+        for c in range(ncols):
+            ax = axes[r, c]
+            if c >= len(row):
+                ax.set_axis_off()
+                continue
+            title, p = row[c]
+            p = p - p.mean(axis=0)
+            d = np.linalg.norm(p[:, None] - p[None], axis=-1)
+            i, j = np.nonzero(np.triu(d <= config.d2, 1))
+            band = np.abs(d[i, j] - config.d1) < config.eta
+            for a, b, inside in zip(i, j, band, strict=True):
+                ax.plot(*p[[a, b]].T, color="0.15" if inside else "0.75", lw=0.8, zorder=1)
+            ax.scatter(p[:, 0], p[:, 1], s=12, color="tab:blue", zorder=2)
+            ax.set_aspect("equal")
+            ax.set_title(title, fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, format="png")
+    return path

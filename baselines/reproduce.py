@@ -21,6 +21,7 @@ a minute, for tests; the report says so in its first lines.
 from __future__ import annotations
 
 import json
+import math
 import multiprocessing
 import sys
 import time
@@ -53,8 +54,17 @@ FIGURE_CAPTIONS: dict[str, str] = {
     "case-5": "Fig. 12: Case 5, initial; sequential (side d1); Bishop (2011a)-style bearing-only "
     "law (pi/3 angles at an uncontrolled scale). Same axes in all panels.",
 }
-EXTENDED_CONTROLLERS: tuple[str, str] = ("sequential", "extended")
-"""Faithful eq. (5.2) and the extended law of :mod:`baselines.extended`."""
+EXTENDED_CONTROLLERS: tuple[str, str] = ("sequential", "lattice")
+"""Faithful eq. (5.2) and the any-N law of :mod:`baselines.lattice` (the "beyond the paper"
+table; the ``extended`` law of :mod:`baselines.extended` is measured by claim 11)."""
+HELD_OUT_SEEDS: tuple[int, ...] = tuple(range(5000, 5020))
+"""Seeds of the "beyond the paper" table, disjoint from the tuning seeds of ``lattice``
+(1000-1019, recorded in ``benchmarks/beyond_the_paper.py``)."""
+BEYOND_FIGURE = "fig_beyond_final_formations.png"
+"""Final formations at N = 20 and 100 beside the densest lattice."""
+BEYOND_FIGURE_AGENTS: tuple[int, ...] = (20, 100)
+Z_95 = 1.959963984540054
+"""Two-sided 95 % normal quantile (Wilson interval of a share)."""
 EXTENDED_COLUMNS: tuple[tuple[str, str, str], ...] = (
     ("compactness", "compactness", ".2f"),
     ("in_G", "in G", ".2f"),
@@ -84,6 +94,7 @@ REPORTED_CONTROLLERS: tuple[str, ...] = (
     "sequential",
     "sequential-variable",
     "extended",
+    "lattice",
     "bishop",
 )
 
@@ -124,9 +135,9 @@ FULL_PLAN = Plan(
     star_seeds=tuple(range(5)),
     invariance_cases=claims.INVARIANCE_CASES,
     drift_steps=claims.DRIFT_BUDGET,
-    ext_scenarios=("random_cluster", "chain"),
-    ext_agents=(7, 10, 20),
-    ext_seeds=tuple(range(5)),
+    ext_scenarios=("random_cluster",),
+    ext_agents=(7, 10, 20, 50, 100),
+    ext_seeds=HELD_OUT_SEEDS,
     ext_max_steps=None,
 )
 QUICK_PLAN = Plan(
@@ -193,6 +204,8 @@ def aggregate(outcomes: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     rows = []
     for (scenario, n, name), runs in groups.items():
         times = [o["converge_time_s"] for o in runs if o["converge_time_s"] is not None]
+        compact = np.array([o["compactness"] for o in runs], dtype=np.float64)
+        margins = [m for m in (_margin_mm(o) for o in runs) if m is not None]
         rows.append(
             {
                 "scenario": scenario,
@@ -202,9 +215,83 @@ def aggregate(outcomes: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                 **{key: float(np.mean([o[key] for o in runs])) for key in MEAN_COLUMNS},
                 "converged": len(times),
                 "converge_time_s": float(np.mean(times)) if times else None,
+                "in_G_ci": wilson(int(sum(o["in_G"] > 0.5 for o in runs)), len(runs)),
+                "compactness_ci": mean_ci(compact),
+                "links_lost_total": int(sum(o["links_lost"] for o in runs)),
+                "k4_starts": int(sum(bool(o.get("start_clique_of_four")) for o in runs)),
+                "barrier_margin_mm": min(margins) if margins else None,
+                "seed_list": sorted(int(o["seed"]) for o in runs),
             }
         )
     return rows
+
+
+def wilson(successes: int, n: int) -> tuple[float, float]:
+    """95 % Wilson score interval of a share ``successes / n`` (``n >= 1``)."""
+    p, z2 = successes / n, Z_95**2
+    centre = (p + z2 / (2 * n)) / (1 + z2 / n)
+    half = Z_95 * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
+    return max(0.0, centre - half), min(1.0, centre + half)
+
+
+def mean_ci(values: np.ndarray) -> float:
+    """Half-width of the 95 % Student-t interval of the mean of ``values`` (0 for one value)."""
+    n = len(values)
+    if n < 2:
+        return 0.0
+    from scipy.stats import t
+
+    return float(t.ppf(0.975, n - 1) * np.std(values, ddof=1) / math.sqrt(n))
+
+
+def _margin_mm(o: dict[str, Any]) -> float | None:
+    """Smallest distance (mm) of a run's CONFINED links to psi's barriers (negative: crossed)."""
+    lo, hi = o.get("confined_min_m"), o.get("confined_max_m")
+    if lo is None or hi is None:
+        return None
+    c = swarm_env.EnvConfig()
+    return 1000.0 * min(lo - (c.d1 - c.eta), (c.d1 + c.eta) - hi)
+
+
+def beyond_table(rows: Sequence[dict[str, Any]]) -> str:
+    """The held-out table with 95 % intervals (:func:`aggregate`'s rows)."""
+    header = [
+        "scenario",
+        "N",
+        "controller",
+        "runs",
+        "in G (95 % CI)",
+        "compactness (mean ± 95 % CI)",
+        "protected links lost (total)",
+        "smallest barrier margin (mm)",
+        "starts with 4 mutually linked robots",
+        "converged",
+        "time to converge (s)",
+    ]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for r in rows:
+        lo, hi = r["in_G_ci"]
+        cells = [
+            r["scenario"],
+            r["n_agents"],
+            "faithful `sequential`" if r["controller"] == "sequential" else f"`{r['controller']}`",
+            r["seeds"],
+            f"{r['in_G']:.2f} [{lo:.2f}, {hi:.2f}]",
+            f"{r['compactness']:.3f} ± {r['compactness_ci']:.3f}",
+            r["links_lost_total"],
+            _fmt(r["barrier_margin_mm"], ".1f"),
+            f"{r['k4_starts']}/{r['seeds']}",
+            f"{r['converged']}/{r['seeds']}",
+            _fmt(r["converge_time_s"], ".0f"),
+        ]
+        lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
+    return "\n".join(lines)
+
+
+def load_outcomes(path: str | Path) -> list[dict[str, Any]]:
+    """Outcomes recorded one JSON object a line (``benchmarks/beyond_the_paper.py``)."""
+    text = Path(path).read_text(encoding="utf-8")
+    return [json.loads(line) for line in text.splitlines() if line.strip()]
 
 
 class Progress:
@@ -321,10 +408,12 @@ def render_report(
     elapsed_s: float,
     params: dict[str, Any],
     workers: int = 1,
+    source: str | None = None,
+    figure: Path | None = None,
 ) -> str:
-    """The text of ``REPRODUCTION.md``: claims, why notes, extended table, figures, parameters."""
+    """The text of ``REPRODUCTION.md``: claims, why notes, beyond table, figures, parameters."""
     out = _claims_section(results, plan=plan, elapsed_s=elapsed_s, workers=workers)
-    out += _extended_section(rows, plan=plan, params=params)
+    out += _extended_section(rows, plan=plan, params=params, source=source, figure=figure)
     out += _figures_section(results)
     out += _parameters_section(params)
     return "\n".join(out)
@@ -371,22 +460,37 @@ def _claims_section(
 
 
 def _extended_section(
-    rows: Sequence[dict[str, Any]], *, plan: Plan, params: dict[str, Any]
+    rows: Sequence[dict[str, Any]],
+    *,
+    plan: Plan,
+    params: dict[str, Any],
+    source: str | None = None,
+    figure: Path | None = None,
 ) -> list[str]:
-    """The extended-vs-faithful section: what the table measures, then the table."""
+    """The "beyond the paper" section: what the tables measure, the tables, the figure."""
     budget = params["env"]["max_steps"] if plan.ext_max_steps is None else plan.ext_max_steps
-    seeds = claims.format_seeds(plan.ext_seeds)
-    return [
-        "## Beyond the paper: extended vs faithful compactness",
+    used = sorted({s for r in rows for s in r.get("seed_list", ())})
+    seeds = claims.format_seeds(used) if used else "no seeds"
+    origin = (
+        f"The runs were recorded by `benchmarks/beyond_the_paper.py` into `{source}` (the same "
+        "`baselines.claims.formation_outcome` this command runs) and read back here."
+        if source
+        else "The runs were made by this command."
+    )
+    out = [
+        "## Beyond the paper: faithful vs `lattice` at any N",
         "",
         "The theory stops at N = 4. Faithful `sequential` is eq. (5.2) as the paper states it; "
-        "`extended` (baselines/extended.py, off by default) acts only between angularly adjacent "
-        "neighbours of the central agent and gives the central agent the reaction, so each "
-        "triplet's forces sum to zero. Each row is the mean over "
-        f"{seeds} of one run of at most {budget} steps ({budget * params['env']['dt']:g} s); "
-        "a run stops when every commanded speed stays below "
-        f"{params['env']['convergence_speed']:g} m/s for the loop's window. The measures are "
-        "the env's, at the end of the run: compactness is the links in psi's band "
+        "`lattice` (baselines/lattice.py, off by default; derivation in "
+        "docs/beyond_the_paper.md) keeps eq. (3.2)'s potentials and eq. (4.2)'s angle term and "
+        "adds a capped gamma, a lattice spring to d1 on links inside (d1 - eta, d2], angle terms "
+        "between angularly adjacent neighbours only (with the centre's reaction), a damping by "
+        "the links' stiffness and a safeguard that keeps every confined link inside psi's "
+        "barrier in each sampled step. Its defaults were tuned on seeds 1000-1019 only; the "
+        f"rows below are held-out seeds ({seeds}), one run each of at most {budget} steps "
+        f"({budget * params['env']['dt']:g} s). {origin} A run stops when every commanded speed "
+        f"stays below {params['env']['convergence_speed']:g} m/s for the loop's window. The "
+        "measures are the env's, at the end of the run: compactness is the links in psi's band "
         "(d1 - eta, d1 + eta) over a(N) = floor(3N - sqrt(12N - 3)), the most unit-distance "
         "pairs N points can have (1.0: the triangular lattice); in G is the share of runs in "
         "which every robot is a vertex of an in-band triangle (G(d1, d2)); in band triangle is "
@@ -399,7 +503,22 @@ def _extended_section(
         "",
         extended_table(rows),
         "",
+        "The same runs with 95 % intervals (Wilson for the share in G, Student t for the mean "
+        "compactness). The barrier margin is the smallest distance of any CONFINED link to "
+        "psi's barriers d1 -+ eta over every step of every run. A start holding four mutually "
+        "linked robots cannot end with all six of their links in the band without breaking a "
+        "link held since reset (a protected link): that bounds both in G and compactness.",
+        "",
+        beyond_table(rows),
+        "",
     ]
+    if figure is not None:
+        caption = (
+            "Final formations of random clusters (first held-out seed of each controller) "
+            "beside the densest lattice; dark: links in psi's band, light: other links within d2."
+        )
+        out += [f"![{caption}]({figure.name})", "", f"*{caption}*", ""]
+    return out
 
 
 def _figures_section(results: Sequence[claims.ClaimResult]) -> list[str]:
@@ -479,7 +598,12 @@ def _task_label(task: tuple[str, str, int, int, int | None]) -> str:
 
 
 def reproduce(
-    out_dir: str | Path, *, quick: bool = False, progress: bool = True, workers: int = 1
+    out_dir: str | Path,
+    *,
+    quick: bool = False,
+    progress: bool = True,
+    workers: int = 1,
+    beyond: str | Path | None = None,
 ) -> Path:
     """Run every claim and the extended table; write the report and figures into ``out_dir``.
 
@@ -489,6 +613,8 @@ def reproduce(
             :data:`FULL_PLAN`.
         progress: show a progress bar (tqdm if importable, else lines on stderr).
         workers: processes for the extended table's runs, ``>= 1`` (1: in this process).
+        beyond: a JSON-lines file of recorded outcomes (``benchmarks/beyond_the_paper.py``) to
+            build the "beyond the paper" table from, instead of running the plan's cells.
 
     Returns:
         The path of ``REPRODUCTION.md``.
@@ -499,14 +625,20 @@ def reproduce(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     plan = QUICK_PLAN if quick else FULL_PLAN
-    runs_of_table = extended_tasks(plan)
+    runs_of_table = [] if beyond is not None else extended_tasks(plan)
     bar = Progress(len(claim_tasks(plan)) + len(runs_of_table), enabled=progress)
     try:
         results = run_claims(plan, out, bar)
-        outcomes = run_extended(runs_of_table, workers, bar)
+        if beyond is None:
+            outcomes = run_extended(runs_of_table, workers, bar)
+        else:
+            outcomes = load_outcomes(beyond)
     finally:
         bar.close()
     rows = aggregate(outcomes)
+    figure = figures.fig_final_formations(
+        outcomes, out / BEYOND_FIGURE, agents=BEYOND_FIGURE_AGENTS
+    )
     params = parameters()
     text = render_report(
         results,
@@ -515,6 +647,8 @@ def reproduce(
         elapsed_s=time.perf_counter() - start,
         params=params,
         workers=workers,
+        source=None if beyond is None else Path(beyond).name,
+        figure=figure,
     )
     report = out / REPORT_NAME
     report.write_text(text, encoding="utf-8")
@@ -522,7 +656,10 @@ def reproduce(
         "plan": asdict(plan),
         "parameters": params,
         "claims": [asdict(r) for r in results],
-        "extended": {"rows": rows, "runs": outcomes},
+        "extended": {
+            "rows": rows,
+            "runs": [{k: v for k, v in o.items() if k != "final_positions"} for o in outcomes],
+        },
     }
     (out / JSON_NAME).write_text(
         json.dumps(payload, indent=1, default=_json_default) + "\n", encoding="utf-8"

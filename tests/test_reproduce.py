@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from baselines import claims, reproduce
@@ -264,3 +265,30 @@ def test_entry_point_is_declared() -> None:
     pyproject = tomllib.loads((REPO_ROOT / "pyproject.toml").read_text(encoding="utf-8"))
     commands = pyproject["project"]["entry-points"]["swarm_env.commands"]
     assert commands["reproduce"] == "baselines.cli:add_reproduce_command"
+
+
+def test_intervals_by_hand() -> None:
+    lo, hi = reproduce.wilson(20, 20)
+    assert hi == 1.0 and lo == pytest.approx(0.8389, abs=1e-4)
+    lo, hi = reproduce.wilson(0, 10)
+    assert lo == 0.0 and hi == pytest.approx(0.2775, abs=1e-4)
+    assert reproduce.mean_ci(np.array([1.0])) == 0.0
+    # t(0.975, 3) = 3.182; sd of 1, 2, 3, 4 = 1.291; sqrt(4) = 2.
+    assert reproduce.mean_ci(np.array([1.0, 2.0, 3.0, 4.0])) == pytest.approx(2.054, abs=1e-3)
+
+
+def test_beyond_table_from_recorded_outcomes(tmp_path: Path) -> None:
+    runs = [
+        outcome(
+            "lattice", s, 5.0, confined_min_m=0.95, confined_max_m=1.03, start_clique_of_four=s == 1
+        )
+        for s in range(3)
+    ]
+    path = tmp_path / "outcomes.jsonl"
+    path.write_text("".join(json.dumps(r) + "\n" for r in runs), encoding="utf-8")
+    (row,) = reproduce.aggregate(reproduce.load_outcomes(path))
+    assert row["links_lost_total"] == 0 and row["k4_starts"] == 1
+    assert row["barrier_margin_mm"] == pytest.approx(30.0)
+    assert row["seed_list"] == [0, 1, 2]
+    table = reproduce.beyond_table([row])
+    assert "| 1.00 [0.44, 1.00] | 1.000 ± 0.000 | 0 | 30.0 | 1/3 | 3/3 | 5 |" in table
