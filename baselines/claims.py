@@ -82,6 +82,11 @@ direction-preserving saturation of fast robots and float32 rounding can move the
 TABLE_1_HOP_LIMIT = 2
 """Section 6.1: after compaction the base reaches every agent and the operator within 2 hops."""
 TABLE_1_MIN_NEIGHBOURS = 2
+TABLE_1_CASE_1_BUSY_AGENTS: tuple[int, ...] = (0, 2)
+"""Agents 1 and 3 (0-based): Section 6.1's "up to four neighbours for agents 1 and 3 (including
+the BS and the HO) in Case 1"."""
+TABLE_1_CASE_1_BUSY_NEIGHBOURS = 4
+CASE_5_SCALE_CHECK = "Bishop's triangle grows beyond d2 (paper: about 15 d2)"
 """Section 6.1: after compaction every agent has at least two neighbours."""
 
 CLUSTER_SEEDS: tuple[int, ...] = tuple(range(10))
@@ -288,6 +293,11 @@ def _run_facts(result: Rollout) -> dict[str, Any]:
         "confined_min": _extreme(result.confined_min, np.min),
         "confined_max": _extreme(result.confined_max, np.max),
     }
+
+
+def barrier_margin_mm(confined_min: float, confined_max: float) -> float:
+    """Smallest distance (mm) of the CONFINED links to psi's barriers d1 -+ eta (< 0: crossed)."""
+    return 1000.0 * min(confined_min - (D1 - ETA), (D1 + ETA) - confined_max)
 
 
 def _extreme(values: np.ndarray, reduce: Callable[[np.ndarray], Any]) -> float:
@@ -894,6 +904,11 @@ def _table_1_checks(scenario: str, m: dict[str, Any]) -> dict[str, bool]:
     }
     if scenario == "paper_case_1":
         checks[f"{case}: dispersion brings no connectivity gain"] = disp["hops"] == start["hops"]
+        busy = [after["neighbours"][k] for k in TABLE_1_CASE_1_BUSY_AGENTS]
+        checks[
+            f"{case}: after compaction agents 1 and 3 have {TABLE_1_CASE_1_BUSY_NEIGHBOURS} "
+            "neighbours (base and operator included)"
+        ] = all(b == TABLE_1_CASE_1_BUSY_NEIGHBOURS for b in busy)
     else:
         checks[f"{case}: the operator stays isolated after dispersion"] = disp["hops"][op] < 0
         checks[f"{case}: compaction links the operator to the swarm"] = after["neighbours"][op] > 0
@@ -973,6 +988,8 @@ def table_1(
             + "; base→operator "
             + "→".join(_hops(st["hops"][op]) for st in stages)
             + f"; min robot neighbours after compaction {min(stages[2]['robot_neighbours'])}"
+            + "; neighbours after compaction, relays included (agents 1-4) "
+            + ", ".join(map(str, stages[2]["neighbours"][:n]))
             + _table_1_links_text(m)
         )
     return ClaimResult(
@@ -1025,14 +1042,18 @@ def case_5(*, runs: Runs | None = None) -> ClaimResult:
         "Bishop converges with every angle at pi/3": bool(bishop.converged)
         and all(abs(a - EQUILATERAL_DEG) < BISHOP_ANGLE_TOL_DEG for a in angles),
         "Bishop does not keep the d1 spacing": not _in_band(sides),
-        "Bishop's triangle grows beyond d2 (paper: about 15 d2)": bool((sides > D2).all()),
+        CASE_5_SCALE_CHECK: bool((sides > D2).all()),
     }
     measured["checks"] = checks
-    verdict = _judge(checks)
+    # The claim that distinguishes Case 5 is the scale: without it, nothing of the paper's contrast
+    # is reproduced, whatever the shared checks say.
+    verdict = _judge(checks) if checks[CASE_5_SCALE_CHECK] else "not reproduced"
     why = ""
     if verdict != "reproduced":
         why = (
-            f"{_failed(checks)} Our Bishop law (baselines/bishop.py, derived from Section 6.3's "
+            f"{_failed(checks)} The scale is the claim that distinguishes Case 5, so its failure "
+            "makes the verdict 'not reproduced', not 'partial'. Our Bishop law "
+            "(baselines/bishop.py, derived from Section 6.3's "
             "description; Bishop's paper and its unicycle model are not available to us) is "
             "scale-free: the triangle's final size is whatever its transient leaves, here "
             f"{sides.mean():.3f} m = {sides.mean() / D2:.2f} d2 from a start of "

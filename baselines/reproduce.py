@@ -25,7 +25,7 @@ import math
 import multiprocessing
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 from typing import Any, TextIO
@@ -347,15 +347,53 @@ def _fmt(value: float | None, spec: str) -> str:
 def claims_table(results: Sequence[claims.ClaimResult]) -> str:
     """The markdown table claim / paper's statement / measured / verdict."""
     lines = [
-        "| # | claim | paper's statement | our measured numbers | verdict |",
-        "|---|---|---|---|---|",
+        "| # | claim | paper's statement | our measured numbers | margin | verdict |",
+        "|---|---|---|---|---|---|",
     ]
     for k, r in enumerate(results, 1):
         claim = r.claim + (f" ([figure]({r.figure.name}))" if r.figure is not None else "")
         verdict = r.verdict if r.verdict == "reproduced" else f"**{r.verdict}**"
-        cells = [str(k), claim, r.paper_statement, r.summary, verdict]
+        cells = [str(k), claim, r.paper_statement, r.summary, claim_margin(r.measured), verdict]
         lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
     return "\n".join(lines)
+
+
+def _walk(value: Any) -> Iterator[dict[str, Any]]:
+    """Every dict nested in ``value`` (itself included)."""
+    if isinstance(value, dict):
+        yield value
+        for v in value.values():
+            yield from _walk(v)
+    elif isinstance(value, (list, tuple)):
+        for v in value:
+            yield from _walk(v)
+
+
+def claim_margin(measured: dict[str, Any]) -> str:
+    """The margins a claim holds by, read from every run it measured.
+
+    ``barrier``: the smallest distance (mm) of a CONFINED link to psi's barriers d1 -+ eta over
+    every step of every run (negative: crossed); ``compactness``: the smallest final
+    compactness; ``angle error``: the largest deviation from 60 degrees of an angle inside an
+    in-band triangle. A measure no run of the claim records is left out.
+    """
+    barrier, compact, angle = [], [], []
+    for d in _walk(measured):
+        lo, hi = d.get("confined_min"), d.get("confined_max")
+        if isinstance(lo, float) and isinstance(hi, float) and math.isfinite(lo + hi):
+            barrier.append(claims.barrier_margin_mm(lo, hi))
+        if isinstance(d.get("compactness"), float):
+            compact.append(d["compactness"])
+        if isinstance(d.get("triangle_angle_error_deg"), float):
+            angle.append(d["triangle_angle_error_deg"])
+    parts = []
+    if barrier:
+        parts.append(f"barrier {min(barrier):.1f} mm")
+    if compact:
+        parts.append(f"compactness >= {min(compact):.2f}")
+    if angle:
+        parts.append(f"angle error <= {max(angle):.2f} deg")
+    return "; ".join(parts) or "—"
 
 
 def why_notes(results: Sequence[claims.ClaimResult]) -> str:

@@ -236,6 +236,27 @@ def test_case_5_bishop_reaches_sixty_degrees_without_keeping_d1() -> None:
     assert (sides < D2).all()
 
 
+def test_case_5_scale_is_not_reproduced() -> None:
+    # The scale (about 15 d2 in the paper) is what distinguishes Case 5: its failure decides.
+    result = claims.case_5()
+    assert not result.measured["checks"][claims.CASE_5_SCALE_CHECK]
+    assert result.verdict == "not reproduced"
+    assert "0.11 d2" in result.summary and "15 d2" in result.summary
+
+
+@pytest.mark.paper
+def test_case_1_neighbour_counts_of_agents_1_and_3() -> None:
+    # Sec. 6.1: "up to four neighbours for agents 1 and 3 (including the BS and the HO) in Case 1".
+    # Measured after compaction, relays included: agents 1-4 have 3, 3, 4, 2. Agent 3 has four;
+    # agent 1 has three: the operator link it starts with (1.70 m, range 1.75 m) is not governed
+    # by the law and is gone (Table 1's note).
+    m = claims.table_1(scenarios=("paper_case_1",)).measured
+    after = m["paper_case_1"]["after_compaction"]["neighbours"]
+    assert after[:4] == [3, 3, 4, 2]
+    name = "Case 1: after compaction agents 1 and 3 have 4 neighbours (base and operator included)"
+    assert m["checks"][name] is False
+
+
 # ---------------------------------------------------------------------------------------------
 # Robustness, beyond the paper.
 

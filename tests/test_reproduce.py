@@ -93,8 +93,8 @@ def test_quick_report_has_one_row_per_claim(quick_report: tuple[Path, str]) -> N
     n_claims = len(reproduce.claim_tasks(reproduce.QUICK_PLAN))
     assert len(rows) == len(payload["claims"]) == n_claims
     for row, claim in zip(rows, payload["claims"], strict=True):
-        assert len(row) == 5
-        assert row[4].strip("*") == claim["verdict"] in claims.VERDICTS
+        assert len(row) == 6
+        assert row[5].strip("*") == claim["verdict"] in claims.VERDICTS
         assert claim["measured"]["checks"], claim["claim_id"]
 
 
@@ -206,7 +206,7 @@ def test_claims_table_escapes_pipes_and_marks_verdicts() -> None:
     lines = table.splitlines()
     assert len(lines) == 4
     assert "a \\|b\\| c" in lines[2]
-    assert lines[2].endswith("| reproduced |")
+    assert lines[2].endswith("| — | reproduced |")
     assert lines[3].endswith("| **partial** |")
 
 
@@ -292,3 +292,13 @@ def test_beyond_table_from_recorded_outcomes(tmp_path: Path) -> None:
     assert row["seed_list"] == [0, 1, 2]
     table = reproduce.beyond_table([row])
     assert "| 1.00 [0.44, 1.00] | 1.000 ± 0.000 | 0 | 30.0 | 1/3 | 3/3 | 5 |" in table
+
+
+def test_claim_margin_reads_every_run() -> None:
+    measured = {
+        "a": {"confined_min": 0.93, "confined_max": 1.0, "compactness": 0.9},
+        "b": [{"confined_min": 0.95, "confined_max": 1.07, "triangle_angle_error_deg": 1.5}],
+    }
+    assert reproduce.claim_margin(measured) == (
+        "barrier 10.0 mm; compactness >= 0.90; angle error <= 1.50 deg"
+    )
