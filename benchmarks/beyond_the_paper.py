@@ -8,6 +8,7 @@ an interrupted job resumes. ``swarm-env reproduce --beyond FILE`` builds its
 "beyond the paper" table from such a file.
 
     python benchmarks/beyond_the_paper.py
+    python benchmarks/beyond_the_paper.py --split   # in G and compactness by kind of start
 """
 
 from __future__ import annotations
@@ -59,10 +60,38 @@ def done(path: Path) -> set[tuple[str, str, int, int]]:
     return {(r["scenario"], r["controller"], r["n_agents"], r["seed"]) for r in rows}
 
 
+def split_table(rows: list[dict]) -> str:
+    """In G and mean compactness per cell, split by whether the start holds a K4."""
+    groups: dict[tuple, list[dict]] = {}
+    for o in rows:
+        key = (o["controller"], o["scenario"], o["n_agents"], bool(o["start_clique_of_four"]))
+        groups.setdefault(key, []).append(o)
+    lines = [
+        "| controller | scenario | N | start | runs | in G | compactness (mean) |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for (controller, scenario, n, k4), runs in sorted(groups.items()):
+        in_g = sum(r["in_G"] for r in runs) / len(runs)
+        compact = sum(r["compactness"] for r in runs) / len(runs)
+        kind = "with 4 mutually linked robots" if k4 else "without"
+        lines.append(
+            f"| `{controller}` | {scenario} | {n} | {kind} | {len(runs)} | {in_g:.2f} | "
+            f"{compact:.3f} |"
+        )
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=RESULTS)
+    parser.add_argument(
+        "--split", action="store_true", help="print the K4 split of the recorded runs and stop"
+    )
     args = parser.parse_args()
+    if args.split:
+        lines = args.out.read_text().splitlines()
+        print(split_table([json.loads(line) for line in lines if line.strip()]))
+        return
     args.out.parent.mkdir(parents=True, exist_ok=True)
     have = done(args.out)
     for controller, scenario, n, seeds in SCHEDULE:
