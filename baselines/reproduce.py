@@ -451,6 +451,7 @@ def render_report(
 ) -> str:
     """The text of ``REPRODUCTION.md``: claims, why notes, beyond table, figures, parameters."""
     out = _claims_section(results, plan=plan, elapsed_s=elapsed_s, workers=workers)
+    out += _d1_section()
     out += _extended_section(rows, plan=plan, params=params, source=source, figure=figure)
     out += _figures_section(results)
     out += _parameters_section(params)
@@ -556,6 +557,30 @@ def _extended_section(
             "beside the densest lattice; dark: links in psi's band, light: other links within d2."
         )
         out += [f"![{caption}]({figure.name})", "", f"*{caption}*", ""]
+    return out
+
+
+D1_CHOICE_TABLE = Path(__file__).resolve().parents[1] / "benchmarks" / "results" / "d1_choice.md"
+"""Measured by ``benchmarks/d1_choice.py`` (not rerun here)."""
+
+
+def _d1_section() -> list[str]:
+    """Case 2's d1: the measured choice between d1 = 1.0 and a d1 that keeps A2-A3 in I(d1)."""
+    out = [
+        "## Case 2 and the choice of d1",
+        "",
+        "Case 2's A2-A3 link starts at 1.044 m, outside I(d1) at d1 = 1.0, which Theorems 3.2 "
+        "and 5.1 assume. A d1 in [1.044, d2 - eta) puts it inside, which at d2 = 1.1 needs "
+        "eta <= 0.055. Measured (`benchmarks/d1_choice.py`): at d1 = 1.045, eta = 0.05 every "
+        "case starts in I(d1), but the faithful law's sampled loop crosses psi's inner barrier "
+        "in Case 2 by 6.5 mm; at d1 = 1.0 the barrier holds by 1.4 mm. The report keeps d1 = 1.0 "
+        "with the env's rule stated: a link first seen beyond d1 + switch_tol starts NEW (the "
+        "paper's t** needs beta(0) > d2**2, which A2-A3 does not have), is protected because it "
+        "is held at reset, and is CONFINED at step 2 (1.016 m) and kept.",
+        "",
+    ]
+    if D1_CHOICE_TABLE.is_file():
+        out += [D1_CHOICE_TABLE.read_text(encoding="utf-8").strip(), ""]
     return out
 
 
