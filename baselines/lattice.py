@@ -49,7 +49,10 @@ Per robot ``i``, with ``q_ij = q_j - q_i`` over its robot neighbour slots ``j``:
    distance to ``d2``. Each end of a link then moves by less than half its margin, so by the
    triangle inequality no CONFINED link crosses psi's barrier and no DISPERSING link leaves
    ``d2`` in one step, whatever the other end does: Theorem 3.2's margin kept by construction in
-   the sampled loop, not only in continuous time. (A link held since reset but first seen NEW,
+   the sampled loop, not only in continuous time, for every link both ends hold in their tables.
+   A robot with more than ``max_neighbors`` nodes in range drops the farthest from its table, and
+   a confined link dropped that way is unguarded at that end (measured once in the held-out runs,
+   N = 50: see ``docs/beyond_the_paper.md``). (A link held since reset but first seen NEW,
    beyond ``d1 + switch_tol``, is not visible as protected in the two-hop observation; the only
    such link in the paper, Case 2's A2-A3 at 1.044 m, is CONFINED two steps in.)
 

@@ -118,3 +118,21 @@ def test_tuning_seeds_of_seven_reach_g_without_chatter(seed: int) -> None:
     assert r.converged
     assert float(np.nanmin(r.confined_min)) > D1 - ETA
     assert float(np.nanmax(r.confined_max)) < D1 + ETA
+
+
+@pytest.mark.slow
+def test_a_hundred_robots_keep_every_protected_link() -> None:
+    # Held-out seed 5000 (benchmarks/beyond_the_paper.py): compactness 0.78, no barrier crossed.
+    env = swarm_env.parallel_env(scenario="random_cluster", n_agents=100)
+    r = rollout(env, make_controller("lattice", env), seed=5000)
+    m = r.final_metrics
+    assert m["links_lost"] == 0 and m["compactness"] > 0.75
+    assert float(np.nanmin(r.confined_min)) > D1 - ETA
+    assert float(np.nanmax(r.confined_max)) < D1 + ETA
+
+
+@pytest.mark.slow
+def test_a_chain_of_ten_ends_in_g() -> None:
+    env = swarm_env.parallel_env(scenario="chain", n_agents=10)
+    r = rollout(env, make_controller("lattice", env), seed=5000)
+    assert r.final_metrics["in_G"] and r.final_metrics["links_lost"] == 0 and r.converged
