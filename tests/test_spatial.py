@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from swarm_env import core, geometry, spatial
+from swarm_env import core, geometry, kernels, spatial
 from swarm_env.config import make_config
 from swarm_env.geometry import EMPTY, NeighborTable, neighbor_table
 from swarm_env.scenarios import make_scenario
@@ -141,17 +141,23 @@ def _peak_step_bytes(n_agents: int) -> int:
     scenario = make_scenario("random_cluster", n_agents=n_agents, rng=np.random.default_rng(0),
                              d1=config.d1, d2=config.d2)
     spec = core.make_spec(config)
+    actions = np.random.default_rng(1).uniform(-1, 1, (1, n_agents, 2))
+    # An untraced first step: the compiled path's first call at a size compiles (or loads) its
+    # kernel, whose allocations are not the step's.
+    state, _ = core.reset(spec, scenario.positions[None], np.zeros((1, 0, 2)))
+    core.step(spec, state, actions)
     tracemalloc.start()
     try:
         state, _ = core.reset(spec, scenario.positions[None], np.zeros((1, 0, 2)))
-        actions = np.random.default_rng(1).uniform(-1, 1, (1, n_agents, 2))
         core.step(spec, state, actions)
         return tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
 
 
-def test_memory_of_a_step_grows_linearly_in_n() -> None:
+@pytest.mark.parametrize("compiled", [True, False], ids=["kernel", "numpy"])
+def test_memory_of_a_step_grows_linearly_in_n(compiled: bool, monkeypatch) -> None:
+    monkeypatch.setattr(kernels, "enabled", lambda: compiled)
     # From 2 500 to 10 000 robots: x4 when linear, x16 with any (N, N) array.
     small, large = _peak_step_bytes(2_500), _peak_step_bytes(10_000)
     assert large / small < 5.0, (small, large)
@@ -166,6 +172,7 @@ def test_pipeline_outputs_do_not_depend_on_the_path(n: int, monkeypatch) -> None
                               d1=config.d1, d2=config.d2).positions[None]
     spec = core.make_spec(config)
     none = np.zeros((1, 0, 2))
+    monkeypatch.setattr(kernels, "enabled", lambda: False)  # the numpy stages pick the path
     _, tree_out = core.reset(spec, positions, none)
     monkeypatch.setattr(core, "neighbor_table_auto", neighbor_table)
     _, dense_out = core.reset(spec, positions, none)
