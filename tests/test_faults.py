@@ -328,6 +328,8 @@ def test_the_episode_ends_when_every_robot_has_failed() -> None:
     assert env.swarm_state.alive.sum() == 0
 
 
+# parallel_api_test resets with an arbitrary option, which the env names in a warning.
+@pytest.mark.filterwarnings("ignore:ignoring unknown reset option:UserWarning")
 def test_api_conformance_with_every_fault() -> None:
     parallel_api_test(
         swarm_env.parallel_env(
