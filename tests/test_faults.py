@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from pettingzoo.test import parallel_api_test
+from pettingzoo.test import api_test, parallel_api_test
 
 import swarm_env
 from swarm_env import faults, graph, kernels
@@ -338,6 +338,12 @@ def test_api_conformance_with_every_fault() -> None:
         ),
         num_cycles=60,
     )
+
+
+@pytest.mark.filterwarnings("ignore:ignoring unknown reset option:UserWarning")
+def test_aec_conformance_while_robots_fail() -> None:
+    env = swarm_env.env(scenario="random_cluster", n_agents=6, failure_rate=2.0, max_steps=80)
+    api_test(env, num_cycles=80)
 
 
 def test_batch_copies_replay_parallel_envs_with_failures() -> None:
