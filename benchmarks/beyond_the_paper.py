@@ -45,6 +45,12 @@ SCHEDULE: tuple[tuple[str, str, int, int], ...] = (
     ("sequential", "random_cluster", 7, 20),
     ("sequential", "random_cluster", 10, 20),
     ("sequential", "random_cluster", 20, 20),
+    ("lattice", "chain", 10, 20),
+    ("lattice", "star", 10, 20),
+    ("lattice", "chain", 20, 20),
+    ("lattice", "star", 20, 20),
+    ("sequential", "random_cluster", 50, 20),
+    ("sequential", "random_cluster", 100, 20),
 )
 """(controller, scenario, N, held-out seeds) in the order they run: the cells the issue's
 targets name first, the faithful comparison after, more seeds last (the job resumes)."""
