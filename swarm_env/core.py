@@ -289,6 +289,32 @@ def _record_drops(
     return state.new_links_dropped + added, pairs
 
 
+def _advance(
+    state: SwarmState,
+    positions: np.ndarray,
+    sensed: Sensed,
+    potential: np.ndarray,
+    lost: LostLinks,
+    alive: np.ndarray,
+) -> SwarmState:
+    """The state one step on from ``state``: the step's positions, tables, losses and potentials."""
+    dropped_count, dropped_pairs = _record_drops(state, lost.dropped)
+    return SwarmState(
+        positions=positions,
+        relay_positions=state.relay_positions,
+        link_ids=sensed.table.ids,
+        link_phase=sensed.phase,
+        link_initial=sensed.initial,
+        steps=state.steps + 1,
+        links_lost=state.links_lost + lost.protected,
+        new_links_dropped=dropped_count,
+        dropped_pairs=dropped_pairs,
+        potential=potential,
+        radii=state.radii,
+        alive=alive,
+    )
+
+
 def splice(state: SwarmState, start: SwarmState, copies: np.ndarray) -> SwarmState:
     """``state`` with the copies ``copies`` replaced by the fresh ``start`` (their auto-reset)."""
     rows = {}
@@ -315,6 +341,9 @@ def terminal(
         terminated |= metrics["min_distance"] < config.collision_distance
     if config.terminate_on_convergence:
         terminated |= (speeds < config.convergence_speed).all(axis=-1)
+    if config.failure_rate > 0:
+        # Every robot failed: no agent is left to act.
+        terminated |= metrics["failed_agents"] >= speeds.shape[-1]
     return terminated, steps >= config.max_steps
 
 
@@ -345,46 +374,33 @@ def reset(
     if radii is None:
         radii = np.full((batch, n), config.d2)
     radii = np.array(radii, dtype=float)
-    zeros_b = np.zeros(batch, np.int64)
-    const = _kernel_constants(spec)
-    if const is not None and draws is None:
+    compiled_path = draws is None and (const := _kernel_constants(spec)) is not None
+    if compiled_path:
         res = kernels.sense_step(const, spec.layout, positions, relay_positions)
-        sensed = _sensed_of(res)
-        state = SwarmState(
-            positions=positions,
-            relay_positions=relay_positions,
-            link_ids=res.table.ids,
-            link_phase=res.phase,
-            link_initial=res.initial,
-            steps=zeros_b,
-            links_lost=zeros_b.copy(),
-            new_links_dropped=zeros_b.copy(),
-            dropped_pairs=np.zeros((0, 3), np.int64),
-            potential=res.potential,
-            radii=radii,
-            alive=np.ones((batch, n), bool),
-        )
-        obs = res.obs
-        metrics = kernels.ordered_metrics(res.metrics, state.links_lost, state.new_links_dropped)
+        sensed, potential = _sensed_of(res), res.potential
     else:
         radius = radii if config.d2_spread else config.d2
         sensed = sense(config, positions, relay_positions, spec.relay_ranges, None, radius)
-        state = SwarmState(
-            positions=positions,
-            relay_positions=relay_positions,
-            link_ids=sensed.table.ids,
-            link_phase=sensed.phase,
-            link_initial=sensed.initial,
-            steps=zeros_b,
-            links_lost=zeros_b.copy(),
-            new_links_dropped=zeros_b.copy(),
-            dropped_pairs=np.zeros((0, 3), np.int64),
-            potential=potentials(
-                sensed.table, sensed.band, sensed.protected, config.d1, config.eta
-            ),
-            radii=radii,
-            alive=np.ones((batch, n), bool),
-        )
+        potential = potentials(sensed.table, sensed.band, sensed.protected, config.d1, config.eta)
+    zeros_b = np.zeros(batch, np.int64)
+    state = SwarmState(
+        positions=positions,
+        relay_positions=relay_positions,
+        link_ids=sensed.table.ids,
+        link_phase=sensed.phase,
+        link_initial=sensed.initial,
+        steps=zeros_b,
+        links_lost=zeros_b.copy(),
+        new_links_dropped=zeros_b.copy(),
+        dropped_pairs=np.zeros((0, 3), np.int64),
+        potential=potential,
+        radii=radii,
+        alive=np.ones((batch, n), bool),
+    )
+    if compiled_path:
+        obs = res.obs
+        metrics = kernels.ordered_metrics(res.metrics, state.links_lost, state.new_links_dropped)
+    else:
         obs = (
             observe_with_faults(spec, state, sensed, draws)
             if config.faults_on
@@ -468,25 +484,11 @@ def step(
         positions, state.link_ids, prev_robot,
         links.protected(state.link_phase, state.link_initial), radius,
     )
-    dropped_count, dropped_pairs = _record_drops(state, lost.dropped)
     potential = potentials(sensed.table, sensed.band, sensed.protected, config.d1, config.eta)
-    new_state = SwarmState(
-        positions=positions,
-        relay_positions=state.relay_positions,
-        link_ids=sensed.table.ids,
-        link_phase=sensed.phase,
-        link_initial=sensed.initial,
-        steps=state.steps + 1,
-        links_lost=state.links_lost + lost.protected,
-        new_links_dropped=dropped_count,
-        dropped_pairs=dropped_pairs,
-        potential=potential,
-        radii=state.radii,
-        alive=alive,
-    )
+    new_state = _advance(state, positions, sensed, potential, lost, alive)
     metrics = step_metrics(
-        sensed.table, sensed.triplets, sensed.band, new_state.links_lost, dropped_count,
-        None if all_alive else (~alive).sum(axis=-1),
+        sensed.table, sensed.triplets, sensed.band, new_state.links_lost,
+        new_state.new_links_dropped, None if all_alive else (~alive).sum(axis=-1),
     )
     rewards, terms = compute_rewards(
         config.reward,
@@ -497,8 +499,6 @@ def step(
     )
     speeds = np.linalg.norm(velocities, axis=-1)
     terminated, truncated = terminal(config, metrics, speeds, new_state.steps)
-    if failed is not None:
-        terminated = terminated | ~alive.any(axis=-1)
     outcome = Outcome(
         obs=(
             observe_with_faults(spec, new_state, sensed, draws, obs_out)
@@ -530,27 +530,16 @@ def _step_compiled(
         const, spec.layout, state.positions, state.relay_positions,
         (state.link_ids, state.link_phase, state.link_initial, state.potential), actions, obs_out,
     )
-    positions, speeds = res.positions, res.speeds
-    dropped_count, dropped_pairs = _record_drops(state, res.lost.dropped)
-    new_state = SwarmState(
-        positions=positions,
-        relay_positions=state.relay_positions,
-        link_ids=res.table.ids,
-        link_phase=res.phase,
-        link_initial=res.initial,
-        steps=state.steps + 1,
-        links_lost=state.links_lost + res.lost.protected,
-        new_links_dropped=dropped_count,
-        dropped_pairs=dropped_pairs,
-        potential=res.potential,
-        radii=state.radii,
-        alive=state.alive,
+    speeds = res.speeds
+    sensed = _sensed_of(res)
+    new_state = _advance(state, res.positions, sensed, res.potential, res.lost, state.alive)
+    metrics = kernels.ordered_metrics(
+        res.metrics, new_state.links_lost, new_state.new_links_dropped
     )
-    metrics = kernels.ordered_metrics(res.metrics, new_state.links_lost, dropped_count)
     terminated, truncated = terminal(config, metrics, speeds, new_state.steps)
     outcome = Outcome(
         obs=res.obs,
-        sensed=_sensed_of(res),
+        sensed=sensed,
         metrics=metrics,
         rewards=res.rewards,
         terms=res.terms,

@@ -24,6 +24,7 @@ from swarm_env.geometry import (  # noqa: F401
     Triplets,
     angle_error,
     gather_rows,
+    pair_radius_sq,
 )
 
 ORDERINGS_PER_TRIANGLE_CENTRE: int = 2
@@ -156,13 +157,11 @@ def lost_links(
     """
     j = np.where(prev_robot, prev_ids, 0)
     diff = gather_rows(positions, j) - positions[:, :, None, :]
-    if np.ndim(d2) == 0:
-        radius_sq = d2 * d2
-    else:
-        r = np.minimum(d2[:, :, None], gather_rows(d2, j))
-        radius_sq = r * r
-    lost = prev_robot & (np.einsum("...k,...k->...", diff, diff) > radius_sq)
     batch, n = positions.shape[:2]
+    radius_sq = pair_radius_sq(
+        d2, np.arange(batch)[:, None, None], np.arange(n)[None, :, None], j
+    )
+    lost = prev_robot & (np.einsum("...k,...k->...", diff, diff) > radius_sq)
     per_robot = np.zeros((batch, n), np.int64)
     if not lost.any():
         return LostLinks(per_robot, np.zeros(batch, np.int64), np.zeros((0, 3), np.int64))

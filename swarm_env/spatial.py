@@ -18,7 +18,14 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from swarm_env.geometry import EMPTY, NeighborTable, Radius, neighbor_table, node_positions
+from swarm_env.geometry import (
+    EMPTY,
+    NeighborTable,
+    Radius,
+    neighbor_table,
+    node_positions,
+    pair_radius_sq,
+)
 
 KDTREE_MIN_ROBOTS_BY_BATCH: tuple[tuple[int, int], ...] = (
     (1, 72),
@@ -119,12 +126,8 @@ def _entries_in_range(
     q = nodes[rows // n, cols] - positions.reshape(-1, 2)[rows]
     beta = np.einsum("...k,...k->...", q, q)
     is_robot = cols < n
-    if shared:
-        radius_sq = d2 * d2
-    else:
-        radii = np.asarray(d2, float).reshape(-1)
-        reach = np.minimum(radii[rows], radii[(rows // n) * n + np.minimum(cols, n - 1)])
-        radius_sq = reach * reach
+    # Relay columns are clamped to a robot id: their entries are kept whatever the radius.
+    radius_sq = pair_radius_sq(d2, rows // n, rows % n, np.minimum(cols, n - 1))
     keep = ~is_robot | (beta <= radius_sq)
     return _Entries(rows[keep], cols[keep], q[keep], beta[keep], is_robot[keep])
 
