@@ -166,6 +166,13 @@ class EnvConfig:
     """Refuse configurations with ``2 * max_speed * dt >= eta - switch_tol``: beyond it one step
     can carry a CONFINED link across psi's barrier, and Theorem 3.2's guarantee (no link lost) no
     longer holds for the sampled system. False allows such steps (e.g. to study link loss)."""
+    barrier_guard: bool = False
+    """Keep Theorem 3.2's invariant in the sampled step by construction
+    (:func:`swarm_env.dynamics.guard_step`): a step that would carry a CONFINED link across psi's
+    barrier ``d1 -+ eta``, or a link held since reset beyond ``d2``, is halved for both ends of
+    that link until it does not (a robot is held still after ``GUARD_HALVINGS`` halvings).
+    ``metric/guarded_robots`` counts the robots whose step was shortened. Off, the commanded step
+    is integrated as given and only the step rule bounds it."""
     position_noise_std: float = 0.0
     """Fault: standard deviation (m) of the Gaussian noise on every relative position a robot
     observes, its own measurements and those its neighbours report (the paper's "noise on
@@ -251,7 +258,10 @@ class EnvConfig:
                 f"{self.eta - self.switch_tol:g}; lower max_speed or dt, or pass "
                 "enforce_step_rule=False"
             )
-        for name in ("terminate_on_collision", "terminate_on_convergence", "enforce_step_rule"):
+        for name in (
+            "terminate_on_collision", "terminate_on_convergence", "enforce_step_rule",
+            "barrier_guard",
+        ):
             if not isinstance(getattr(self, name), (bool, np.bool_)):
                 raise TypeError(f"{name} must be a bool, got {getattr(self, name)!r}")
         self._check_scenario()

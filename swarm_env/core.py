@@ -22,7 +22,7 @@ import numpy as np
 
 from swarm_env import faults, kernels, links
 from swarm_env.config import EnvConfig, unknown_key_hints
-from swarm_env.dynamics import integrate
+from swarm_env.dynamics import guard_step, integrate
 from swarm_env.faults import StepFaults
 from swarm_env.geometry import (
     HopTable,
@@ -478,6 +478,13 @@ def step(
     velocities = config.max_speed * actions
     positions = transition(config, state.positions, velocities)
     radius = state.radius(config)
+    guarded = None
+    if config.barrier_guard:
+        positions, guarded = guard_step(
+            state.positions, positions, state.link_ids,
+            links.protected(state.link_phase, state.link_initial),
+            state.link_phase == links.CONFINED, d1=config.d1, eta=config.eta, d2=radius,
+        )
     sensed = sense(config, positions, state.relay_positions, spec.relay_ranges, state, radius)
     prev_robot = (state.link_ids >= 0) & (state.link_ids < positions.shape[1])
     lost: LostLinks = lost_links(
@@ -489,6 +496,7 @@ def step(
     metrics = step_metrics(
         sensed.table, sensed.triplets, sensed.band, new_state.links_lost,
         new_state.new_links_dropped, None if all_alive else (~alive).sum(axis=-1),
+        None if guarded is None else guarded.sum(axis=-1),
     )
     rewards, terms = compute_rewards(
         config.reward,

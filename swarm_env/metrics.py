@@ -47,6 +47,7 @@ STEP_METRICS: tuple[str, ...] = (
     "min_distance",
     "overflow",
     "failed_agents",
+    "guarded_robots",
 )
 """Team metrics computed every step (each a (B,) array); see :func:`step_metrics`."""
 GRAPH_METRICS: tuple[str, ...] = (
@@ -190,6 +191,7 @@ def step_metrics(
     links_lost_total: np.ndarray,
     new_links_dropped_total: np.ndarray,
     failed_agents: np.ndarray | None = None,
+    guarded_robots: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
     """The per-step team metrics (:data:`STEP_METRICS`).
 
@@ -200,6 +202,8 @@ def step_metrics(
         links_lost_total: (B,) protected links lost since reset.
         new_links_dropped_total: (B,) distinct unprotected links dropped since reset.
         failed_agents: (B,) robots failed since reset (``EnvConfig.failure_rate``); None for 0.
+        guarded_robots: (B,) robots whose step the barrier guard shortened this step
+            (``EnvConfig.barrier_guard``); None for 0.
 
     Returns:
         ``links`` robot–robot links within d2; ``band_links`` those in (d1 - eta, d1 + eta);
@@ -216,7 +220,8 @@ def step_metrics(
         ``mean_degree`` robot neighbours per robot; ``min_distance`` between two robots (m, inf
         for one robot); ``overflow`` nodes in range left out of the tables; ``failed_agents``
         robots that have failed (they stay in the world as static nodes and every other metric
-        counts them as robots). Counts read from the tables are exact while ``overflow`` is 0.
+        counts them as robots); ``guarded_robots`` robots whose step the barrier guard shortened
+        this step. Counts read from the tables are exact while ``overflow`` is 0.
     """
     degree = table.degree
     n = degree.shape[-1]
@@ -247,6 +252,11 @@ def step_metrics(
             np.zeros(degree.shape[0], np.int64)
             if failed_agents is None
             else np.asarray(failed_agents, np.int64)
+        ),
+        "guarded_robots": (
+            np.zeros(degree.shape[0], np.int64)
+            if guarded_robots is None
+            else np.asarray(guarded_robots, np.int64)
         ),
     }
 

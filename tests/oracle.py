@@ -539,6 +539,7 @@ def step_metrics(
     out["links_lost"] = np.asarray(links_lost)
     out["new_links_dropped"] = np.asarray(new_links_dropped)
     out["failed_agents"] = np.zeros(batch, np.int64)  # the oracle's robots never fail
+    out["guarded_robots"] = np.zeros(batch, np.int64)  # the oracle integrates unguarded
     return out
 
 

@@ -88,6 +88,11 @@ def test_non_bool_termination_flag_is_rejected() -> None:
         EnvConfig(terminate_on_collision="yes")  # type: ignore[arg-type]
 
 
+def test_non_bool_barrier_guard_is_rejected() -> None:
+    with _raises(TypeError, "barrier_guard", "1", "bool"):
+        EnvConfig(barrier_guard=1)  # type: ignore[arg-type]
+
+
 # -- unknown keys -----------------------------------------------------------------------------
 def test_unknown_key_is_named_with_a_suggestion() -> None:
     with _raises(TypeError, "'max_step'", "did you mean 'max_steps'", "valid keys"):

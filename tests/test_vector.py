@@ -55,6 +55,15 @@ EQUALITY_CASES: dict[str, dict[str, Any]] = {
         "d2_spread": 0.1,
         "message_loss": 0.3,
     },
+    # The barrier guard (numpy path) at twice the step rule's speed, so that it acts.
+    "barrier_guard": {
+        "scenario": "random_cluster",
+        "n_agents": 6,
+        "max_steps": 5,
+        "max_speed": 0.6,
+        "enforce_step_rule": False,
+        "barrier_guard": True,
+    },
 }
 N_COPIES = 3
 N_STEPS = 12

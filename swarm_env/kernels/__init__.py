@@ -102,9 +102,9 @@ def set_enabled(value: bool | None) -> None:
 
 
 def supports(config: EnvConfig) -> bool:
-    """Whether the compiled step models ``config``: no fault switched on (the numpy stages model
-    the faults)."""
-    return not config.faults_on
+    """Whether the compiled step models ``config``: no fault and no barrier guard switched on
+    (the numpy stages model both)."""
+    return not config.faults_on and not config.barrier_guard
 
 
 @dataclass(frozen=True)
@@ -315,6 +315,7 @@ def ordered_metrics(
     metrics["new_links_dropped"] = new_links_dropped
     # No robot fails on the compiled path (failures take the numpy path).
     metrics["failed_agents"] = np.zeros(links_lost.shape[0], np.int64)
+    metrics["guarded_robots"] = np.zeros(links_lost.shape[0], np.int64)  # the guard is numpy's
     return {name: metrics[name] for name in STEP_METRICS}
 
 
