@@ -1183,17 +1183,100 @@ def invariance(
     )
 
 
+SAMPLED_SPEEDS: tuple[float, ...] = (CONFIG.max_speed, 2 * CONFIG.max_speed, 4 * CONFIG.max_speed)
+"""max_speed (m/s) of the sampled-barrier claim: the default, then 2 and 4 times it, beyond the
+step rule (``EnvConfig.enforce_step_rule``) where one step can jump psi's barrier."""
+SAMPLED_SCENARIO = "paper_case_2"
+"""The closest paper case: the faithful law's confined 1-2 link comes within 1.4 mm of 0.92 m."""
+
+
+def sampled_barrier(
+    *, speeds: Sequence[float] = SAMPLED_SPEEDS, runs: Runs | None = None
+) -> ClaimResult:
+    """Beyond the paper: Theorem 3.2 in the sampled loop, Case 2 with and without the env's
+    barrier guard (``EnvConfig.barrier_guard``), at the default step and at longer ones."""
+    if not speeds:
+        raise ValueError(f"speeds must hold at least one max_speed, got {speeds!r}")
+    memo = _runs(runs)
+    rows = []
+    for speed in speeds:
+        extra = (
+            {} if speed == CONFIG.max_speed else {"max_speed": speed, "enforce_step_rule": False}
+        )
+        free = memo.get(SAMPLED_SCENARIO, "sequential", **extra).result
+        guarded = memo.get(SAMPLED_SCENARIO, "sequential", barrier_guard=True, **extra).result
+        facts = _run_facts(guarded)
+        rows.append(
+            {
+                "max_speed": speed,
+                **facts,
+                "guarded_steps": int((guarded.metrics["guarded_robots"] > 0).sum()),
+                "same_run_as_unguarded": bool(
+                    free.positions.shape == guarded.positions.shape
+                    and np.array_equal(free.positions, guarded.positions)
+                ),
+                "unguarded_margin_mm": barrier_margin_mm(
+                    _extreme(free.confined_min, np.min), _extreme(free.confined_max, np.max)
+                ),
+                "unguarded_links_lost": int(free.final_metrics["links_lost"]),
+                "unguarded_in_G": bool(free.final_metrics["in_G"]),
+            }
+        )
+    default = [r for r in rows if r["max_speed"] == CONFIG.max_speed]
+    checks = {
+        "guarded: no CONFINED link crosses psi's barrier at any step": all(
+            _barrier_kept(r) for r in rows
+        ),
+        "guarded: no protected link lost": all(r["links_lost"] == 0 for r in rows),
+        "guarded: ends in G(d1, d2)": all(r["in_G"] for r in rows),
+        "default step: the guard never acts (the run is the unguarded one)": all(
+            r["guarded_steps"] == 0 and r["same_run_as_unguarded"] for r in default
+        ),
+    }
+    verdict = _judge(checks)
+    return ClaimResult(
+        claim_id="sampled-barrier",
+        claim="Thm 3.2 in the sampled loop, Case 2, max_speed "
+        + ", ".join(f"{v:g}" for v in speeds)
+        + " m/s, with and without the barrier guard (beyond the paper)",
+        paper_statement="Sec. 3.2: psi's barrier keeps every CONFINED link in (d1 - eta, "
+        "d1 + eta) and no link is lost (continuous time); the env's explicit step must keep it.",
+        measured={"per_speed": rows, "checks": checks},
+        summary="; ".join(
+            f"{r['max_speed']:g} m/s: unguarded barrier {r['unguarded_margin_mm']:.1f} mm"
+            f" ({r['unguarded_links_lost']} lost, in G {r['unguarded_in_G']}), guarded "
+            f"{barrier_margin_mm(r['confined_min'], r['confined_max']):.1f} mm "
+            f"({r['guarded_steps']} steps shortened, {r['links_lost']} lost, in G {r['in_G']})"
+            for r in rows
+        ),
+        verdict=verdict,
+        why="" if verdict == "reproduced" else _unexpected(checks),
+    )
+
+
 def formation_outcome(
-    scenario: str, controller: str, n_agents: int, seed: int, max_steps: int | None = None
+    scenario: str,
+    controller: str,
+    n_agents: int,
+    seed: int,
+    max_steps: int | None = None,
+    barrier_guard: bool = True,
 ) -> dict[str, Any]:
     """One run's outcome for the extended-vs-faithful table (a top-level function: picklable).
+
+    The env integrates with its barrier guard (``EnvConfig.barrier_guard``) unless
+    ``barrier_guard`` is False, so Theorem 3.2's invariant holds in every sampled step whatever
+    the law commands; ``guarded_steps`` says in how many steps the guard shortened a robot's step.
 
     Returns the final compactness, ``in_G`` (every robot in an in-band triangle), the fraction
     of robots in an in-band triangle, the largest angle error inside in-band triangles (deg), mean
     degree, protected links lost, new links dropped, centroid drift (m) and time to converge (s;
     ``None`` when the run did not converge within its budget).
     """
-    run = Runs().get(scenario, controller, seed=seed, max_steps=max_steps, n_agents=n_agents)
+    guard = {"barrier_guard": True} if barrier_guard else {}
+    run = Runs().get(
+        scenario, controller, seed=seed, max_steps=max_steps, n_agents=n_agents, **guard
+    )
     r, dt = run.result, run.env.config.dt
     m = r.final_metrics
     return {
@@ -1201,6 +1284,9 @@ def formation_outcome(
         "controller": controller,
         "n_agents": n_agents,
         "seed": seed,
+        "budget": run.env.config.max_steps if max_steps is None else int(max_steps),
+        "barrier_guard": bool(barrier_guard),
+        "guarded_steps": int((r.metrics["guarded_robots"] > 0).sum()),
         "steps": int(r.n_steps),
         "compactness": float(m["compactness"]),
         "in_G": float(m["in_G"]),

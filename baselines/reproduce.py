@@ -175,6 +175,7 @@ def claim_tasks(plan: Plan) -> list[tuple[str, Callable[..., claims.ClaimResult]
         ("random stars", claims.star_robustness, {"seeds": plan.star_seeds}),
         ("invariance", claims.invariance, {"cases": plan.invariance_cases}),
         ("extended vs faithful drift", claims.extended_no_drift, {"max_steps": plan.drift_steps}),
+        ("sampled barrier", claims.sampled_barrier, {}),
     ]
 
 
@@ -199,11 +200,15 @@ def aggregate(outcomes: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     ``in_G`` is the share of runs that end in G(d1, d2); ``converge_time_s`` is the mean over the
     runs that converged (``None`` when none did).
     """
-    groups: dict[tuple[str, int, str], list[dict[str, Any]]] = {}
+    groups: dict[tuple[str, int, str, int | None, bool], list[dict[str, Any]]] = {}
     for o in outcomes:
-        groups.setdefault((o["scenario"], o["n_agents"], o["controller"]), []).append(o)
+        key = (
+            o["scenario"], o["n_agents"], o["controller"], o.get("budget"),
+            bool(o.get("barrier_guard", False)),
+        )
+        groups.setdefault(key, []).append(o)
     rows = []
-    for (scenario, n, name), runs in groups.items():
+    for (scenario, n, name, budget, guard), runs in groups.items():
         times = [o["converge_time_s"] for o in runs if o["converge_time_s"] is not None]
         compact = np.array([o["compactness"] for o in runs], dtype=np.float64)
         margins = [m for m in (_margin_mm(o) for o in runs) if m is not None]
@@ -212,6 +217,9 @@ def aggregate(outcomes: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                 "scenario": scenario,
                 "n_agents": n,
                 "controller": name,
+                "budget": budget,
+                "barrier_guard": guard,
+                "guarded_runs": int(sum(o.get("guarded_steps", 0) > 0 for o in runs)),
                 "seeds": len(runs),
                 **{key: float(np.mean([o[key] for o in runs])) for key in MEAN_COLUMNS},
                 "converged": len(times),
@@ -260,6 +268,7 @@ def beyond_table(rows: Sequence[dict[str, Any]]) -> str:
         "scenario",
         "N",
         "controller",
+        "budget (steps)",
         "runs",
         "in G (95 % CI)",
         "compactness (mean ± 95 % CI)",
@@ -268,6 +277,7 @@ def beyond_table(rows: Sequence[dict[str, Any]]) -> str:
         "starts with 4 mutually linked robots",
         "converged",
         "time to converge (s)",
+        "runs the barrier guard acted in",
     ]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for r in rows:
@@ -276,6 +286,7 @@ def beyond_table(rows: Sequence[dict[str, Any]]) -> str:
             r["scenario"],
             r["n_agents"],
             "faithful `sequential`" if r["controller"] == "sequential" else f"`{r['controller']}`",
+            _fmt(r.get("budget"), "d"),
             r["seeds"],
             f"{r['in_G']:.2f} [{lo:.2f}, {hi:.2f}]",
             f"{r['compactness']:.3f} ± {r['compactness_ci']:.3f}",
@@ -284,6 +295,7 @@ def beyond_table(rows: Sequence[dict[str, Any]]) -> str:
             f"{r['k4_starts']}/{r['seeds']}",
             f"{r['converged']}/{r['seeds']}",
             _fmt(r["converge_time_s"], ".0f"),
+            f"{r['guarded_runs']}/{r['seeds']}" if r.get("barrier_guard") else "guard off",
         ]
         lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
     return "\n".join(lines)
@@ -367,7 +379,7 @@ def why_notes(results: Sequence[claims.ClaimResult]) -> str:
 
 def extended_table(rows: Sequence[dict[str, Any]]) -> str:
     """The markdown table of :func:`aggregate`'s rows."""
-    header = ["scenario", "N", "controller", "seeds"]
+    header = ["scenario", "N", "controller", "budget (steps)", "seeds"]
     header += [title for _, title, _ in EXTENDED_COLUMNS] + ["converged", "time to converge (s)"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for r in rows:
@@ -375,6 +387,7 @@ def extended_table(rows: Sequence[dict[str, Any]]) -> str:
             r["scenario"],
             r["n_agents"],
             "faithful `sequential`" if r["controller"] == "sequential" else f"`{r['controller']}`",
+            _fmt(r.get("budget"), "d"),
             r["seeds"],
             *(format(r[key], spec) for key, _, spec in EXTENDED_COLUMNS),
             f"{r['converged']}/{r['seeds']}",
@@ -498,9 +511,14 @@ def _extended_section(
         "between angularly adjacent neighbours only (with the centre's reaction), a damping by "
         "the links' stiffness and a safeguard that keeps every confined link inside psi's "
         "barrier in each sampled step. Its defaults were tuned on seeds 1000-1019 only; the "
-        f"rows below are held-out seeds ({seeds}), one run each of at most {budget} steps "
-        f"({budget * params['env']['dt']:g} s). {origin} A run stops when every commanded speed "
-        f"stays below {params['env']['convergence_speed']:g} m/s for the loop's window. The "
+        f"rows below are held-out seeds ({seeds}), one run each of at most the row's budget "
+        f"of steps ({budget} steps = {budget * params['env']['dt']:g} s unless the row says "
+        "otherwise). Every run integrates with the env's barrier guard "
+        "(`EnvConfig.barrier_guard`), which halves a robot's step whenever it would carry a "
+        "protected link across its barrier, so no law can break Theorem 3.2's invariant in the "
+        f"sampled loop; the last column says in how many runs it acted. {origin} A run stops "
+        f"when every commanded speed stays below {params['env']['convergence_speed']:g} m/s "
+        "for the loop's window. The "
         "measures are the env's, at the end of the run: compactness is the links in psi's band "
         "(d1 - eta, d1 + eta) over a(N) = floor(3N - sqrt(12N - 3)), the most unit-distance "
         "pairs N points can have (1.0: the triangular lattice); in G is the share of runs in "

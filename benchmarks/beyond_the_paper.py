@@ -25,63 +25,66 @@ TUNING_SEEDS: tuple[int, ...] = tuple(range(1000, 1020))
 N = 7, 10, 20, 1000-1002 for N = 50, 1000-1004 for chains and stars of N = 10."""
 HELD_OUT_SEEDS: tuple[int, ...] = tuple(range(5000, 5020))
 """Seeds the table reports."""
-SCHEDULE: tuple[tuple[str, str, int, int], ...] = (
-    ("lattice", "random_cluster", 7, 20),
-    ("lattice", "random_cluster", 10, 20),
-    ("lattice", "random_cluster", 20, 20),
-    ("lattice", "random_cluster", 50, 5),
-    ("sequential", "random_cluster", 7, 5),
-    ("sequential", "random_cluster", 10, 5),
-    ("sequential", "random_cluster", 20, 5),
-    ("lattice", "random_cluster", 100, 3),
-    ("lattice", "chain", 10, 5),
-    ("lattice", "star", 10, 5),
-    ("sequential", "random_cluster", 50, 3),
-    ("sequential", "random_cluster", 100, 2),
-    ("lattice", "chain", 20, 5),
-    ("lattice", "star", 20, 5),
-    ("lattice", "random_cluster", 50, 20),
-    ("lattice", "random_cluster", 100, 20),
-    ("sequential", "random_cluster", 7, 20),
-    ("sequential", "random_cluster", 10, 20),
-    ("sequential", "random_cluster", 20, 20),
-    ("lattice", "chain", 10, 20),
-    ("lattice", "star", 10, 20),
-    ("lattice", "chain", 20, 20),
-    ("lattice", "star", 20, 20),
-    ("sequential", "random_cluster", 50, 20),
-    ("sequential", "random_cluster", 100, 20),
-)
-"""(controller, scenario, N, held-out seeds) in the order they run: the cells the issue's
-targets name first, the faithful comparison after, more seeds last (the job resumes)."""
 BUDGET = 3000
-"""Steps per run (150 s at the default dt)."""
+"""Steps per run (150 s at the default dt), unless the cell names a longer one."""
+LONG_BUDGET = 12000
+"""Steps (600 s) of the cells that measure whether the 3000-step budget is what bounds a cell."""
+SCHEDULE: tuple[tuple[str, str, int, int, int], ...] = (
+    ("lattice", "random_cluster", 7, 20, BUDGET),
+    ("lattice", "random_cluster", 10, 20, BUDGET),
+    ("lattice", "random_cluster", 20, 20, BUDGET),
+    ("lattice", "random_cluster", 50, 20, BUDGET),
+    ("lattice", "random_cluster", 100, 20, BUDGET),
+    ("lattice", "chain", 10, 20, BUDGET),
+    ("lattice", "star", 10, 20, BUDGET),
+    ("lattice", "chain", 20, 20, BUDGET),
+    ("lattice", "star", 20, 20, BUDGET),
+    ("sequential", "random_cluster", 7, 20, BUDGET),
+    ("sequential", "random_cluster", 10, 20, BUDGET),
+    ("sequential", "random_cluster", 20, 20, BUDGET),
+    ("sequential", "random_cluster", 50, 20, BUDGET),
+    ("sequential", "random_cluster", 100, 20, BUDGET),
+    ("lattice", "chain", 20, 20, LONG_BUDGET),
+    ("lattice", "star", 20, 20, LONG_BUDGET),
+    ("lattice", "random_cluster", 20, 20, LONG_BUDGET),
+)
+"""(controller, scenario, N, held-out seeds, budget) in the order they run: the cells the issue's
+targets name first, the faithful comparison after, the long budgets last (the job resumes).
+Every run integrates with the env's barrier guard (``EnvConfig.barrier_guard``); the runs
+recorded before the guard existed are kept in ``beyond_the_paper_unguarded.jsonl``."""
 
 
-def done(path: Path) -> set[tuple[str, str, int, int]]:
-    """(scenario, controller, N, seed) of the runs already in ``path``."""
+def done(path: Path) -> set[tuple[str, str, int, int, int]]:
+    """(scenario, controller, N, seed, budget) of the guarded runs already in ``path``."""
     if not path.exists():
         return set()
     rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-    return {(r["scenario"], r["controller"], r["n_agents"], r["seed"]) for r in rows}
+    return {
+        (r["scenario"], r["controller"], r["n_agents"], r["seed"], r["budget"])
+        for r in rows
+        if r.get("barrier_guard")
+    }
 
 
 def split_table(rows: list[dict]) -> str:
     """In G and mean compactness per cell, split by whether the start holds a K4."""
     groups: dict[tuple, list[dict]] = {}
     for o in rows:
-        key = (o["controller"], o["scenario"], o["n_agents"], bool(o["start_clique_of_four"]))
+        key = (
+            o["controller"], o["scenario"], o["n_agents"], o.get("budget") or BUDGET,
+            bool(o["start_clique_of_four"]),
+        )
         groups.setdefault(key, []).append(o)
     lines = [
-        "| controller | scenario | N | start | runs | in G | compactness (mean) |",
-        "|---|---|---|---|---|---|---|",
+        "| controller | scenario | N | budget (steps) | start | runs | in G | compactness (mean) |",
+        "|---|---|---|---|---|---|---|---|",
     ]
-    for (controller, scenario, n, k4), runs in sorted(groups.items()):
+    for (controller, scenario, n, budget, k4), runs in sorted(groups.items()):
         in_g = sum(r["in_G"] for r in runs) / len(runs)
         compact = sum(r["compactness"] for r in runs) / len(runs)
         kind = "with 4 mutually linked robots" if k4 else "without"
         lines.append(
-            f"| `{controller}` | {scenario} | {n} | {kind} | {len(runs)} | {in_g:.2f} | "
+            f"| `{controller}` | {scenario} | {n} | {budget} | {kind} | {len(runs)} | {in_g:.2f} | "
             f"{compact:.3f} |"
         )
     return "\n".join(lines)
@@ -100,12 +103,12 @@ def main() -> None:
         return
     args.out.parent.mkdir(parents=True, exist_ok=True)
     have = done(args.out)
-    for controller, scenario, n, seeds in SCHEDULE:
+    for controller, scenario, n, seeds, budget in SCHEDULE:
         for seed in HELD_OUT_SEEDS[:seeds]:
-            if (scenario, controller, n, seed) in have:
+            if (scenario, controller, n, seed, budget) in have:
                 continue
-            row = formation_outcome(scenario, controller, n, seed, BUDGET)
-            have.add((scenario, controller, n, seed))
+            row = formation_outcome(scenario, controller, n, seed, budget, barrier_guard=True)
+            have.add((scenario, controller, n, seed, budget))
             with args.out.open("a") as f:
                 f.write(json.dumps(row) + "\n")
                 print(
@@ -116,6 +119,7 @@ def main() -> None:
                     row["in_G"],
                     round(row["compactness"], 3),
                     row["links_lost"],
+                    row["guarded_steps"],
                     flush=True,
                 )
 

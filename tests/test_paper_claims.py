@@ -299,6 +299,21 @@ def test_extended_does_not_drift_where_the_faithful_law_does() -> None:
     assert m["extended"]["drift"] < claims.EXTENDED_DRIFT_MAX_M
 
 
+@pytest.mark.paper
+def test_sampled_barrier_unguarded_long_steps_cross_and_the_guard_keeps_every_barrier() -> None:
+    rows = claims.sampled_barrier().measured["per_speed"]
+    default, *long_steps = rows
+    assert default["guarded_steps"] == 0 and default["same_run_as_unguarded"]
+    assert default["unguarded_margin_mm"] > 0
+    # Beyond the step rule the faithful law's sampled loop crosses psi's barrier (measured:
+    # -9.6 mm at 0.4 m/s, -32.7 mm at 0.8 m/s); the guard keeps it.
+    assert all(r["unguarded_margin_mm"] < 0 for r in long_steps)
+    for r in rows:
+        assert claims.barrier_margin_mm(r["confined_min"], r["confined_max"]) > 0
+        assert r["links_lost"] == 0 and r["in_G"]
+    assert all(r["guarded_steps"] > 0 for r in long_steps)
+
+
 # ---------------------------------------------------------------------------------------------
 # The measurement helpers of baselines.claims, on hand-computed configurations.
 

@@ -291,7 +291,24 @@ def test_beyond_table_from_recorded_outcomes(tmp_path: Path) -> None:
     assert row["barrier_margin_mm"] == pytest.approx(30.0)
     assert row["seed_list"] == [0, 1, 2]
     table = reproduce.beyond_table([row])
-    assert "| 1.00 [0.44, 1.00] | 1.000 ± 0.000 | 0 | 30.0 | 1/3 | 3/3 | 5 |" in table
+    assert "| 1.00 [0.44, 1.00] | 1.000 ± 0.000 | 0 | 30.0 | 1/3 | 3/3 | 5 | guard off |" in table
+
+
+def test_budgets_and_the_guard_split_the_rows() -> None:
+    runs = [
+        outcome("lattice", 0, 5.0, budget=3000, barrier_guard=True, guarded_steps=0),
+        outcome("lattice", 1, 5.0, budget=3000, barrier_guard=True, guarded_steps=4),
+        outcome("lattice", 0, 5.0, budget=9000, barrier_guard=True, guarded_steps=0),
+        outcome("lattice", 0, 5.0, budget=3000),
+    ]
+    rows = reproduce.aggregate(runs)
+    assert [(r["budget"], r["barrier_guard"], r["seeds"]) for r in rows] == [
+        (3000, True, 2), (9000, True, 1), (3000, False, 1)
+    ]
+    assert [r["guarded_runs"] for r in rows] == [1, 0, 0]
+    table = reproduce.beyond_table(rows)
+    assert "| `lattice` | 3000 | 2 |" in table and len(table.splitlines()) == 5
+    assert table.splitlines()[2].endswith("| 1/2 |")
 
 
 def test_claim_margin_reads_every_run() -> None:
