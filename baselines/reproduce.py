@@ -200,15 +200,15 @@ def aggregate(outcomes: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     ``in_G`` is the share of runs that end in G(d1, d2); ``converge_time_s`` is the mean over the
     runs that converged (``None`` when none did).
     """
-    groups: dict[tuple[str, int, str, int | None, bool], list[dict[str, Any]]] = {}
+    groups: dict[tuple[str, int, str, int | None, bool, str | None], list[dict[str, Any]]] = {}
     for o in outcomes:
         key = (
             o["scenario"], o["n_agents"], o["controller"], o.get("budget"),
-            bool(o.get("barrier_guard", False)),
+            bool(o.get("barrier_guard", False)), o.get("start_filter"),
         )
         groups.setdefault(key, []).append(o)
     rows = []
-    for (scenario, n, name, budget, guard), runs in groups.items():
+    for (scenario, n, name, budget, guard, start_filter), runs in groups.items():
         times = [o["converge_time_s"] for o in runs if o["converge_time_s"] is not None]
         compact = np.array([o["compactness"] for o in runs], dtype=np.float64)
         margins = [m for m in (_margin_mm(o) for o in runs) if m is not None]
@@ -217,6 +217,7 @@ def aggregate(outcomes: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                 "scenario": scenario,
                 "n_agents": n,
                 "controller": name,
+                "start_filter": start_filter,
                 "budget": budget,
                 "barrier_guard": guard,
                 "guarded_runs": int(sum(o.get("guarded_steps", 0) > 0 for o in runs)),
@@ -283,7 +284,7 @@ def beyond_table(rows: Sequence[dict[str, Any]]) -> str:
     for r in rows:
         lo, hi = r["in_G_ci"]
         cells = [
-            r["scenario"],
+            _scenario_cell(r),
             r["n_agents"],
             "faithful `sequential`" if r["controller"] == "sequential" else f"`{r['controller']}`",
             _fmt(r.get("budget"), "d"),
@@ -299,6 +300,17 @@ def beyond_table(rows: Sequence[dict[str, Any]]) -> str:
         ]
         lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
     return "\n".join(lines)
+
+
+START_FILTERS: dict[str, str] = {"no_k4": "no 4 mutually linked robots at the start"}
+"""Labels of the start filters a recorded cell may carry (``benchmarks/beyond_the_paper.py``)."""
+
+
+def _scenario_cell(row: dict[str, Any]) -> str:
+    start_filter = row.get("start_filter")
+    if start_filter is None:
+        return row["scenario"]
+    return f"{row['scenario']}, {START_FILTERS.get(start_filter, start_filter)}"
 
 
 def load_outcomes(path: str | Path) -> list[dict[str, Any]]:
@@ -384,7 +396,7 @@ def extended_table(rows: Sequence[dict[str, Any]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for r in rows:
         cells = [
-            r["scenario"],
+            _scenario_cell(r),
             r["n_agents"],
             "faithful `sequential`" if r["controller"] == "sequential" else f"`{r['controller']}`",
             _fmt(r.get("budget"), "d"),

@@ -17,7 +17,8 @@ import argparse
 import json
 from pathlib import Path
 
-from baselines.claims import formation_outcome
+import swarm_env
+from baselines.claims import formation_outcome, has_k4
 
 RESULTS = Path(__file__).parent / "results" / "beyond_the_paper.jsonl"
 TUNING_SEEDS: tuple[int, ...] = tuple(range(1000, 1020))
@@ -44,10 +45,23 @@ SCHEDULE: tuple[tuple[str, str, int, int, int], ...] = (
     ("sequential", "random_cluster", 20, 20, BUDGET),
     ("sequential", "random_cluster", 50, 20, BUDGET),
     ("sequential", "random_cluster", 100, 20, BUDGET),
-    ("lattice", "chain", 20, 20, LONG_BUDGET),
-    ("lattice", "star", 20, 20, LONG_BUDGET),
-    ("lattice", "random_cluster", 20, 20, LONG_BUDGET),
+    ("lattice", "chain", 20, 10, LONG_BUDGET),
+    ("lattice", "star", 20, 10, LONG_BUDGET),
+    ("lattice", "random_cluster", 20, 10, LONG_BUDGET),
 )
+K4_FREE_SCHEDULE: tuple[tuple[str, str, int, int, int], ...] = (
+    ("lattice", "random_cluster", 10, 20, BUDGET),
+    ("lattice", "random_cluster", 20, 20, BUDGET),
+    ("lattice", "random_cluster", 50, 20, BUDGET),
+    ("sequential", "random_cluster", 20, 20, BUDGET),
+)
+"""Cells scored on the starts without four mutually linked robots (:func:`k4_free_seeds`), where
+the protection rule does not rule G out: what the law reaches where the start allows it."""
+K4_FREE_FIRST_SEED = 6000
+"""First seed scanned for starts without four mutually linked robots: disjoint from the tuning
+seeds and from :data:`HELD_OUT_SEEDS`."""
+K4_FREE_SCAN = 4000
+"""Seeds scanned at most per N (at N = 50 about 1 start in 40 has no such clique)."""
 """(controller, scenario, N, held-out seeds, budget) in the order they run: the cells the issue's
 targets name first, the faithful comparison after, the long budgets last (the job resumes).
 Every run integrates with the env's barrier guard (``EnvConfig.barrier_guard``); the runs
@@ -64,6 +78,43 @@ def done(path: Path) -> set[tuple[str, str, int, int, int]]:
         for r in rows
         if r.get("barrier_guard")
     }
+
+
+def run_cell(
+    out: Path, have: set, controller: str, scenario: str, n: int, seeds: list[int], budget: int,
+    start_filter: str | None = None,
+) -> None:
+    """Run the cell's seeds not yet in ``out``, appending one JSON line per run."""
+    for seed in seeds:
+        if (scenario, controller, n, seed, budget) in have:
+            continue
+        row = formation_outcome(scenario, controller, n, seed, budget, barrier_guard=True)
+        if start_filter is not None:
+            row["start_filter"] = start_filter
+        have.add((scenario, controller, n, seed, budget))
+        with out.open("a") as f:
+            f.write(json.dumps(row) + "\n")
+        print(
+            scenario, controller, n, seed, start_filter or "", row["in_G"],
+            round(row["compactness"], 3), row["links_lost"], row["guarded_steps"], flush=True,
+        )
+
+
+def k4_free_seeds(n_agents: int, count: int) -> list[int]:
+    """The first ``count`` seeds from :data:`K4_FREE_FIRST_SEED` whose ``random_cluster`` start
+    (the env's reset, so the same start the run gets) holds no four mutually linked robots."""
+    env = swarm_env.parallel_env(scenario="random_cluster", n_agents=n_agents)
+    found = []
+    for seed in range(K4_FREE_FIRST_SEED, K4_FREE_FIRST_SEED + K4_FREE_SCAN):
+        env.reset(seed=seed)
+        if not has_k4(env.swarm_state.positions[0]):
+            found.append(seed)
+            if len(found) == count:
+                return found
+    raise RuntimeError(
+        f"only {len(found)} of {count} starts without a K4 at N = {n_agents} in "
+        f"{K4_FREE_SCAN} seeds"
+    )
 
 
 def split_table(rows: list[dict]) -> str:
@@ -96,6 +147,10 @@ def main() -> None:
     parser.add_argument(
         "--split", action="store_true", help="print the K4 split of the recorded runs and stop"
     )
+    parser.add_argument(
+        "--k4-free-only", action="store_true",
+        help="run only the cells on starts without four mutually linked robots",
+    )
     args = parser.parse_args()
     if args.split:
         lines = args.out.read_text().splitlines()
@@ -103,25 +158,13 @@ def main() -> None:
         return
     args.out.parent.mkdir(parents=True, exist_ok=True)
     have = done(args.out)
-    for controller, scenario, n, seeds, budget in SCHEDULE:
-        for seed in HELD_OUT_SEEDS[:seeds]:
-            if (scenario, controller, n, seed, budget) in have:
-                continue
-            row = formation_outcome(scenario, controller, n, seed, budget, barrier_guard=True)
-            have.add((scenario, controller, n, seed, budget))
-            with args.out.open("a") as f:
-                f.write(json.dumps(row) + "\n")
-                print(
-                    scenario,
-                    controller,
-                    n,
-                    seed,
-                    row["in_G"],
-                    round(row["compactness"], 3),
-                    row["links_lost"],
-                    row["guarded_steps"],
-                    flush=True,
-                )
+    if not args.k4_free_only:
+        for controller, scenario, n, seeds, budget in SCHEDULE:
+            run_cell(args.out, have, controller, scenario, n, list(HELD_OUT_SEEDS[:seeds]), budget)
+    for controller, scenario, n, seeds, budget in K4_FREE_SCHEDULE:
+        run_cell(
+            args.out, have, controller, scenario, n, k4_free_seeds(n, seeds), budget, "no_k4"
+        )
 
 
 if __name__ == "__main__":

@@ -311,6 +311,13 @@ def test_budgets_and_the_guard_split_the_rows() -> None:
     assert table.splitlines()[2].endswith("| 1/2 |")
 
 
+def test_a_start_filter_is_its_own_row() -> None:
+    runs = [outcome("lattice", 0, 5.0), outcome("lattice", 1, 5.0, start_filter="no_k4")]
+    rows = reproduce.aggregate(runs)
+    assert [r["start_filter"] for r in rows] == [None, "no_k4"]
+    assert "| chain, no 4 mutually linked robots at the start | 7 |" in reproduce.beyond_table(rows)
+
+
 def test_claim_margin_reads_every_run() -> None:
     measured = {
         "a": {"confined_min": 0.93, "confined_max": 1.0, "compactness": 0.9},
