@@ -205,12 +205,19 @@ def fig_final_formations(
         runs = [
             o
             for o in outcomes
-            if o["scenario"] == "random_cluster" and o["n_agents"] == n and "final_positions" in o
+            if o["scenario"] == "random_cluster"
+            and o["n_agents"] == n
+            and "final_positions" in o
+            and o.get("start_filter") is None
         ]
         controllers = list(dict.fromkeys(o["controller"] for o in runs))
         row = []
         for name in controllers:
-            first = min((o for o in runs if o["controller"] == name), key=lambda o: o["seed"])
+            # The first held-out seed at the shortest budget: the table's main row.
+            first = min(
+                (o for o in runs if o["controller"] == name),
+                key=lambda o: (o["seed"], o.get("budget") or 0),
+            )
             title = f"{name}, N = {n}, seed {first['seed']}: compactness {first['compactness']:.2f}"
             row.append((title, np.asarray(first["final_positions"])))
         if row:

@@ -32,7 +32,11 @@ Per robot ``i``, with ``q_ij = q_j - q_i`` over its robot neighbour slots ``j``:
    a triplet ``(i, j, k)`` acts when ``i`` and ``k`` are consecutive around ``j`` (empty sector
    below pi), links ``j-i`` and ``j-k`` are CONFINED and ``i-k`` is not, with eq. (4.2)'s
    ``chi = K (theta - sign(theta) pi/3)``; the central agent takes minus the force on the ends,
-   so the swarm's centroid does not drift.
+   so the swarm's centroid does not drift. An end closes only the nearer of its two adjacent
+   triplets about a centre, unless both angles are within :func:`far_side_max` (65.4 degrees at
+   the defaults: both triangles can then be in the band at once). Pulled both ways, an end in a
+   sector of about pi rests where ``chi`` balances (measured: 70.6 and 108.4 degrees), one
+   spoke short of a triangle; pulled to the nearer side alone it closes it.
 
 3. ``D_i``, the damping of the sampled loop: ``D_i = 1 / max(1, 2 dt H_i)`` with
    ``H_i = sum_j |d(2 c_ij r_ij)/dr_ij|``, the radial stiffness of robot ``i``'s links. The env
@@ -51,8 +55,10 @@ Per robot ``i``, with ``q_ij = q_j - q_i`` over its robot neighbour slots ``j``:
    ``d2`` in one step, whatever the other end does: Theorem 3.2's margin kept by construction in
    the sampled loop, not only in continuous time, for every link both ends hold in their tables.
    A robot with more than ``max_neighbors`` nodes in range drops the farthest from its table, and
-   a confined link dropped that way is unguarded at that end (measured once in the held-out runs,
-   N = 50: see ``docs/beyond_the_paper.md``). (A link held since reset but first seen NEW,
+   a confined link dropped that way is unguarded at that end (measured once in the unguarded
+   held-out runs, N = 50: see ``docs/beyond_the_paper.md``); the env's barrier guard
+   (``EnvConfig.barrier_guard``, on in the held-out runs) reads both ends' link memory and
+   closes that hole in the integration. (A link held since reset but first seen NEW,
    beyond ``d1 + switch_tol``, is not visible as protected in the two-hop observation; the only
    such link in the paper, Case 2's A2-A3 at 1.044 m, is CONFINED two steps in.)
 
@@ -74,6 +80,7 @@ from baselines.compactness import (
     ConstantGain,
     Gain,
     VariableGain,
+    chi,
     compactness_velocity,
 )
 from baselines.dispersion import (
@@ -83,11 +90,12 @@ from baselines.dispersion import (
     MIN_BETA,
     _positive,
 )
-from baselines.extended import adjacent, reaction_velocity
+from baselines.extended import adjacent, centre_triplets
 from baselines.potentials import dgamma_dbeta, dpsi_dbeta
 from baselines.protocol import ObservationController, ObsView, read_view, register
 from baselines.sequential import DEFAULT_LAMBDA, sequential_gate
 from swarm_env.config import EnvConfig
+from swarm_env.geometry import rot_cw
 from swarm_env.links import CONFINED, DISPERSING, NEW
 from swarm_env.metrics import TARGET_ANGLE
 from swarm_env.observations import ObservationLayout
@@ -147,6 +155,26 @@ def lattice_gate(view: ObsView) -> np.ndarray:
     return sequential_gate(view) & adjacent(view.hop_theta, view.hop_robot)
 
 
+def far_side_max(d1: float, eta: float) -> float:
+    """Largest angle (rad) at a centre between two spokes of length d1 whose ends are closer
+    than ``d1 + eta``: ``2 asin((d1 + eta) / (2 d1))``, 65.4 degrees at the defaults."""
+    return 2.0 * math.asin(min(1.0, (d1 + eta) / (2.0 * d1)))
+
+
+def nearer_side(abs_theta: np.ndarray, active: np.ndarray, far: float) -> np.ndarray:
+    """``active`` less the farther of an end's two adjacent triplets about one centre, unless that
+    one is within ``far`` too (item 2).
+
+    Args:
+        abs_theta: (..., M) |angle| (rad) at the centre from the end to each candidate.
+        active: (..., M) bool, the candidate's triplet acts.
+        far: angle (rad) up to which both sides act (:func:`far_side_max`).
+    """
+    a = np.where(active, abs_theta, np.inf)
+    nearest = a.min(axis=-1, keepdims=True)
+    return active & ((a <= nearest) | (a <= far))
+
+
 @register("lattice")
 class LatticeController(ObservationController):
     """Compactness at any N (module docstring); beyond the paper.
@@ -166,6 +194,8 @@ class LatticeController(ObservationController):
         deadband: speed below which a robot stays still (m/s), ``>= 0``.
         safeguard: apply the barrier safeguard ``S_i`` (item 4).
         damping: apply the stiffness damping ``D_i`` (item 3).
+        one_side: an end closes only the nearer of its two adjacent triplets about a centre,
+            unless both are within :func:`far_side_max` (item 2).
     """
 
     needs_two_hop = True
@@ -188,6 +218,7 @@ class LatticeController(ObservationController):
         deadband: float = DEFAULT_DEADBAND,
         safeguard: bool = True,
         damping: bool = True,
+        one_side: bool = True,
     ) -> None:
         super().__init__(layout, config)
         self.alpha = _positive("alpha", alpha)
@@ -212,6 +243,7 @@ class LatticeController(ObservationController):
         self.deadband = float(deadband)
         self.safeguard = bool(safeguard)
         self.damping = bool(damping)
+        self.one_side = bool(one_side)
 
     def _coefficient(self, beta: np.ndarray, phase: np.ndarray) -> np.ndarray:
         c = self.config
@@ -241,8 +273,17 @@ class LatticeController(ObservationController):
 
     def angle_velocity(self, view: ObsView) -> np.ndarray:
         """(N, 2) unweighted angle part: adjacent triplets as ends, plus the centre's reaction."""
-        ends = compactness_velocity(view.nbr_rel, view.hop_theta, lattice_gate(view), self.gain)
-        return ends + reaction_velocity(view, self.gain)
+        gate = lattice_gate(view)
+        theta, active = centre_triplets(view)
+        if self.one_side:
+            far = far_side_max(self.config.d1, self.config.eta)
+            gate = nearer_side(np.abs(view.hop_theta), gate, far)
+            active = nearer_side(np.abs(theta), active, far)
+        ends = compactness_velocity(view.nbr_rel, view.hop_theta, gate, self.gain)
+        # The centre takes minus the force on its ends (baselines.extended.reaction_velocity), for
+        # the same triplets the ends act on.
+        c = np.where(active, chi(theta, self.gain), 0.0)
+        return ends + np.einsum("ns,nsd->nd", c.sum(axis=-1), rot_cw(view.nbr_rel))
 
     def margins(self, view: ObsView) -> np.ndarray:
         """(N,) smallest margin (m) of each robot's CONFINED and DISPERSING links (inf: none)."""
@@ -287,4 +328,5 @@ class LatticeController(ObservationController):
             "deadband": self.deadband,
             "safeguard": self.safeguard,
             "damping": self.damping,
+            "one_side": self.one_side,
         }

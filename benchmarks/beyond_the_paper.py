@@ -17,6 +17,8 @@ import argparse
 import json
 from pathlib import Path
 
+import numpy as np
+
 import swarm_env
 from baselines.claims import formation_outcome, has_k4
 
@@ -57,9 +59,10 @@ K4_FREE_SCHEDULE: tuple[tuple[str, str, int, int, int], ...] = (
 )
 """Cells scored on the starts without four mutually linked robots (:func:`k4_free_seeds`), where
 the protection rule does not rule G out: what the law reaches where the start allows it."""
-K4_FREE_FIRST_SEED = 6000
+K4_FREE_FIRST_SEED = 8000
 """First seed scanned for starts without four mutually linked robots: disjoint from the tuning
-seeds and from :data:`HELD_OUT_SEEDS`."""
+seeds and from :data:`HELD_OUT_SEEDS`. (Seeds 6000-7256 scored an earlier ``lattice`` whose
+failures were diagnosed to design the one-sided angle term, so they are no longer held out.)"""
 K4_FREE_SCAN = 4000
 """Seeds scanned at most per N (at N = 50 about 1 start in 40 has no such clique)."""
 """(controller, scenario, N, held-out seeds, budget) in the order they run: the cells the issue's
@@ -141,6 +144,47 @@ def split_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def left_out(final_positions: list, d1: float, eta: float, d2: float) -> tuple[int, int]:
+    """(robots in no in-band triangle, those of them holding a link shorter than d1 - eta)."""
+    q = np.asarray(final_positions)
+    dist = np.linalg.norm(q[:, None] - q[None], axis=-1)
+    np.fill_diagonal(dist, np.inf)
+    band = ((dist > d1 - eta) & (dist < d1 + eta)).astype(np.int64)
+    in_triangle = ((band @ band) * band).any(axis=1)
+    short = ((dist <= d1 - eta) & (dist <= d2)).any(axis=1)
+    return int((~in_triangle).sum()), int((~in_triangle & short).sum())
+
+
+def diagnose_table(rows: list[dict]) -> str:
+    """Why runs end outside G: the robots left out of in-band triangles, and how many of them
+    hold a link shorter than ``d1 - eta`` (a DISPERSING pair that cannot reach d1 without
+    breaking a confined link: caged) rather than only links in or above the band (dangling)."""
+    c = swarm_env.EnvConfig()
+    groups: dict[tuple, list[tuple[int, int]]] = {}
+    for o in rows:
+        if o["in_G"]:
+            continue
+        key = (
+            o["controller"], o["scenario"], o["n_agents"], o.get("budget") or BUDGET,
+            o.get("start_filter") or ("K4" if o["start_clique_of_four"] else "no K4"),
+        )
+        groups.setdefault(key, []).append(left_out(o["final_positions"], c.d1, c.eta, c.d2))
+    lines = [
+        "| controller | scenario | N | budget (steps) | start | runs outside G | robots left out "
+        "per run | of them with a link shorter than d1 - eta |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for (controller, scenario, n, budget, start), counts in sorted(groups.items(), key=str):
+        out = sum(k for k, _ in counts)
+        short = sum(s for _, s in counts)
+        share = f"{short / out:.0%}" if out else "—"
+        lines.append(
+            f"| `{controller}` | {scenario} | {n} | {budget} | {start} | {len(counts)} | "
+            f"{out / len(counts):.1f} | {share} |"
+        )
+    return "\n".join(lines)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", type=Path, default=RESULTS)
@@ -148,20 +192,29 @@ def main() -> None:
         "--split", action="store_true", help="print the K4 split of the recorded runs and stop"
     )
     parser.add_argument(
+        "--diagnose", action="store_true",
+        help="print why the recorded runs outside G are there, and stop",
+    )
+    parser.add_argument(
         "--k4-free-only", action="store_true",
         help="run only the cells on starts without four mutually linked robots",
     )
+    parser.add_argument(
+        "--skip-k4-free", action="store_true",
+        help="run only the cells on the held-out seeds (e.g. beside a --k4-free-only job)",
+    )
     args = parser.parse_args()
-    if args.split:
+    if args.split or args.diagnose:
         lines = args.out.read_text().splitlines()
-        print(split_table([json.loads(line) for line in lines if line.strip()]))
+        rows = [json.loads(line) for line in lines if line.strip()]
+        print(split_table(rows) if args.split else diagnose_table(rows))
         return
     args.out.parent.mkdir(parents=True, exist_ok=True)
     have = done(args.out)
     if not args.k4_free_only:
         for controller, scenario, n, seeds, budget in SCHEDULE:
             run_cell(args.out, have, controller, scenario, n, list(HELD_OUT_SEEDS[:seeds]), budget)
-    for controller, scenario, n, seeds, budget in K4_FREE_SCHEDULE:
+    for controller, scenario, n, seeds, budget in () if args.skip_k4_free else K4_FREE_SCHEDULE:
         run_cell(
             args.out, have, controller, scenario, n, k4_free_seeds(n, seeds), budget, "no_k4"
         )

@@ -136,3 +136,35 @@ def test_a_chain_of_ten_ends_in_g() -> None:
     env = swarm_env.parallel_env(scenario="chain", n_agents=10)
     r = rollout(env, make_controller("lattice", env), seed=5000)
     assert r.final_metrics["in_G"] and r.final_metrics["links_lost"] == 0 and r.converged
+
+
+def test_far_side_max_by_hand() -> None:
+    # Two unit spokes 2 asin(0.54) = 65.367 degrees apart end 1.08 m apart: the band's edge.
+    far = lattice.far_side_max(D1, ETA)
+    assert np.degrees(far) == pytest.approx(65.3673, abs=1e-4)
+    assert 2 * D1 * np.sin(far / 2) == pytest.approx(D1 + ETA)
+
+
+def test_nearer_side_keeps_the_nearer_triplet_unless_both_are_close() -> None:
+    far = lattice.far_side_max(D1, ETA)
+    theta = np.radians([[70.6, -108.4, 0.0], [62.0, -63.0, 0.0], [100.0, 0.0, 0.0]])
+    active = np.array([[True, True, False], [True, True, False], [True, False, False]])
+    kept = lattice.nearer_side(np.abs(theta), active, far)
+    assert kept.tolist() == [
+        [True, False, False],  # a sector of 179 degrees: close the 70.6 degree side only
+        [True, True, False],  # both within 65.4 degrees: both triangles can be in the band
+        [True, False, False],  # a single triplet stays, however wide
+    ]
+
+
+def test_an_end_in_a_wide_sector_closes_the_nearer_triangle() -> None:
+    """Tuning seed 1007, N = 10: pulled both ways, robot 9 rests on one link in a sector of about
+    pi and the run ends outside G; pulled to the nearer side only, it closes the triangle."""
+    outcomes = {}
+    for one_side in (False, True):
+        env = swarm_env.parallel_env(scenario="random_cluster", n_agents=10, barrier_guard=True)
+        r = rollout(env, make_controller("lattice", env, one_side=one_side), seed=1007)
+        assert r.converged and r.final_metrics["links_lost"] == 0
+        outcomes[one_side] = r.final_metrics
+    assert outcomes[False]["in_G"] == 0.0 and outcomes[True]["in_G"] == 1.0
+    assert outcomes[True]["compactness"] > outcomes[False]["compactness"]
