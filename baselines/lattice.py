@@ -32,11 +32,14 @@ Per robot ``i``, with ``q_ij = q_j - q_i`` over its robot neighbour slots ``j``:
    a triplet ``(i, j, k)`` acts when ``i`` and ``k`` are consecutive around ``j`` (empty sector
    below pi), links ``j-i`` and ``j-k`` are CONFINED and ``i-k`` is not, with eq. (4.2)'s
    ``chi = K (theta - sign(theta) pi/3)``; the central agent takes minus the force on the ends,
-   so the swarm's centroid does not drift. An end closes only the nearer of its two adjacent
-   triplets about a centre, unless both angles are within :func:`far_side_max` (65.4 degrees at
-   the defaults: both triangles can then be in the band at once). Pulled both ways, an end in a
-   sector of about pi rests where ``chi`` balances (measured: 70.6 and 108.4 degrees), one
-   spoke short of a triangle; pulled to the nearer side alone it closes it.
+   so the swarm's centroid does not drift. When the nearer of an end's two adjacent triplets
+   about a centre is closing (below ``chi``'s peak ``pi/3 + width``, 84 degrees) and the farther
+   is beyond :func:`far_side_max` (65.4 degrees at the defaults: up to it both triangles can be
+   in the band at once), only the nearer acts. Pulled both ways, an end in a sector of about pi
+   rests where ``chi`` balances (measured: 70.6 and 108.4 degrees), one spoke short of a
+   triangle; pulled to the nearer side alone it closes it. Wider on both sides, both act as
+   before: their pulls nearly cancel, which keeps a wide sector from deciding a rhombus's
+   diagonal against a closing one.
 
 3. ``D_i``, the damping of the sampled loop: ``D_i = 1 / max(1, 2 dt H_i)`` with
    ``H_i = sum_j |d(2 c_ij r_ij)/dr_ij|``, the radial stiffness of robot ``i``'s links. The env
@@ -161,18 +164,22 @@ def far_side_max(d1: float, eta: float) -> float:
     return 2.0 * math.asin(min(1.0, (d1 + eta) / (2.0 * d1)))
 
 
-def nearer_side(abs_theta: np.ndarray, active: np.ndarray, far: float) -> np.ndarray:
-    """``active`` less the farther of an end's two adjacent triplets about one centre, unless that
-    one is within ``far`` too (item 2).
+def nearer_side(
+    abs_theta: np.ndarray, active: np.ndarray, far: float, near: float
+) -> np.ndarray:
+    """``active`` less the farther of an end's two adjacent triplets about one centre when the
+    nearer is closing (within ``near``) and the farther is beyond ``far`` (item 2).
 
     Args:
         abs_theta: (..., M) |angle| (rad) at the centre from the end to each candidate.
         active: (..., M) bool, the candidate's triplet acts.
         far: angle (rad) up to which both sides act (:func:`far_side_max`).
+        near: angle (rad) up to which the nearer side is closing: the peak of ``chi``,
+            ``pi/3 + width``; wider on both sides, both act and the wide pulls balance.
     """
     a = np.where(active, abs_theta, np.inf)
     nearest = a.min(axis=-1, keepdims=True)
-    return active & ((a <= nearest) | (a <= far))
+    return active & ((a <= nearest) | (a <= far) | (nearest > near))
 
 
 @register("lattice")
@@ -194,8 +201,8 @@ class LatticeController(ObservationController):
         deadband: speed below which a robot stays still (m/s), ``>= 0``.
         safeguard: apply the barrier safeguard ``S_i`` (item 4).
         damping: apply the stiffness damping ``D_i`` (item 3).
-        one_side: an end closes only the nearer of its two adjacent triplets about a centre,
-            unless both are within :func:`far_side_max` (item 2).
+        one_side: an end whose nearer adjacent triplet about a centre is closing drops the
+            farther one beyond :func:`far_side_max` (item 2).
     """
 
     needs_two_hop = True
@@ -244,6 +251,8 @@ class LatticeController(ObservationController):
         self.safeguard = bool(safeguard)
         self.damping = bool(damping)
         self.one_side = bool(one_side)
+        # chi = K (theta - pi/3) with K decaying over ``width`` peaks at pi/3 + width.
+        self.closing = TARGET_ANGLE + (DEFAULT_WIDTH if width is None else float(width))
 
     def _coefficient(self, beta: np.ndarray, phase: np.ndarray) -> np.ndarray:
         c = self.config
@@ -277,8 +286,8 @@ class LatticeController(ObservationController):
         theta, active = centre_triplets(view)
         if self.one_side:
             far = far_side_max(self.config.d1, self.config.eta)
-            gate = nearer_side(np.abs(view.hop_theta), gate, far)
-            active = nearer_side(np.abs(theta), active, far)
+            gate = nearer_side(np.abs(view.hop_theta), gate, far, self.closing)
+            active = nearer_side(np.abs(theta), active, far, self.closing)
         ends = compactness_velocity(view.nbr_rel, view.hop_theta, gate, self.gain)
         # The centre takes minus the force on its ends (baselines.extended.reaction_velocity), for
         # the same triplets the ends act on.

@@ -146,14 +146,18 @@ def test_far_side_max_by_hand() -> None:
 
 
 def test_nearer_side_keeps_the_nearer_triplet_unless_both_are_close() -> None:
-    far = lattice.far_side_max(D1, ETA)
-    theta = np.radians([[70.6, -108.4, 0.0], [62.0, -63.0, 0.0], [100.0, 0.0, 0.0]])
-    active = np.array([[True, True, False], [True, True, False], [True, False, False]])
-    kept = lattice.nearer_side(np.abs(theta), active, far)
+    far, near = lattice.far_side_max(D1, ETA), np.radians(84.0)
+    theta = np.radians(
+        [[70.6, -108.4, 0.0], [62.0, -63.0, 0.0], [100.0, 0.0, 0.0], [112.9, -126.8, 0.0]]
+    )
+    active = np.array([[True, True, False], [True, True, False], [True, False, False]] * 1
+                      + [[True, True, False]])
+    kept = lattice.nearer_side(np.abs(theta), active, far, near)
     assert kept.tolist() == [
         [True, False, False],  # a sector of 179 degrees: close the 70.6 degree side only
         [True, True, False],  # both within 65.4 degrees: both triangles can be in the band
         [True, False, False],  # a single triplet stays, however wide
+        [True, True, False],  # neither side closing: both act, their pulls nearly cancel
     ]
 
 
