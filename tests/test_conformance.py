@@ -59,6 +59,15 @@ def test_parallel_api_with_termination_enabled() -> None:
     )
 
 
+def test_parallel_api_and_seed_with_the_barrier_guard_acting() -> None:
+    # Three times the step rule's speed, so that random actions make the guard shorten steps.
+    config = {"barrier_guard": True, "max_speed": 0.6, "enforce_step_rule": False}
+    parallel_api_test(
+        swarm_env.parallel_env(scenario="random_cluster", **config), num_cycles=API_CYCLES
+    )
+    parallel_seed_test(lambda: swarm_env.parallel_env(scenario="random_cluster", **config))
+
+
 @pytest.mark.parametrize("name", ["paper_case_1", "random_cluster_7", "custom_with_relays"])
 def test_aec_api(name: str) -> None:
     api_test(swarm_env.env(**SCENARIOS[name]), num_cycles=AEC_CYCLES)
