@@ -505,8 +505,15 @@ def _extended_section(
 ) -> list[str]:
     """The "beyond the paper" section: what the tables measure, the tables, the figure."""
     budget = params["env"]["max_steps"] if plan.ext_max_steps is None else plan.ext_max_steps
-    used = sorted({s for r in rows for s in r.get("seed_list", ())})
+    used = sorted({s for r in rows if not r.get("start_filter") for s in r.get("seed_list", ())})
     seeds = claims.format_seeds(used) if used else "no seeds"
+    filtered = sorted({s for r in rows if r.get("start_filter") for s in r.get("seed_list", ())})
+    if filtered:
+        seeds += (
+            f"; the rows on starts without four mutually linked robots take the first such "
+            f"seeds from {filtered[0]} ({len(filtered)} seeds up to {filtered[-1]}, listed in "
+            "claims.json)"
+        )
     origin = (
         f"The runs were recorded by `benchmarks/beyond_the_paper.py` into `{source}` (the same "
         "`baselines.claims.formation_outcome` this command runs) and read back here."
@@ -522,7 +529,7 @@ def _extended_section(
         "adds a capped gamma, a lattice spring to d1 on links inside (d1 - eta, d2], angle terms "
         "between angularly adjacent neighbours only (with the centre's reaction), a damping by "
         "the links' stiffness and a safeguard that keeps every confined link inside psi's "
-        "barrier in each sampled step. Its defaults were tuned on seeds 1000-1019 only; the "
+        "barrier in each sampled step. Its defaults were tuned on seeds 1000-1039 only; the "
         f"rows below are held-out seeds ({seeds}), one run each of at most the row's budget "
         f"of steps ({budget} steps = {budget * params['env']['dt']:g} s unless the row says "
         "otherwise). Every run integrates with the env's barrier guard "

@@ -122,7 +122,7 @@ def test_tuning_seeds_of_seven_reach_g_without_chatter(seed: int) -> None:
 
 @pytest.mark.slow
 def test_a_hundred_robots_keep_every_protected_link() -> None:
-    # Held-out seed 5000 (benchmarks/beyond_the_paper.py): compactness 0.78, no barrier crossed.
+    # Held-out seed 5000 (benchmarks/beyond_the_paper.py): compactness 0.77, no barrier crossed.
     env = swarm_env.parallel_env(scenario="random_cluster", n_agents=100)
     r = rollout(env, make_controller("lattice", env), seed=5000)
     m = r.final_metrics
