@@ -210,7 +210,10 @@ def fig_final_formations(
             and "final_positions" in o
             and o.get("start_filter") is None
         ]
-        controllers = list(dict.fromkeys(o["controller"] for o in runs))
+        # The faithful law first, then the others by name, in every row.
+        controllers = sorted(
+            dict.fromkeys(o["controller"] for o in runs), key=lambda c: (c != "sequential", c)
+        )
         row = []
         for name in controllers:
             # The first held-out seed at the shortest budget: the table's main row.
