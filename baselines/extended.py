@@ -83,9 +83,15 @@ def centre_triplets(view: ObsView) -> tuple[np.ndarray, np.ndarray]:
     return theta, active
 
 
-def reaction_velocity(view: ObsView, gain: Gain) -> np.ndarray:
-    """(N, 2) minus the sum of the u2 forces (m/s, unweighted) this robot's triplets exert."""
-    theta, active = centre_triplets(view)
+def reaction_velocity(
+    view: ObsView, gain: Gain, triplets: tuple[np.ndarray, np.ndarray] | None = None
+) -> np.ndarray:
+    """(N, 2) minus the sum of the u2 forces (m/s, unweighted) this robot's triplets exert.
+
+    ``triplets`` is ``(theta, active)`` as :func:`centre_triplets` returns it (computed here when
+    None), for a caller that acts on a subset of them.
+    """
+    theta, active = centre_triplets(view) if triplets is None else triplets
     c = np.where(active, chi(theta, gain), 0.0)
     # The force on end s is -chi R_ot q_js with q_js = nbr_rel[s] seen from the centre.
     on_ends = -np.einsum("ns,nsd->nd", c.sum(axis=-1), rot_cw(view.nbr_rel))

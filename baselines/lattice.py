@@ -83,7 +83,6 @@ from baselines.compactness import (
     ConstantGain,
     Gain,
     VariableGain,
-    chi,
     compactness_velocity,
 )
 from baselines.dispersion import (
@@ -93,12 +92,11 @@ from baselines.dispersion import (
     MIN_BETA,
     _positive,
 )
-from baselines.extended import adjacent, centre_triplets
+from baselines.extended import adjacent, centre_triplets, reaction_velocity
 from baselines.potentials import dgamma_dbeta, dpsi_dbeta
 from baselines.protocol import ObservationController, ObsView, read_view, register
 from baselines.sequential import DEFAULT_LAMBDA, sequential_gate
 from swarm_env.config import EnvConfig
-from swarm_env.geometry import rot_cw
 from swarm_env.links import CONFINED, DISPERSING, NEW
 from swarm_env.metrics import TARGET_ANGLE
 from swarm_env.observations import ObservationLayout
@@ -289,10 +287,8 @@ class LatticeController(ObservationController):
             gate = nearer_side(np.abs(view.hop_theta), gate, far, self.closing)
             active = nearer_side(np.abs(theta), active, far, self.closing)
         ends = compactness_velocity(view.nbr_rel, view.hop_theta, gate, self.gain)
-        # The centre takes minus the force on its ends (baselines.extended.reaction_velocity), for
-        # the same triplets the ends act on.
-        c = np.where(active, chi(theta, self.gain), 0.0)
-        return ends + np.einsum("ns,nsd->nd", c.sum(axis=-1), rot_cw(view.nbr_rel))
+        # The centre takes minus the force on its ends, for the same triplets the ends act on.
+        return ends + reaction_velocity(view, self.gain, (theta, active))
 
     def margins(self, view: ObsView) -> np.ndarray:
         """(N,) smallest margin (m) of each robot's CONFINED and DISPERSING links (inf: none)."""

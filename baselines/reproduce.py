@@ -284,11 +284,7 @@ def beyond_table(rows: Sequence[dict[str, Any]]) -> str:
     for r in rows:
         lo, hi = r["in_G_ci"]
         cells = [
-            _scenario_cell(r),
-            r["n_agents"],
-            "faithful `sequential`" if r["controller"] == "sequential" else f"`{r['controller']}`",
-            _fmt(r.get("budget"), "d"),
-            r["seeds"],
+            *_cell_key(r),
             f"{r['in_G']:.2f} [{lo:.2f}, {hi:.2f}]",
             f"{r['compactness']:.3f} ± {r['compactness_ci']:.3f}",
             r["links_lost_total"],
@@ -304,6 +300,18 @@ def beyond_table(rows: Sequence[dict[str, Any]]) -> str:
 
 START_FILTERS: dict[str, str] = {"no_k4": "no 4 mutually linked robots at the start"}
 """Labels of the start filters a recorded cell may carry (``benchmarks/beyond_the_paper.py``)."""
+
+
+def _cell_key(row: dict[str, Any]) -> list[Any]:
+    """The leading cells of an :func:`aggregate` row: scenario, N, controller, budget, runs."""
+    name = row["controller"]
+    return [
+        _scenario_cell(row),
+        row["n_agents"],
+        "faithful `sequential`" if name == "sequential" else f"`{name}`",
+        _fmt(row.get("budget"), "d"),
+        row["seeds"],
+    ]
 
 
 def _scenario_cell(row: dict[str, Any]) -> str:
@@ -396,11 +404,7 @@ def extended_table(rows: Sequence[dict[str, Any]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for r in rows:
         cells = [
-            _scenario_cell(r),
-            r["n_agents"],
-            "faithful `sequential`" if r["controller"] == "sequential" else f"`{r['controller']}`",
-            _fmt(r.get("budget"), "d"),
-            r["seeds"],
+            *_cell_key(r),
             *(format(r[key], spec) for key, _, spec in EXTENDED_COLUMNS),
             f"{r['converged']}/{r['seeds']}",
             _fmt(r["converge_time_s"], ".0f"),

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 import swarm_env
-from baselines.claims import formation_outcome, has_k4
+from baselines.claims import formation_outcome, has_k4, in_band_triangle
 
 RESULTS = Path(__file__).parent / "results" / "beyond_the_paper.jsonl"
 TUNING_SEEDS: tuple[int, ...] = tuple(range(1000, 1040))
@@ -150,8 +150,7 @@ def left_out(final_positions: list, d1: float, eta: float, d2: float) -> tuple[i
     q = np.asarray(final_positions)
     dist = np.linalg.norm(q[:, None] - q[None], axis=-1)
     np.fill_diagonal(dist, np.inf)
-    band = ((dist > d1 - eta) & (dist < d1 + eta)).astype(np.int64)
-    in_triangle = ((band @ band) * band).any(axis=1)
+    in_triangle = in_band_triangle(q)
     short = ((dist <= d1 - eta) & (dist <= d2)).any(axis=1)
     return int((~in_triangle).sum()), int((~in_triangle & short).sum())
 

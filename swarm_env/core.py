@@ -478,19 +478,16 @@ def step(
     velocities = config.max_speed * actions
     positions = transition(config, state.positions, velocities)
     radius = state.radius(config)
+    prev_protected = links.protected(state.link_phase, state.link_initial)
     guarded = None
     if config.barrier_guard:
         positions, guarded = guard_step(
-            state.positions, positions, state.link_ids,
-            links.protected(state.link_phase, state.link_initial),
+            state.positions, positions, state.link_ids, prev_protected,
             state.link_phase == links.CONFINED, d1=config.d1, eta=config.eta, d2=radius,
         )
     sensed = sense(config, positions, state.relay_positions, spec.relay_ranges, state, radius)
     prev_robot = (state.link_ids >= 0) & (state.link_ids < positions.shape[1])
-    lost: LostLinks = lost_links(
-        positions, state.link_ids, prev_robot,
-        links.protected(state.link_phase, state.link_initial), radius,
-    )
+    lost: LostLinks = lost_links(positions, state.link_ids, prev_robot, prev_protected, radius)
     potential = potentials(sensed.table, sensed.band, sensed.protected, config.d1, config.eta)
     new_state = _advance(state, positions, sensed, potential, lost, alive)
     metrics = step_metrics(
