@@ -38,6 +38,19 @@ OBSERVATION_KINDS: tuple[str, ...] = ("two_hop", "local")
 K = 8), everything the paper's sequential law reads. ``local``: the neighbourhood and a few
 summaries each neighbour reports (96 floats at K = 8), sized for learners
 (:class:`swarm_env.observations.ObservationLayout`)."""
+INFOS_MODES: tuple[str, ...] = ("full", "team", "none")
+"""What each step's ``infos`` carry (see :attr:`EnvConfig.infos`)."""
+TEAM_INFOS = "team"
+"""The :data:`INFOS_MODES` entry that reports the team metrics only."""
+NO_INFOS = "none"
+"""The :data:`INFOS_MODES` entry that reports nothing."""
+FAILED_AGENTS_MODES: tuple[str, ...] = ("leave", "masked")
+"""What a failed robot is to the agent API (see :attr:`EnvConfig.failed_agents`)."""
+MASKED_AGENTS = "masked"
+"""The :data:`FAILED_AGENTS_MODES` entry that keeps failed robots in ``env.agents``."""
+ACTIVE_KEY = "active"
+"""``infos`` key saying which robots have not failed: per agent under
+``failed_agents="masked"``, and the batch engine's (B, N) bool mask."""
 
 
 @dataclass(frozen=True)
@@ -195,6 +208,27 @@ class EnvConfig:
     step: the fields that neighbour reports (the ``hop_*`` rows and its pair links in
     ``two_hop``; ``nbr_shared``, ``nbr_degree``, ``nbr_band_*`` in ``local``) read empty for that
     step. The link memory survives. 0 turns it off."""
+    infos: str = "full"
+    """What each step's ``infos`` carry, one of :data:`INFOS_MODES`. ``"full"``: every live
+    robot's dict holds its weighted reward terms ``reward/<term>``, the team metrics
+    ``metric/<name>`` (:data:`swarm_env.metrics.STEP_METRICS`) and its own ``metric/degree``.
+    ``"team"``: the team metrics only, ``metric/<name>`` as flat float entries, in one dict that
+    every live robot's entry is (the same object, built once per step, so do not mutate it):
+    flat so that wrappers turning each info value into a tensor (TorchRL's
+    ``PettingZooWrapper``) read it, per agent so that PettingZoo's API checks pass. ``"none"``:
+    every live robot's dict is empty ``{}``. The batch engine's info arrays follow the same
+    choice, keeping its auto-reset keys (``final_obs``, ``final_info``, their masks and
+    ``active``). Rewards, terminations and :meth:`metrics` are unaffected."""
+    failed_agents: str = "leave"
+    """What a failed robot (``failure_rate``) is to the agent API, one of
+    :data:`FAILED_AGENTS_MODES`. ``"leave"``: it reports ``terminated`` once and leaves
+    ``env.agents`` (PettingZoo's agents-leave convention). ``"masked"``, for wrappers that assume
+    a fixed agent set (TorchRL, skrl): it stays in ``env.agents`` until the episode ends, its
+    observation, reward and reward terms are zeros from the step it fails on, its terminations
+    stay False until the episode ends, its actions are checked and ignored, and every robot's
+    info holds ``"active"`` (False once failed) whatever ``infos`` says. The batch engine zeroes
+    the failed robots' observation rows and rewards alike. The world is the same either way: the
+    failed robot stays a static obstacle."""
     reward: RewardConfig = field(default_factory=RewardConfig)
     """Reward weights."""
 
@@ -250,6 +284,16 @@ class EnvConfig:
                 f"observation must be one of {OBSERVATION_KINDS}, got {self.observation!r}"
             )
         self._check_faults()
+        if self.infos not in INFOS_MODES:
+            raise ValueError(
+                f"infos must be one of {INFOS_MODES}, got {self.infos!r}; 'full' (the default) "
+                "keeps every reward term and metric"
+            )
+        if self.failed_agents not in FAILED_AGENTS_MODES:
+            raise ValueError(
+                f"failed_agents must be one of {FAILED_AGENTS_MODES}, got {self.failed_agents!r}; "
+                "'masked' keeps failed robots in env.agents"
+            )
         if self.enforce_step_rule and not 2 * self.max_speed * self.dt < self.eta - self.switch_tol:
             raise ValueError(
                 f"2 * max_speed * dt must be smaller than eta - switch_tol (a step must not carry "

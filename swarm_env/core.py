@@ -13,11 +13,13 @@ state and outcome (``tests/test_kernels.py``).
 
 from __future__ import annotations
 
+import math
 import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
 from functools import cached_property
 
+import gymnasium
 import numpy as np
 
 from swarm_env import faults, kernels, links
@@ -33,7 +35,14 @@ from swarm_env.geometry import (
     two_hop,
 )
 from swarm_env.metrics import Band, LostLinks, band_of, lost_links, step_metrics
-from swarm_env.observations import ObservationLayout, build_local_observations, build_observations
+from swarm_env.observations import (
+    PHASES,
+    Field,
+    ObservationLayout,
+    build_local_observations,
+    build_observations,
+    one_hot_phase,
+)
 from swarm_env.rewards import compute_rewards, formation_value, potentials
 from swarm_env.scenarios import Relay, Scenario, custom_scenario, make_scenario, make_scenarios
 from swarm_env.spatial import neighbor_table_auto
@@ -142,6 +151,7 @@ class Spec:
     relay_names: tuple[str, ...]
     relay_ranges: np.ndarray  # (R,) relay ranges (m)
     layout: ObservationLayout
+    state_layout: StateLayout
 
 
 def make_spec(config: EnvConfig) -> Spec:
@@ -155,6 +165,9 @@ def make_spec(config: EnvConfig) -> Spec:
         relay_names=tuple(r.name for r in probe.relays),
         relay_ranges=ranges,
         layout=make_layout(config, ranges),
+        state_layout=StateLayout(
+            n_agents=probe.n_agents, n_relays=len(probe.relays), radius_bound=config.max_d2
+        ),
     )
 
 
@@ -164,6 +177,127 @@ def make_layout(config: EnvConfig, relay_ranges: np.ndarray) -> ObservationLayou
     return ObservationLayout(
         max_neighbors=config.max_neighbors, position_bound=bound, kind=config.observation
     )
+
+
+# -- global state ---------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class StateLayout:
+    """Layout of the global state (``env.state()``) for N robots and R relays, float32.
+
+    What a centralised critic needs and a robot's observation lacks: every position in the world
+    frame, the link memory of every ordered robot pair (the paper's switching instants, kept as
+    env state), which robots are working, their sensing radii and the episode clock. Entry
+    ``[i, j]`` of a ``link_*`` field is robot i's memory of its link to robot j (all zeros when j
+    is not in i's neighbour table; the diagonal is always zero). Read fields by name with
+    :meth:`get`, never by slicing with literals.
+
+    Args:
+        n_agents: robots N.
+        n_relays: relays R.
+        radius_bound: the largest sensing radius a robot can have (m): ``EnvConfig.max_d2``.
+    """
+
+    n_agents: int
+    n_relays: int
+    radius_bound: float
+
+    @cached_property
+    def fields(self) -> tuple[Field, ...]:
+        """The fields, in storage order."""
+        n, r, n_ph = self.n_agents, self.n_relays, len(PHASES)
+        return (
+            Field("robot_pos", (n, 2), -math.inf, math.inf,
+                  "robot positions q_i in the world frame (m); the world has no walls"),
+            Field("relay_pos", (r, 2), -math.inf, math.inf, "static relay positions (m)"),
+            Field("link_phase", (n, n, n_ph), 0.0, 1.0,
+                  "one-hot phase DISPERSING/CONFINED/NEW of robot i's link to robot j"),
+            Field("link_protected", (n, n), 0.0, 1.0,
+                  "1 if i's link to j is protected (held since reset or CONFINED)"),
+            Field("alive", (n,), 0.0, 1.0, "1 if robot i has not failed (failure_rate)"),
+            Field("radius", (n,), 0.0, self.radius_bound,
+                  "robot i's sensing radius (m): d2, or its draw under d2_spread"),
+            Field("step_fraction", (1,), 0.0, 1.0, "steps since reset / max_steps"),
+        )
+
+    @cached_property
+    def slices(self) -> dict[str, slice]:
+        """Flat slice of each field."""
+        out, start = {}, 0
+        for f in self.fields:
+            out[f.name] = slice(start, start + f.size)
+            start += f.size
+        return out
+
+    @cached_property
+    def shapes(self) -> dict[str, tuple[int, ...]]:
+        """Shape of each field."""
+        return {f.name: f.shape for f in self.fields}
+
+    @cached_property
+    def size(self) -> int:
+        """Length of the flat state vector: 4 N^2 + 4 N + 2 R + 1."""
+        return sum(f.size for f in self.fields)
+
+    def get(self, state: np.ndarray, name: str) -> np.ndarray:
+        """Field ``name`` of ``state`` of shape (..., size), reshaped to (..., *shape)."""
+        if name not in self.slices:
+            raise KeyError(f"unknown state field {name!r}; fields: {', '.join(self.slices)}")
+        state = np.asarray(state)
+        if state.shape[-1] != self.size:
+            raise ValueError(
+                f"state has last dimension {state.shape[-1]}, expected {self.size} for this "
+                "layout"
+            )
+        return state[..., self.slices[name]].reshape(state.shape[:-1] + self.shapes[name])
+
+    def space(self) -> gymnasium.spaces.Box:
+        """The state space (bounds per field)."""
+        low = np.concatenate([np.full(f.size, f.low, np.float32) for f in self.fields])
+        high = np.concatenate([np.full(f.size, f.high, np.float32) for f in self.fields])
+        return gymnasium.spaces.Box(low=low, high=high, dtype=np.float32)
+
+    def describe(self) -> str:
+        """A markdown table of the layout (used in the docs)."""
+        rows = ["| field | shape | offset | meaning |", "|---|---|---|---|"]
+        for f in self.fields:
+            rows.append(f"| `{f.name}` | {f.shape} | {self.slices[f.name].start} | {f.doc} |")
+        return "\n".join(rows)
+
+
+def link_matrices(state: SwarmState) -> tuple[np.ndarray, np.ndarray]:
+    """The link memory per ordered robot pair: (B, N, N, 3) one-hot phases and (B, N, N) bool
+    protected flags; entry [b, i, j] is robot i's memory of its link to robot j."""
+    batch, n = state.alive.shape
+    ids = state.link_ids
+    robot = (ids >= 0) & (ids < n)
+    # Relay and empty slots scatter into a spare column n, dropped below.
+    columns = np.where(robot, ids, n)
+    rows = np.arange(batch)[:, None, None], np.arange(n)[None, :, None]
+    phase = np.zeros((batch, n, n + 1, len(PHASES)), np.float32)
+    phase[(*rows, columns)] = one_hot_phase(state.link_phase)
+    protected = np.zeros((batch, n, n + 1), bool)
+    protected[(*rows, columns)] = links.protected(state.link_phase, state.link_initial) & robot
+    return phase[:, :, :n], protected[:, :, :n]
+
+
+def global_state(spec: Spec, state: SwarmState) -> np.ndarray:
+    """(B, S) float32 global state of every copy, laid out by ``spec.state_layout``."""
+    layout = spec.state_layout
+    batch = state.steps.shape[0]
+    phase, protected = link_matrices(state)
+    values = {
+        "robot_pos": state.positions,
+        "relay_pos": state.relay_positions,
+        "link_phase": phase,
+        "link_protected": protected,
+        "alive": state.alive,
+        "radius": state.radii,
+        "step_fraction": state.steps / spec.config.max_steps,
+    }
+    out = np.empty((batch, layout.size), np.float32)
+    for name, sl in layout.slices.items():
+        out[:, sl] = np.reshape(values[name], (batch, -1))
+    return out
 
 
 RESET_OPTIONS: tuple[str, ...] = ("positions",)
@@ -330,6 +464,22 @@ def splice(state: SwarmState, start: SwarmState, copies: np.ndarray) -> SwarmSta
     pairs = np.concatenate([state.dropped_pairs[kept], renumbered])
     rows["dropped_pairs"] = pairs[np.lexsort(pairs.T[::-1])] if pairs.size else pairs
     return replace(state, **rows)
+
+
+def take(state: SwarmState, copies: np.ndarray) -> SwarmState:
+    """The copies ``copies`` of ``state``, in that order, as a state of ``len(copies)`` copies."""
+    copies = np.asarray(copies, dtype=np.int64)
+    rows = {
+        f.name: getattr(state, f.name)[copies]
+        for f in fields(SwarmState)
+        if f.name != "dropped_pairs"
+    }
+    position = np.full(state.steps.shape[0], -1, np.int64)
+    position[copies] = np.arange(copies.shape[0])
+    pairs = state.dropped_pairs[np.isin(state.dropped_pairs[:, 0], copies)].copy()
+    pairs[:, 0] = position[pairs[:, 0]]
+    rows["dropped_pairs"] = pairs[np.lexsort(pairs.T[::-1])] if pairs.size else pairs
+    return SwarmState(**rows)
 
 
 def terminal(
@@ -520,6 +670,23 @@ def step(
         failed=failed,
     )
     return new_state, outcome
+
+
+def mask_failed(outcome: Outcome, alive: np.ndarray) -> Outcome:
+    """``outcome`` with the failed robots' observations, rewards and reward terms zeroed
+    (``EnvConfig.failed_agents="masked"``); ``alive`` is the (B, N) mask after the step.
+
+    The observations are zeroed in place: they are the step's own array (or the caller's
+    buffer); rewards and terms are new arrays.
+    """
+    if alive.all():
+        return outcome
+    outcome.obs[~alive] = 0.0
+    return replace(
+        outcome,
+        rewards=np.where(alive, outcome.rewards, 0.0),
+        terms={name: np.where(alive, value, 0.0) for name, value in outcome.terms.items()},
+    )
 
 
 def _step_compiled(

@@ -11,7 +11,14 @@ import numpy as np
 from pettingzoo import ParallelEnv
 
 from swarm_env import core, faults
-from swarm_env.config import EnvConfig, make_config
+from swarm_env.config import (
+    ACTIVE_KEY,
+    MASKED_AGENTS,
+    NO_INFOS,
+    TEAM_INFOS,
+    EnvConfig,
+    make_config,
+)
 from swarm_env.metrics import STEP_METRICS, graph_metrics
 from swarm_env.scenarios import custom_scenario
 
@@ -90,6 +97,34 @@ class CompactFormationEnv(ParallelEnv):
     protected links, those held since reset or CONFINED, that broke; ``new_links_dropped``: NEW
     links that appeared and broke, once per pair) and the rest; :meth:`metrics` adds the graph
     metrics (algebraic connectivity, connectivity, hops from the base, coverage).
+    ``infos="team"`` (:class:`swarm_env.config.EnvConfig`) keeps the team metrics only, as flat
+    ``metric/<name>`` floats in one dict that is every live robot's entry (the same object, built
+    once per step: read it, do not mutate it); ``infos="none"`` gives every live robot an empty
+    dict. Both skip building the per-robot dicts; rewards and :meth:`metrics` are unchanged.
+
+    ## State
+    :meth:`state` is a flat ``float32`` vector in :attr:`state_space` for centralised critics,
+    laid out by :attr:`state_layout` (:class:`swarm_env.core.StateLayout`); read fields by name
+    with ``env.state_layout.get(state, name)``. With N robots and R relays (4 N^2 + 4 N + 2 R + 1
+    floats: 81 at N = 4 without relays, 85 for Case 1's four robots and two relays, 225 at
+    N = 7):
+
+    | field | shape | bounds | meaning |
+    |---|---|---|---|
+    | ``robot_pos`` | (N, 2) | unbounded | robot positions q_i, world frame (m) |
+    | ``relay_pos`` | (R, 2) | unbounded | static relay positions (m) |
+    | ``link_phase`` | (N, N, 3) | [0, 1] | one-hot phase DISPERSING / CONFINED / NEW of link i-j |
+    | ``link_protected`` | (N, N) | [0, 1] | link i-j is protected (held since reset or CONFINED) |
+    | ``alive`` | (N,) | [0, 1] | robot i has not failed |
+    | ``radius`` | (N,) | [0, d2 (1 + d2_spread)] | robot i's sensing radius (m) |
+    | ``step_fraction`` | (1,) | [0, 1] | steps since reset / ``max_steps`` |
+
+    Entry [i, j] of a ``link_*`` field is robot i's memory of its link to robot j, the link
+    memory the observations' phases come from; it is zero when j is not in i's neighbour table
+    (out of range, or beyond its ``max_neighbors`` slots) and on the diagonal. Every link in the
+    table has exactly one phase, so a row of ``link_phase`` sums to i's robot links. The world
+    has no walls, so positions are unbounded. After a failure the failed robot's row stays (it
+    is still sensed); ``alive`` says it no longer acts.
 
     ## Starting state
     The configured scenario (:mod:`swarm_env.scenarios`): the paper's Cases 1–5, ``random_cluster``,
@@ -102,7 +137,10 @@ class CompactFormationEnv(ParallelEnv):
     draws each robot's sensing radius at reset, a link needing both robots in range;
     ``failure_rate`` makes robots fail: a failing robot stops, reports ``terminated`` once and
     leaves ``agents``, staying in the world as a static obstacle that sends no reports (an
-    action given for it is checked, then ignored; ``metric/failed_agents`` counts them);
+    action given for it is checked, then ignored; ``metric/failed_agents`` counts them).
+    ``failed_agents="masked"`` keeps the agent set fixed for wrappers that need it: a failed
+    robot stays in ``agents`` until the episode ends with zero observation and reward,
+    terminations False until then, and ``infos[agent]["active"]`` False;
     ``message_loss`` drops each neighbour's one-hop report with that probability per step.
     Every draw comes from the env's generator, so seeded episodes replay exactly.
 
@@ -148,8 +186,11 @@ class CompactFormationEnv(ParallelEnv):
         self.layout = self.spec.layout
         self._observation_space = self.layout.space()
         self._action_space = gymnasium.spaces.Box(-1.0, 1.0, (2,), np.float32)
-        n_nodes = self.n_agents + len(self.relay_names)
-        self.state_space = gymnasium.spaces.Box(-np.inf, np.inf, (2 * n_nodes,), np.float64)
+        # PettingZoo's conventional dicts, holding the very objects the methods return.
+        self.observation_spaces = dict.fromkeys(self.possible_agents, self._observation_space)
+        self.action_spaces = dict.fromkeys(self.possible_agents, self._action_space)
+        self.state_layout = self.spec.state_layout
+        self.state_space = self.state_layout.space()
         self._state: core.SwarmState | None = None
         self._outcome: core.Outcome | None = None
         self._human_figure: Any = None
@@ -217,8 +258,10 @@ class CompactFormationEnv(ParallelEnv):
             raise RuntimeError("the episode has ended; call reset()")
         action_array = self._action_array(actions)
         draws = faults.draw_step(self.config, [self._rng], self.n_agents)
-        self._state, self._outcome = core.step(self.spec, self._state, action_array, draws=draws)
-        out = self._outcome
+        self._state, out = core.step(self.spec, self._state, action_array, draws=draws)
+        if self._masked:
+            out = core.mask_failed(out, self._state.alive)
+        self._outcome = out
         terminated, truncated = bool(out.terminated[0]), bool(out.truncated[0])
         rewards = dict(zip(self.agents, self._live_values(out.rewards[0]), strict=True))
         terminations = dict.fromkeys(self.agents, terminated)
@@ -226,7 +269,7 @@ class CompactFormationEnv(ParallelEnv):
         obs, infos = self._obs_dict(), self._infos()
         if terminated or truncated:
             self.agents = []
-        elif out.failed is not None and out.failed.any():
+        elif out.failed is not None and out.failed.any() and not self._masked:
             # Robots that failed this step report it once, then leave the episode.
             for i in np.flatnonzero(out.failed[0]):
                 terminations[self.possible_agents[i]] = True
@@ -237,11 +280,14 @@ class CompactFormationEnv(ParallelEnv):
         return obs, rewards, terminations, truncations, infos
 
     def state(self) -> np.ndarray:
-        """Global state for centralised critics: robot then relay positions, flattened (m)."""
+        """Global state for centralised critics, (S,) float32 in :attr:`state_space`.
+
+        Laid out by :attr:`state_layout` (:class:`swarm_env.core.StateLayout`; see the class
+        docstring's table); read fields by name with ``env.state_layout.get(state, name)``.
+        """
         if self._state is None:
             raise RuntimeError("call reset() before state()")
-        s = self._state
-        return np.concatenate([s.positions[0].ravel(), s.relay_positions[0].ravel()])
+        return core.global_state(self.spec, self._state)[0]
 
     def metrics(self) -> dict[str, Any]:
         """All metrics of the current state: the per-step ones and the graph ones (on demand)."""
@@ -410,18 +456,37 @@ class CompactFormationEnv(ParallelEnv):
         return {agent: obs[i] for agent, i in zip(self.agents, rows, strict=True)}
 
     def _infos(self) -> dict[str, dict[str, Any]]:
-        """Each live robot's info dict: its reward terms, the team metrics, its degree.
+        """Each live robot's info dict, as ``config.infos`` says (:attr:`EnvConfig.infos`).
 
-        The team metrics are read once per step into a template that every robot's dict is a
-        copy of (a C-level copy of references: the values are shared, not rebuilt per robot);
-        only the robot's own entries are then set.
+        ``"full"``: its reward terms, the team metrics, its degree. The team metrics are read
+        once per step into a template that every robot's dict is a copy of (a C-level copy of
+        references: the values are shared, not rebuilt per robot); only the robot's own entries
+        are then set. ``"team"``: one dict of the team metrics, the same object for every robot.
+        ``"none"``: an empty dict per robot. Under ``failed_agents="masked"`` each dict also
+        holds ``"active"`` (``"team"`` then shares one dict per value of it).
         """
         out = self._outcome
+        # Under failed_agents="masked" every agent is live until the episode ends.
+        active = self._state.alive[0].tolist() if self._masked else None
+        if self.config.infos == NO_INFOS:
+            if active is None:
+                return {agent: {} for agent in self.agents}
+            pairs = zip(self.agents, active, strict=True)
+            return {agent: {ACTIVE_KEY: alive} for agent, alive in pairs}
+        if self.config.infos == TEAM_INFOS:
+            # One dict, shared by every robot's entry: the team metrics are read once.
+            team = {self._metric_key(name): value[0].item() for name, value in out.metrics.items()}
+            if active is None:
+                return dict.fromkeys(self.agents, team)
+            shared = {alive: {**team, ACTIVE_KEY: alive} for alive in (True, False)}
+            return {agent: shared[alive] for agent, alive in zip(self.agents, active, strict=True)}
         template = {key: None for key in self._term_keys}
         template.update(
             (self._metric_key(name), value[0].item()) for name, value in out.metrics.items()
         )
         template["metric/degree"] = None
+        if active is not None:
+            template[ACTIVE_KEY] = None
         columns = [v[0].tolist() for v in out.terms.values()]
         degree = out.table.degree[0].tolist()
         live = self._live_rows()
@@ -433,8 +498,14 @@ class CompactFormationEnv(ParallelEnv):
             for key, column in zip(term_keys, columns, strict=True):
                 info[key] = column[i]
             info["metric/degree"] = degree[i]
+            if active is not None:
+                info[ACTIVE_KEY] = active[i]
             infos[agent] = info
         return infos
+
+    @property
+    def _masked(self) -> bool:
+        return self.config.failed_agents == MASKED_AGENTS
 
     @property
     def _term_keys(self) -> tuple[str, ...]:
@@ -472,6 +543,11 @@ def env(render_mode: str | None = None, **config: Any) -> Any:
     par = parallel_env(render_mode=render_mode, **config)
 
     class CheckedAEC(BaseWrapper):
+        # The ParallelEnv's dicts themselves: PettingZoo's converter rebuilds them per read,
+        # with a deprecation warning.
+        observation_spaces = par.observation_spaces
+        action_spaces = par.action_spaces
+
         def step(self, action: Any) -> None:
             agent = self.agent_selection
             if action is not None and not (self.terminations[agent] or self.truncations[agent]):

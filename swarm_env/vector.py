@@ -14,7 +14,14 @@ import gymnasium
 import numpy as np
 
 from swarm_env import core, faults
-from swarm_env.config import EnvConfig, make_config
+from swarm_env.config import (
+    ACTIVE_KEY,
+    MASKED_AGENTS,
+    NO_INFOS,
+    TEAM_INFOS,
+    EnvConfig,
+    make_config,
+)
 from swarm_env.metrics import graph_metrics
 from swarm_env.scenarios import custom_scenario
 
@@ -23,11 +30,11 @@ FINAL_OBS_KEY = "final_obs"
 FINAL_INFO_KEY = "final_info"
 """``infos`` key of the infos of the step that ended those episodes."""
 MASK_PREFIX = "_"
-"""Prefix of the (B,) bool mask that goes with ``final_obs`` / ``final_info`` (Gymnasium's)."""
-ACTIVE_KEY = "active"
-"""``infos`` key of the (B, N) bool mask of the robots that have not failed (only with
-``failure_rate > 0``): a failed robot's actions are ignored and its rows are a static
-obstacle's."""
+"""Prefix of the (B,) bool mask that goes with ``final_obs`` / ``final_info`` /
+``final_state`` (Gymnasium's)."""
+FINAL_STATE_KEY = "final_state"
+"""``infos`` key of the last global states (:meth:`BatchEnv.state` rows) of the episodes that
+ended this step, for a centralised critic's bootstrap."""
 ACTION_DIM: int = 2
 """A robot's action: a planar velocity."""
 
@@ -52,17 +59,28 @@ class BatchEnv:
     ``reset`` -> ``(obs, infos)``; ``step`` -> ``(obs, rewards, terminated, truncated, infos)``
     with ``rewards`` (B, N) float64 and ``terminated`` / ``truncated`` (B,) bool. ``infos`` is a
     dict of arrays with the ParallelEnv's keys: ``"reward/<term>"`` (B, N), ``"metric/<name>"``
-    (B,) for the team metrics and ``"metric/degree"`` (B, N). Each step's ``obs`` is a new array
-    unless the caller passes its own buffer as ``step(actions, out=buffer)``.
+    (B,) for the team metrics and ``"metric/degree"`` (B, N); ``EnvConfig.infos="team"`` keeps
+    the team metrics only and ``"none"`` none of these (the auto-reset keys below and ``active``
+    stay). With ``failure_rate > 0`` (or ``failed_agents="masked"``), ``infos["active"]`` is the
+    (B, N) bool mask of the robots that have not failed; under ``failed_agents="masked"`` their
+    ``obs`` rows, rewards and reward terms are zeros, as in the ParallelEnv. Each step's ``obs`` is
+    a new array unless the caller passes its own buffer as ``step(actions, out=buffer)``.
+
+    ## Global state
+    :meth:`state` gives the (B, S) float32 global state for a centralised critic, row b being
+    the ParallelEnv's ``state()`` of copy b (fields by name: ``state_layout.get(state, name)``;
+    one row's space: ``single_state_space``).
 
     ## Auto-reset (Gymnasium's "same-step" mode)
     A copy whose episode ends (terminated or truncated) is reset inside the same ``step``: its row
     of ``obs`` and ``infos`` is already the first of its next episode, while ``rewards``,
     ``terminated`` and ``truncated`` belong to the step that ended the old one. That step's own
     outputs are then under ``infos["final_obs"]`` (a (B,) object array holding the (N, D) final
-    observation of each ended copy, ``None`` elsewhere) and ``infos["final_info"]`` (the step's
-    infos, a dict of (B, ...) arrays), with (B,) bool masks ``infos["_final_obs"]`` and
-    ``infos["_final_info"]``. These four keys appear only on steps where some copy ended.
+    observation of each ended copy, ``None`` elsewhere), ``infos["final_info"]`` (the step's
+    infos, a dict of (B, ...) arrays) and ``infos["final_state"]`` (the (S,) last global state of
+    each ended copy, ``None`` elsewhere), with (B,) bool masks ``infos["_final_obs"]``,
+    ``infos["_final_info"]`` and ``infos["_final_state"]``. These six keys appear only on steps
+    where some copy ended.
 
     ## Seeding
     ``reset(seed=s)`` gives copy b the generator ``np.random.default_rng(s + b)`` (a list gives
@@ -93,6 +111,8 @@ class BatchEnv:
         self.layout = self.spec.layout
         self.single_observation_space = self.layout.space()
         self.single_action_space = gymnasium.spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
+        self.state_layout = self.spec.state_layout
+        self.single_state_space = self.state_layout.space()
         self._rngs = [
             np.random.default_rng(s) for s in np.random.SeedSequence().spawn(self.num_envs)
         ]
@@ -150,13 +170,18 @@ class BatchEnv:
         action_array = self._check_actions(actions)
         draws = faults.draw_step(self.config, self._rngs, self.n_agents)
         state, result = core.step(self.spec, self._state, action_array, obs_out=out, draws=draws)
+        if self.config.failed_agents == MASKED_AGENTS:
+            result = core.mask_failed(result, state.alive)
         obs, infos = result.obs, self._info_arrays(result, state)
         done = result.terminated | result.truncated
         if done.any():
             copies = np.flatnonzero(done)
             final_obs = np.full(self.num_envs, None, dtype=object)
-            for b, rows in zip(copies, obs[copies], strict=True):
+            final_state = np.full(self.num_envs, None, dtype=object)
+            ended_states = core.global_state(self.spec, core.take(state, copies))
+            for b, rows, row in zip(copies, obs[copies], ended_states, strict=True):
                 final_obs[b] = rows
+                final_state[b] = row
             final_info = infos
             start, first = self._reset_copies(copies, None)
             state = core.splice(state, start, copies)
@@ -169,8 +194,21 @@ class BatchEnv:
             infos[MASK_PREFIX + FINAL_OBS_KEY] = done
             infos[FINAL_INFO_KEY] = final_info
             infos[MASK_PREFIX + FINAL_INFO_KEY] = done
+            infos[FINAL_STATE_KEY] = final_state
+            infos[MASK_PREFIX + FINAL_STATE_KEY] = done
         self._state = state
         return obs, result.rewards, result.terminated, result.truncated, infos
+
+    def state(self) -> np.ndarray:
+        """(B, S) float32 global state of every copy, row b in :attr:`single_state_space`.
+
+        Row b is what ``CompactFormationEnv.state()`` returns for copy b (the same layout,
+        :attr:`state_layout`); after an auto-reset, the new episode's start (the ended episode's
+        last state is in ``infos["final_state"]``).
+        """
+        if self._state is None:
+            raise RuntimeError("call reset() before state()")
+        return core.global_state(self.spec, self._state)
 
     def graph_metrics(self, copy: int) -> dict[str, Any]:
         """The on-demand graph metrics (algebraic connectivity, hops, coverage) of copy ``copy``."""
@@ -207,8 +245,10 @@ class BatchEnv:
         )
 
     def _info_arrays(self, out: core.Outcome, state: core.SwarmState) -> dict[str, np.ndarray]:
-        infos = _info_arrays(out)
-        if self.config.failure_rate > 0:
+        infos = _info_arrays(out, self.config.infos)
+        if self.config.failure_rate > 0 or self.config.failed_agents == MASKED_AGENTS:
+            # (B, N) bool, the robots that have not failed: a failed robot's actions are
+            # ignored and its rows are a static obstacle's.
             infos[ACTIVE_KEY] = state.alive
         return infos
 
@@ -263,9 +303,16 @@ class BatchEnv:
         return a
 
 
-def _info_arrays(out: core.Outcome) -> dict[str, np.ndarray]:
-    """The ParallelEnv's per-agent infos as arrays: reward terms, team metrics, degree."""
-    infos = {f"reward/{name}": value for name, value in out.terms.items()}
+def _info_arrays(out: core.Outcome, mode: str) -> dict[str, np.ndarray]:
+    """The ParallelEnv's per-agent infos as arrays, as ``mode`` (``EnvConfig.infos``) says:
+    ``"full"`` reward terms, team metrics and degree; ``"team"`` the team metrics; ``"none"``
+    nothing."""
+    if mode == NO_INFOS:
+        return {}
+    infos = {} if mode == TEAM_INFOS else {
+        f"reward/{name}": value for name, value in out.terms.items()
+    }
     infos.update({f"metric/{name}": value for name, value in out.metrics.items()})
-    infos["metric/degree"] = out.table.degree
+    if mode != TEAM_INFOS:
+        infos["metric/degree"] = out.table.degree
     return infos

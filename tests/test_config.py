@@ -262,3 +262,27 @@ def test_config_is_frozen() -> None:
 def test_sizes_and_scales_that_would_overflow_are_refused(fields: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         make_config(**fields)
+
+
+def test_infos_defaults_to_full() -> None:
+    assert EnvConfig().infos == "full"
+    assert config_defaults()["infos"] == "full"
+    assert make_config(infos="team").infos == "team"
+    assert make_config(infos="none").infos == "none"
+
+
+@pytest.mark.parametrize("value", ["Team", "all", "", None, 0])
+def test_unknown_infos_mode_is_named(value: object) -> None:
+    with _raises(ValueError, "infos must be one of ('full', 'team', 'none')", repr(value)):
+        make_config(infos=value)
+
+
+def test_failed_agents_defaults_to_leave() -> None:
+    assert EnvConfig().failed_agents == "leave"
+    assert make_config(failed_agents="masked").failed_agents == "masked"
+
+
+@pytest.mark.parametrize("value", ["mask", "stay", None])
+def test_unknown_failed_agents_mode_is_named(value: object) -> None:
+    with _raises(ValueError, "failed_agents must be one of ('leave', 'masked')", repr(value)):
+        make_config(failed_agents=value)

@@ -95,3 +95,36 @@ def test_max_cycles_and_max_steps_must_agree() -> None:
     with pytest.raises(ValueError, match="max_cycles=7.*max_steps=8"):
         swarm_env.parallel_env(max_cycles=7, max_steps=8)
 
+
+
+# Robots fail and leave inside the test's cycles, and episodes end and restart.
+INFOS_CONFIG: dict[str, Any] = {
+    "scenario": "random_cluster", "n_agents": 6, "failure_rate": 2.0, "max_steps": 40
+}
+
+
+@pytest.mark.parametrize("mode", ["team", "none"])
+def test_parallel_api_under_each_infos_mode(mode: str) -> None:
+    parallel_api_test(swarm_env.parallel_env(infos=mode, **INFOS_CONFIG), num_cycles=API_CYCLES)
+    parallel_seed_test(lambda: swarm_env.parallel_env(infos=mode, **INFOS_CONFIG))
+
+
+@pytest.mark.parametrize("mode", ["team", "none"])
+def test_aec_api_under_each_infos_mode(mode: str) -> None:
+    env = swarm_env.env(infos=mode, **INFOS_CONFIG)
+    api_test(env, num_cycles=AEC_CYCLES)
+    env.reset(seed=0)
+    infos = [env.last()[-1], *(env.infos[a] for a in env.agents)]
+    if mode == "none":
+        assert all(info == {} for info in infos)
+    else:
+        assert all(info is infos[0] and "metric/compactness" in info for info in infos)
+
+
+# A failed robot's observation is zeros by design; PettingZoo's api_test warns on it.
+@pytest.mark.filterwarnings("ignore:Observation numpy array is all zeros:UserWarning")
+@pytest.mark.parametrize("mode", ["full", "team", "none"])
+def test_api_with_masked_failed_agents(mode: str) -> None:
+    config = {**INFOS_CONFIG, "failed_agents": "masked", "infos": mode}
+    parallel_api_test(swarm_env.parallel_env(**config), num_cycles=API_CYCLES)
+    api_test(swarm_env.env(**config), num_cycles=AEC_CYCLES)

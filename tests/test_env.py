@@ -12,6 +12,7 @@ import random
 import re
 import subprocess
 import sys
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -23,6 +24,7 @@ import pytest
 import swarm_env
 from swarm_env import Relay, graph
 from swarm_env.env import CompactFormationEnv
+from swarm_env.metrics import STEP_METRICS
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 DETERMINISM_STEPS = 60
@@ -238,6 +240,27 @@ def test_spaces_are_cached() -> None:
     assert env.action_space("robot_3") is first_act
 
 
+def test_space_dicts_hold_the_methods_objects() -> None:
+    env = swarm_env.parallel_env(scenario="paper_case_2")
+    assert list(env.observation_spaces) == list(env.action_spaces) == env.possible_agents
+    for agent in env.possible_agents:
+        assert env.observation_spaces[agent] is env.observation_space(agent)
+        assert env.action_spaces[agent] is env.action_space(agent)
+
+
+def test_aec_space_dicts_are_the_parallel_envs_without_a_warning() -> None:
+    aec = swarm_env.env(scenario="paper_case_1")
+    par = aec.unwrapped
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        assert aec.observation_spaces is par.observation_spaces
+        assert aec.action_spaces is par.action_spaces
+        aec.reset(seed=0)
+        for agent in aec.possible_agents:
+            assert aec.observation_spaces[agent] is aec.observation_space(agent)
+            assert aec.action_spaces[agent] is aec.action_space(agent)
+
+
 def test_action_space_is_unit_box() -> None:
     space = swarm_env.parallel_env().action_space("robot_0")
     assert isinstance(space, gymnasium.spaces.Box)
@@ -267,10 +290,14 @@ def test_state_matches_state_space(name: str) -> None:
     env.reset(seed=0)
     state = env.state()
     assert state.shape == env.state_space.shape
+    assert state.dtype == env.state_space.dtype == np.float32
     assert env.state_space.contains(state)
     s = env.swarm_state
-    expected = np.concatenate([s.positions[0].ravel(), s.relay_positions[0].ravel()])
-    np.testing.assert_array_equal(state, expected)
+    layout = env.state_layout
+    np.testing.assert_array_equal(layout.get(state, "robot_pos"), s.positions[0].astype(np.float32))
+    np.testing.assert_array_equal(
+        layout.get(state, "relay_pos"), s.relay_positions[0].astype(np.float32)
+    )
 
 
 def test_calls_before_reset_are_rejected() -> None:
@@ -631,6 +658,51 @@ def test_infos_carry_reward_terms_and_metrics() -> None:
         assert "metric/degree" in info
         total = sum(info[f"reward/{t}"] for t in terms)
         assert rewards[agent] == pytest.approx(total, rel=1e-12, abs=1e-12)
+
+
+def _step_infos(**config: Any) -> tuple[CompactFormationEnv, dict[str, dict[str, Any]]]:
+    env = swarm_env.parallel_env(scenario="paper_case_1", **config)
+    env.reset(seed=0)
+    infos = env.step({a: np.array([0.1, 0.2]) for a in env.agents})[-1]
+    return env, infos
+
+
+def test_team_infos_are_one_shared_dict_of_the_team_metrics() -> None:
+    _, full = _step_infos()
+    env, team = _step_infos(infos="team")
+    assert set(team) == set(env.possible_agents)
+    shared = team["robot_0"]
+    assert all(info is shared for info in team.values())
+    assert list(shared) == [f"metric/{name}" for name in STEP_METRICS]
+    assert shared == {key: full["robot_0"][key] for key in shared}
+    assert all(type(value) is float or type(value) is int for value in shared.values())
+    _, reset_infos = env.reset(seed=0)
+    assert all(info is reset_infos["robot_0"] for info in reset_infos.values())
+
+
+def test_no_infos_are_an_empty_dict_per_agent() -> None:
+    env, infos = _step_infos(infos="none")
+    assert infos == {agent: {} for agent in env.possible_agents}
+    # Separate dicts: a wrapper that writes into one agent's info leaves the others alone.
+    assert len({id(info) for info in infos.values()}) == env.n_agents
+    assert env.reset(seed=0)[1] == {agent: {} for agent in env.possible_agents}
+
+
+@pytest.mark.parametrize("mode", ["team", "none"])
+def test_the_infos_switch_leaves_the_trajectory_alone(mode: str) -> None:
+    # Same observations, rewards, ends and metrics as the default: only the dicts change.
+    config = {"scenario": "random_cluster", "n_agents": 6, "max_steps": 20, "failure_rate": 1.0}
+    runs = []
+    for infos in ("full", mode):
+        env = swarm_env.parallel_env(infos=infos, **config)
+        env.reset(seed=4)
+        rng = np.random.default_rng(4)
+        trace = []
+        while env.agents:
+            obs, rew, term, trunc, _ = env.step(_random_actions(env, rng))
+            trace.append((obs, rew, term, trunc, env.metrics()))
+        runs.append(trace)
+    _assert_equal_nested(runs[0], runs[1])
 
 
 # -- imports and rendering --------------------------------------------------------------------

@@ -374,3 +374,89 @@ def test_batch_copies_replay_parallel_envs_with_failures() -> None:
                 ended += 1
                 env.reset()
     assert ended >= 3
+
+
+# -- failed_agents="masked" ---------------------------------------------------------------------
+MASKED = {**FAILING, "max_steps": 60, "failed_agents": "masked"}
+
+
+def test_masked_failed_robots_stay_with_zero_outputs_in_the_same_world() -> None:
+    # The same seeds and actions as "leave": the world and the live robots' outputs agree.
+    masked = swarm_env.parallel_env(**MASKED)
+    leave = swarm_env.parallel_env(**{**MASKED, "failed_agents": "leave"})
+    _, infos = masked.reset(seed=SEED)
+    leave.reset(seed=SEED)
+    assert all(info["active"] is True for info in infos.values())
+    rng = np.random.default_rng(4)
+    failed_seen = False
+    while masked.agents:
+        actions = {a: rng.uniform(-1, 1, 2) for a in masked.possible_agents}
+        live = list(leave.agents)
+        obs, rewards, terminations, truncations, infos = masked.step(actions)
+        l_obs, l_rewards, _, _, l_infos = leave.step({a: actions[a] for a in live})
+        assert np.array_equal(masked.swarm_state.positions, leave.swarm_state.positions)
+        ended = not masked.agents
+        assert not leave.agents if ended else masked.agents == masked.possible_agents
+        assert set(obs) == set(rewards) == set(infos) == set(masked.possible_agents)
+        alive = masked.swarm_state.alive[0]
+        for i, agent in enumerate(masked.possible_agents):
+            assert infos[agent]["active"] is bool(alive[i])
+            if not ended:  # a failed robot too: it is masked, not terminated
+                assert terminations[agent] is False and truncations[agent] is False
+            if alive[i]:
+                assert np.array_equal(obs[agent], l_obs[agent])
+                assert rewards[agent] == l_rewards[agent]
+                assert infos[agent] == {**l_infos[agent], "active": True}
+            else:
+                failed_seen = True
+                assert not obs[agent].any() and rewards[agent] == 0.0
+                assert all(v == 0.0 for k, v in infos[agent].items() if k.startswith("reward/"))
+                assert masked.observation_space(agent).contains(obs[agent])
+    assert failed_seen, "the rate should fail robots within the episode"
+
+
+@pytest.mark.parametrize("mode", ["team", "none"])
+def test_masked_infos_carry_active_under_every_infos_mode(mode: str) -> None:
+    env = swarm_env.parallel_env(**MASKED, infos=mode)
+    env.reset(seed=SEED)
+    while len(env.agents) and env.swarm_state.alive.all():
+        infos = env.step(_zero(env))[-1]
+    assert env.agents == env.possible_agents
+    alive = env.swarm_state.alive[0]
+    for i, agent in enumerate(env.possible_agents):
+        assert infos[agent]["active"] is bool(alive[i])
+        if mode == "none":
+            assert infos[agent] == {"active": bool(alive[i])}
+        else:
+            # One shared dict per value of the flag.
+            assert infos[agent] is infos[env.possible_agents[int(np.argmax(alive == alive[i]))]]
+            assert "metric/compactness" in infos[agent]
+
+
+def test_masked_batch_copies_replay_masked_parallel_envs() -> None:
+    config = {**MASKED, "max_steps": 30}
+    batch = BatchEnv(3, **config)
+    envs = [swarm_env.parallel_env(**config) for _ in range(3)]
+    batch.reset(seed=SEED)
+    for b, env in enumerate(envs):
+        env.reset(seed=SEED + b)
+    rng = np.random.default_rng(6)
+    ended = 0
+    for _ in range(70):
+        actions = rng.uniform(-1, 1, (3, batch.n_agents, 2))
+        obs, rewards, terminated, truncated, infos = batch.step(actions)
+        for b, env in enumerate(envs):
+            env_obs, env_rew, _, _, env_infos = env.step(
+                {a: actions[b, i] for i, a in enumerate(env.possible_agents)}
+            )
+            done = terminated[b] or truncated[b]
+            rows = infos["final_obs"][b] if done else obs[b]
+            step_infos = infos["final_info"] if done else infos
+            for i, agent in enumerate(env.possible_agents):
+                assert np.array_equal(rows[i], env_obs[agent])
+                assert rewards[b, i] == env_rew[agent]
+                assert step_infos[ACTIVE_KEY][b, i] == env_infos[agent]["active"]
+            if done:
+                ended += 1
+                env.reset()
+    assert ended >= 3

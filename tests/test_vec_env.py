@@ -367,3 +367,25 @@ def test_engines_write_observations_into_the_steps_own_array(
                 assert not np.shares_memory(info[TERMINAL_OBS_KEY], obs)
         previous = obs
         assert engines[0].single_observation_space.contains(obs[0])
+
+
+@pytest.mark.parametrize("mode", ["team", "none"])
+@pytest.mark.parametrize("full_infos", [False, True])
+def test_runs_under_each_infos_mode(mode: str, full_infos: bool) -> None:
+    # EnvConfig.infos thins the engine's info arrays; the adapter copies what is there.
+    config = {"scenario": "random_cluster", "n_agents": 4, "max_steps": 3, "infos": mode}
+    venv = SwarmVecEnv(BatchEnv(2, **config), full_infos=full_infos)
+    venv.seed(3)
+    venv.reset()
+    for _ in range(4):
+        _, _, done, infos = venv.step(np.zeros((venv.num_envs, 2), np.float32))
+        for d, info in zip(done, infos, strict=True):
+            assert TIME_LIMIT_KEY in info and (TERMINAL_OBS_KEY in info) == d
+            extra = set(info) - {TIME_LIMIT_KEY, TERMINAL_OBS_KEY}
+            if mode == "none" or not full_infos:
+                assert not extra, extra
+            else:  # the team metrics only
+                assert extra and all(k.startswith("metric/") for k in extra), extra
+                assert "metric/degree" not in extra
+    logged = venv.pop_log_terms()
+    assert (not logged) if mode == "none" else "metric/compactness" in logged

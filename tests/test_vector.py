@@ -11,7 +11,9 @@ import swarm_env
 from swarm_env import Relay
 from swarm_env.vector import BatchEnv
 
-FINAL_KEYS = {"final_obs", "_final_obs", "final_info", "_final_info"}
+FINAL_KEYS = {
+    "final_obs", "_final_obs", "final_info", "_final_info", "final_state", "_final_state"
+}
 # Short horizons so that every run crosses at least two auto-resets.
 EQUALITY_CASES: dict[str, dict[str, Any]] = {
     "random_cluster": {"scenario": "random_cluster", "n_agents": 6, "max_steps": 4},
@@ -118,10 +120,14 @@ def test_batch_equals_separate_parallel_envs(name: str) -> None:
                 assert infos["_final_obs"][b] and infos["_final_info"][b]
                 final = {k: v[b : b + 1] for k, v in infos["final_info"].items()}
                 _assert_row(infos["final_obs"][b][None], final, 0, env, env_obs, env_infos)
+                assert infos["_final_state"][b]
+                assert np.array_equal(infos["final_state"][b], env.state())
                 env_obs, env_infos = env.reset()
             elif "_final_obs" in infos:
                 assert not infos["_final_obs"][b] and infos["final_obs"][b] is None
+                assert infos["final_state"][b] is None
             _assert_row(obs, infos, b, env, env_obs, env_infos)
+        assert np.array_equal(batch.state(), np.stack([env.state() for env in envs]))
     assert resets >= N_COPIES, f"{name}: the run crossed only {resets} episode ends"
     if config.get("terminate_on_collision"):
         # Some copies end while others go on: the rows of the ended ones alone are replaced.
@@ -260,3 +266,26 @@ def test_graph_metrics_of_a_copy_match_the_parallel_env() -> None:
     assert {k: theirs[k] for k in mine} == mine
     with pytest.raises(IndexError, match="copy"):
         batch.graph_metrics(2)
+
+
+@pytest.mark.parametrize("failure_rate", [0.0, 1.0])
+def test_infos_switch_keeps_the_auto_reset_keys(failure_rate: float) -> None:
+    config = {"scenario": "paper_case_1", "max_steps": 2, "failure_rate": failure_rate}
+    full, team, none = (BatchEnv(2, infos=mode, **config) for mode in ("full", "team", "none"))
+    outs = [engine.reset(seed=0)[1] for engine in (full, team, none)]
+    zeros = np.zeros((2, full.n_agents, 2))
+    active = {"active"} if failure_rate else set()
+    for step in range(3):  # reset, a step, the step that ends both episodes
+        if step:
+            outs = [engine.step(zeros)[-1] for engine in (full, team, none)]
+        full_infos, team_infos, none_infos = outs
+        metrics = {k for k in full_infos if k.startswith("metric/") and k != "metric/degree"}
+        ended = FINAL_KEYS if step == 2 else set()
+        assert set(team_infos) == metrics | active | ended
+        for key in metrics:
+            assert team_infos[key].shape == (2,)
+            assert np.array_equal(team_infos[key], full_infos[key])
+        assert set(none_infos) == active | ended
+    assert set(team_infos["final_info"]) == metrics | active
+    assert set(none_infos["final_info"]) == active
+    assert np.array_equal(none_infos["final_state"][0], full_infos["final_state"][0])

@@ -216,7 +216,7 @@ class SwarmVecEnv(VecEnv):
             step_infos = b_infos[FINAL_INFO_KEY] if done.any() else b_infos
             limits = np.repeat(trunc & ~term, n).tolist()
             if self.full_infos:
-                block_infos = _robot_infos(step_infos)
+                block_infos = _robot_infos(step_infos, engine.num_envs, n)
                 for info, limit in zip(block_infos, limits, strict=True):
                     info[TIME_LIMIT_KEY] = limit
             else:
@@ -301,7 +301,7 @@ class SwarmVecEnv(VecEnv):
         """``reset_infos`` of the sub-envs of engine ``k``'s copies ``rows`` (as DummyVecEnv)."""
         engine = self.engines[k]
         start, n = int(self._offsets[k]), engine.n_agents
-        fresh = _robot_infos(infos) if self.full_infos else None
+        fresh = _robot_infos(infos, engine.num_envs, n) if self.full_infos else None
         for b in np.flatnonzero(rows):
             for m in range(n):
                 self.reset_infos[start + b * n + m] = {} if fresh is None else fresh[b * n + m]
@@ -330,8 +330,9 @@ class SwarmVecEnv(VecEnv):
         return out
 
 
-def _robot_infos(infos: dict[str, np.ndarray]) -> list[dict[str, Any]]:
-    """Per-robot info dicts, copy-major, with the ParallelEnv's keys, order and Python types."""
+def _robot_infos(infos: dict[str, np.ndarray], batch: int, n: int) -> list[dict[str, Any]]:
+    """Per-robot info dicts of ``batch`` copies of ``n`` robots, copy-major, with the
+    ParallelEnv's keys, order and Python types (empty under ``EnvConfig.infos="none"``)."""
     per_robot, team = {}, {}
     for key, value in infos.items():
         if not key.startswith((REWARD_PREFIX, METRIC_PREFIX)):
@@ -340,7 +341,6 @@ def _robot_infos(infos: dict[str, np.ndarray]) -> list[dict[str, Any]]:
             team[key] = value.tolist()
         else:
             per_robot[key] = value.reshape(-1).tolist()
-    batch, n = next(v for v in infos.values() if getattr(v, "ndim", 0) == 2).shape
     out = []
     for b in range(batch):
         team_b = {key: values[b] for key, values in team.items()}
