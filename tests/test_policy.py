@@ -223,3 +223,68 @@ def test_a_mean_inside_the_deadband_still_gets_a_gradient(tmp_path: Path) -> Non
     dist.log_prob(torch.full((4, 2), 0.5)).sum().backward()
     grad = policy.action_net.weight.grad
     assert grad is not None and torch.count_nonzero(grad) > 0
+
+
+def _dense_two_hop(ext: NeighbourhoodExtractor, obs: torch.Tensor) -> torch.Tensor:
+    """The extractor's sums written over the whole (K, K) hop table, masked afterwards."""
+    lay, c, m = ext.layout, ext.channels, obs.shape[0]
+
+    def get(name: str) -> torch.Tensor:
+        return obs[:, lay.slices[name]].reshape(m, *lay.shapes[name])
+
+    rel, valid = get("nbr_rel_pos"), get("nbr_valid")[..., None]
+    dist = torch.linalg.vector_norm(rel, dim=-1, keepdim=True)
+    slot_inv = torch.cat([dist, valid, get("nbr_is_relay")[..., None], get("nbr_phase")], -1)
+    k = slot_inv.shape[1]
+    mask = get("hop_valid")[..., None]
+    theta = get("hop_theta")[..., None]
+    pair_inv = torch.cat(
+        [slot_inv[:, :, None].expand(-1, -1, k, -1),
+         torch.linalg.vector_norm(get("hop_rel_pos"), dim=-1, keepdim=True), mask,
+         get("hop_is_self")[..., None], get("hop_is_relay")[..., None],
+         get("hop_is_my_neighbor")[..., None], theta, theta.abs(), get("hop_phase"),
+         get("hop_my_phase")], -1)
+    pair_out = (ext.pair_net(pair_inv) * mask).sum(2)
+    slot_out = ext.slot_net(torch.cat([slot_inv, pair_out[..., c:]], -1)) * valid
+    rot = torch.stack([rel[..., 1], -rel[..., 0]], -1)
+    along = torch.einsum("mkc,mkd->mcd", slot_out[..., :c], rel).reshape(m, -1)
+    across = torch.einsum("mkc,mkd->mcd", slot_out[..., c : 2 * c] + pair_out[..., :c], rot)
+    return torch.cat([along, across.reshape(m, -1), slot_out[..., 2 * c :].sum(1)], -1)
+
+
+def test_packed_extractor_equals_the_dense_sums_in_value_and_gradient() -> None:
+    # The extractor runs its MLPs on the filled entries only; the dense sums are the reference.
+    extractor, _, obs = _extractor_and_obs(n_agents=9)
+    x = torch.as_tensor(obs)
+    packed, dense = extractor(x), _dense_two_hop(extractor, x)
+    torch.testing.assert_close(packed, dense, rtol=1e-5, atol=1e-5)
+    grads = []
+    for out in (packed, dense):
+        extractor.zero_grad()
+        (out**2).sum().backward(retain_graph=True)
+        grads.append([p.grad.clone() for p in extractor.parameters()])
+    for a, b in zip(*grads, strict=True):
+        torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-5)
+
+
+def test_packed_local_extractor_equals_the_dense_pair_sums() -> None:
+    env = swarm_env.parallel_env(scenario="random_cluster", n_agents=8, observation="local")
+    obs, _ = env.reset(seed=2)
+    torch.manual_seed(1)
+    ext = LocalNeighbourhoodExtractor(env.observation_space("robot_0"), 16, 3, 5)
+    x = torch.as_tensor(np.stack(list(obs.values())))
+    lay, m = ext.layout, x.shape[0]
+    rel = x[:, lay.slices["nbr_rel_pos"]].reshape(m, -1, 2)
+    valid = x[:, lay.slices["nbr_valid"]]
+    captured = {}
+
+    def record(module: torch.nn.Module, inputs: tuple[torch.Tensor], output: torch.Tensor) -> None:
+        captured["rows"] = inputs[0].shape[0]
+
+    handle = ext.pair_net.register_forward_hook(record)
+    ext(x)
+    handle.remove()
+    filled = valid.sum(1)
+    # One pair MLP row per ordered pair of distinct filled slots, no more.
+    assert captured["rows"] == int((filled * (filled - 1)).sum())
+    assert rel.shape[1] == lay.max_neighbors

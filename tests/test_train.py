@@ -165,3 +165,20 @@ def test_cli_train_and_evaluate(tmp_path: Path, capsys: pytest.CaptureFixture[st
     ])
     assert code == 0
     assert "| 3 | `random` |" in capsys.readouterr().out
+
+
+def test_behaviour_cloning_collects_from_every_engine_with_the_bc_horizon(tmp_path: Path) -> None:
+    import numpy as np
+
+    from baselines import make_controller
+    from training.bc import collect
+    from training.train import bc_engines
+
+    args = _tiny_args(tmp_path, n_agents=(3, 5), bc_max_steps=33)
+    engines = bc_engines(args)
+    assert [e.n_agents for e in engines] == [3, 5]
+    assert all(e.config.max_steps == 33 for e in engines)
+    data = collect(engines, make_controller("lattice", engines[0]), None, n_samples=40,
+                   stride=1, noise=0.0, gamma=0.9, rng=np.random.default_rng(0), seed=5)
+    assert data.obs.shape == (80, engines[0].layout.size)
+    assert data.actions.shape == (80, 2) and np.all(np.abs(data.actions) <= 1)

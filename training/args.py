@@ -40,6 +40,7 @@ BACKENDS: tuple[str, ...] = ("sb3", "rllib")
 """Training backends: Stable-Baselines3 on the batch engine, or RLlib's PPO on Ray."""
 ACTIVATIONS: tuple[str, ...] = ("relu", "tanh")
 POLICIES: tuple[str, ...] = ("slots", "mlp")
+CRITICS: tuple[str, ...] = ("local", "team")
 KEY_VALUE_SEPARATOR = "="
 SEED_STRIDE: int = 1_000_003
 """Offset (a prime) between the environment seeds of runs with successive ``seed`` values, of
@@ -120,6 +121,10 @@ class TrainArgs:
     """slots: weighted vector sums of each kind (along q_s, across R_ot q_s)."""
     slot_pooled: int = 16
     """slots: invariant features summed over slots (mostly for the critic)."""
+    critic: str = "local"
+    """PPO with policy=slots: local (each robot's value from its own observation, IPPO) or team
+    (a centralised critic, MAPPO: the value MLP reads the robot's view of the team state,
+    training.critic; the actor is unchanged and acts on its observation alone)."""
     net_arch: tuple[int, ...] = (64, 64)
     """Hidden layer widths of the value network, and of the policy for policy=mlp (each its own
     MLP; the slots policy reads its action linearly off the extractor's features)."""
@@ -141,7 +146,12 @@ class TrainArgs:
     bc_expert: str = "sequential"
     """Scripted controller whose actions are cloned (a baselines.make_controller name)."""
     bc_samples: int = 40_000
-    """Robot observations collected per behaviour-cloning round."""
+    """Robot observations collected per behaviour-cloning round from each engine of the first
+    stage (every scenario and N of it)."""
+    bc_max_steps: int = 0
+    """Episode horizon (env steps) of the behaviour-cloning engines (0: max_steps). The laws
+    close their last triangles late (lattice needs 44-110 s, 880-2200 steps at dt = 0.05 s),
+    so a clone of them must see episodes that long."""
     bc_rounds: int = 3
     """Training data rounds: the first follows the expert, later ones the cloned policy (DAgger),
     all labelled with the expert's action; one more clone-driven round then measures the clone's
@@ -157,6 +167,16 @@ class TrainArgs:
     """Adam learning rate of behaviour cloning."""
     bc_value: bool = True
     """Also fit the critic to the discounted returns of the last round (PPO only)."""
+    imitation_weight: float = 0.0
+    """PPO: initial weight of the imitation term of RL fine-tuning (training.bc.ImitationTerm):
+    after each rollout, the rollout's states are labelled with bc_expert's action and the policy
+    takes imitation_batches steps on weight * squared action error; 0 turns it off."""
+    imitation_timesteps: int = 0
+    """Timesteps over which the imitation weight falls linearly to 0 (0: total_timesteps)."""
+    imitation_samples: int = 8_192
+    """Rollout observations labelled by the expert per rollout."""
+    imitation_batches: int = 8
+    """Minibatch steps of the imitation term per rollout."""
     eval_every: int = 500_000
     """Evaluate with the shared rollout loop every this many timesteps (0: only at the end), on
     validation seeds; the best-scoring weights are kept as best_model.zip."""
@@ -211,6 +231,13 @@ class TrainArgs:
         self.reward, self.env = dict(self.reward), dict(self.env)
         if self.policy not in POLICIES:
             raise ValueError(f"policy must be one of {POLICIES}, got {self.policy!r}")
+        if self.critic not in CRITICS:
+            raise ValueError(f"critic must be one of {CRITICS}, got {self.critic!r}")
+        if self.critic == "team" and (self.algo != "ppo" or self.policy != "slots"):
+            raise ValueError(
+                f"critic='team' needs algo='ppo' and policy='slots', got algo={self.algo!r}, "
+                f"policy={self.policy!r}"
+            )
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"activation must be one of {ACTIVATIONS}, got {self.activation!r}")
         if self.algo not in ALGOS:
@@ -228,10 +255,12 @@ class TrainArgs:
             )
         for name in ("n_envs", "max_steps", "total_timesteps", "n_steps", "batch_size",
                      "n_epochs", "buffer_size", "bc_samples", "bc_rounds", "bc_stride",
-                     "bc_epochs", "eval_seeds", "eval_max_steps", "torch_threads", "slot_hidden",
-                     "slot_channels", "slot_pooled"):
+                     "bc_epochs", "imitation_samples", "imitation_batches", "eval_seeds",
+                     "eval_max_steps", "torch_threads", "slot_hidden", "slot_channels",
+                     "slot_pooled"):
             _check_int(name, getattr(self, name), minimum=1)
-        for name in ("eval_every", "checkpoint_every", "learning_starts", "seed",
+        for name in ("eval_every", "checkpoint_every", "learning_starts", "seed", "bc_max_steps",
+                     "imitation_timesteps",
                      "eval_seed_offset", "verbose"):
             _check_int(name, getattr(self, name), minimum=0)
         for name in ("n_agents", "curriculum", "net_arch", "eval_n_agents"):
@@ -248,6 +277,10 @@ class TrainArgs:
         _check_validation_seeds(self.eval_seed_offset, self.eval_seeds)
         if not self.deadband >= 0:
             raise ValueError(f"deadband must be >= 0, got {self.deadband!r}")
+        if not self.imitation_weight >= 0:
+            raise ValueError(f"imitation_weight must be >= 0, got {self.imitation_weight!r}")
+        if self.imitation_weight and self.algo != "ppo":
+            raise ValueError("imitation_weight needs algo='ppo' (it acts after each rollout)")
         if self.bc_noise < 0:
             raise ValueError(f"bc_noise must be >= 0, got {self.bc_noise!r}")
         if self.curriculum:
@@ -320,6 +353,8 @@ def _check_rllib_fields(args: TrainArgs) -> None:
         "resume": (args.resume is not None, "resume loads an SB3 .zip"),
         "deadband": (args.deadband != 0.0, "the deadband is part of SB3's SettlingPolicy"),
         "target_kl": (args.target_kl is not None, "SB3's early stop has no RLlib twin here"),
+        "critic": (args.critic != "local", "the team critic is an SB3 policy"),
+        "imitation_weight": (args.imitation_weight != 0, "the imitation term acts on SB3"),
     }
     bad = [f"{name} ({why})" for name, (hit, why) in refused.items() if hit]
     if bad:

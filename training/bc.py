@@ -12,7 +12,7 @@ matches the cloned policy instead of one that would scramble it through noisy ad
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -23,6 +23,7 @@ from stable_baselines3.common.logger import Logger
 
 from baselines import make_controller
 from swarm_env.vector import BatchEnv
+from training.critic import team_view
 
 BC_BATCH_SIZE: int = 512
 """Minibatch of the behaviour-cloning regression (samples)."""
@@ -46,6 +47,50 @@ class Dataset:
 
 
 def collect(
+    engines: BatchEnv | Sequence[BatchEnv],
+    expert: Callable[[dict[int, np.ndarray]], dict[int, np.ndarray]],
+    actor: Callable[[np.ndarray], np.ndarray] | None,
+    *,
+    n_samples: int,
+    stride: int,
+    noise: float,
+    gamma: float,
+    rng: np.random.Generator,
+    seed: int,
+    critic_n_max: int | None = None,
+) -> Dataset:
+    """Drive ``engines`` and record expert-labelled samples, ``n_samples`` from each.
+
+    Args:
+        engines: the batch engine or engines (each reset here with ``seed``); one expert built
+            on the first serves all of them (the scripted controllers read only the layout and
+            the radii, which every engine of a training stage shares).
+        expert: scripted controller, called on ``{robot index: observation}``.
+        actor: (M, D) -> (M, 2) actions that drive the swarm; ``None`` drives with the expert.
+        n_samples: robot observations to record.
+        stride: record every ``stride``-th env step.
+        noise: std of the Gaussian noise added to the executed actions.
+        gamma: discount of the recorded returns.
+        rng: source of the noise.
+        seed: reset seed of the engine.
+        critic_n_max: append each robot's view of the team state for teams of at most this
+            many robots (:func:`training.critic.team_view`), for a centralised critic.
+    """
+    if isinstance(engines, BatchEnv):
+        engines = [engines]
+    parts = [
+        _collect_one(e, expert, actor, n_samples=n_samples, stride=stride, noise=noise,
+                     gamma=gamma, rng=rng, seed=seed, critic_n_max=critic_n_max)
+        for e in engines
+    ]
+    return Dataset(
+        obs=np.concatenate([d.obs for d in parts]),
+        actions=np.concatenate([d.actions for d in parts]),
+        returns=np.concatenate([d.returns for d in parts]),
+    )
+
+
+def _collect_one(
     engine: BatchEnv,
     expert: Callable[[dict[int, np.ndarray]], dict[int, np.ndarray]],
     actor: Callable[[np.ndarray], np.ndarray] | None,
@@ -56,28 +101,22 @@ def collect(
     gamma: float,
     rng: np.random.Generator,
     seed: int,
+    critic_n_max: int | None,
 ) -> Dataset:
-    """Drive ``engine`` and record expert-labelled samples.
-
-    Args:
-        engine: the batch engine (reset here with ``seed``).
-        expert: scripted controller, called on ``{robot index: observation}``.
-        actor: (M, D) -> (M, 2) actions that drive the swarm; ``None`` drives with the expert.
-        n_samples: robot observations to record.
-        stride: record every ``stride``-th env step.
-        noise: std of the Gaussian noise added to the executed actions.
-        gamma: discount of the recorded returns.
-        rng: source of the noise.
-        seed: reset seed of the engine.
-    """
+    """:func:`collect` on one engine."""
     robots = engine.num_envs * engine.n_agents
     steps = -(-n_samples * stride // robots)
     obs, _ = engine.reset(seed=seed)
     flat_obs, labels, rewards, dones = [], [], [], []
     for t in range(steps):
-        flat = obs.reshape(robots, -1)
-        answer = expert(dict(enumerate(flat)))
+        plain = obs.reshape(robots, -1)
+        answer = expert(dict(enumerate(plain)))
         label = np.stack([answer[i] for i in range(robots)]).astype(np.float32)
+        flat = plain
+        if critic_n_max is not None:
+            # A centralised critic's block after the observation, as the adapter builds it.
+            view = team_view(engine.state_layout, engine.state(), critic_n_max)
+            flat = np.concatenate([plain, view.reshape(robots, -1)], axis=1)
         drive = label if actor is None else actor(flat)
         executed = np.clip(drive + noise * rng.standard_normal(drive.shape), -1.0, 1.0)
         if t % stride == 0:
@@ -115,6 +154,9 @@ def _actor_parameters(policy: Any) -> list[torch.nn.Parameter]:
     modules = [policy.mlp_extractor.policy_net, policy.action_net]
     if not policy.share_features_extractor:
         modules.append(policy.pi_features_extractor)
+    else:
+        # A shared extractor: its actor part (training.critic) or all of it.
+        modules.append(getattr(policy.features_extractor, "actor", policy.features_extractor))
     return [p for m in modules for p in m.parameters()]
 
 
@@ -164,7 +206,7 @@ def fit(
 
 def warm_start(
     model: BaseAlgorithm,
-    engine: BatchEnv,
+    engines: BatchEnv | Sequence[BatchEnv],
     *,
     expert_name: str = "sequential",
     n_samples: int = 40_000,
@@ -177,14 +219,15 @@ def warm_start(
     gamma: float = 0.99,
     seed: int = 0,
     logger: Logger | None = None,
+    critic_n_max: int | None = None,
 ) -> dict[str, float]:
     """Clone ``expert_name`` into ``model.policy`` in place (see the module docstring).
 
     Args:
         model: a freshly built PPO or SAC model.
-        engine: batch engine of the training distribution (reset here).
+        engines: batch engine(s) of the training distribution (reset here).
         expert_name: scripted controller to clone.
-        n_samples: robot samples per round.
+        n_samples: robot samples per round and engine.
         rounds: data rounds (1: expert-driven only).
         stride: record every ``stride``-th env step.
         noise: std of the exploration noise while collecting.
@@ -194,13 +237,17 @@ def warm_start(
         gamma: discount of those returns.
         seed: seed of the engine resets, the noise and the minibatch order.
         logger: SB3 logger to record ``bc/*`` into.
+        critic_n_max: the adapter's ``n_max`` for a policy with a centralised critic
+            (:mod:`training.critic`), whose observations carry the team view; None otherwise.
 
     Returns:
         ``bc/action_mse`` (last round, last epoch), ``bc/expert_agreement_mse`` (the policy's
         squared error to the expert on a fresh policy-driven round), ``bc/value_mse`` if fitted.
     """
     rng = np.random.default_rng(seed)
-    expert = make_controller(expert_name, engine)
+    if isinstance(engines, BatchEnv):
+        engines = [engines]
+    expert = make_controller(expert_name, engines[0])
     policy = model.policy
     policy.set_training_mode(True)
 
@@ -217,7 +264,7 @@ def warm_start(
     for r in range(rounds + 1):
         last_round = r == rounds
         part = collect(
-            engine,
+            engines,
             expert,
             None if r == 0 else actor,
             n_samples=n_samples,
@@ -225,7 +272,8 @@ def warm_start(
             noise=noise,
             gamma=gamma,
             rng=rng,
-            seed=seed + r * engine.num_envs,
+            seed=seed + r * max(e.num_envs for e in engines),
+            critic_n_max=critic_n_max,
         )
         if r > 0:
             with torch.no_grad():
@@ -260,3 +308,83 @@ def warm_start(
         for key, value in stats.items():
             logger.record(key, value)
     return stats
+
+
+class ImitationTerm:
+    """A decaying imitation term for RL fine-tuning (DAgger-style: the learner's own states).
+
+    After every PPO rollout, ``samples`` of the rollout's observations (the states the current
+    policy visits) are labelled with the expert's action, and the policy's own optimiser takes
+    ``batches`` minibatch steps on ``weight * |mean action - expert action|^2``, ``weight``
+    falling linearly from ``initial_weight`` to 0 over ``decay_timesteps``. The policy can then
+    move away from its teacher where the reward pays for it: the pull shrinks to nothing. The
+    optimiser is the policy's (its Adam moments shared with the PPO loss), so ``weight`` sets
+    the pull relative to the policy gradient, which a separate Adam would normalise away.
+
+    Args:
+        expert: scripted controller, called on ``{robot index: observation}``.
+        obs_size: length of a robot's observation (a critic block after it is not the expert's).
+        initial_weight: the weight at the start of fine-tuning.
+        decay_timesteps: timesteps over which the weight reaches 0.
+        samples: observations labelled per rollout.
+        batches: minibatch steps per rollout.
+        rng: source of the sample choice.
+    """
+
+    def __init__(
+        self,
+        expert: Callable[[dict[int, np.ndarray]], dict[int, np.ndarray]],
+        *,
+        obs_size: int,
+        initial_weight: float,
+        decay_timesteps: int,
+        samples: int,
+        batches: int,
+        rng: np.random.Generator,
+    ) -> None:
+        if not initial_weight >= 0:
+            raise ValueError(f"initial_weight must be >= 0, got {initial_weight!r}")
+        if decay_timesteps < 1 or samples < 1 or batches < 1:
+            raise ValueError(
+                "decay_timesteps, samples and batches must be >= 1, got "
+                f"{decay_timesteps}, {samples}, {batches}"
+            )
+        self.expert = expert
+        self.obs_size = obs_size
+        self.initial_weight = float(initial_weight)
+        self.decay_timesteps = int(decay_timesteps)
+        self.samples = int(samples)
+        self.batches = int(batches)
+        self.rng = rng
+        self.start: int | None = None
+
+    def weight(self, timesteps: int) -> float:
+        """The weight after ``timesteps`` of fine-tuning."""
+        return self.initial_weight * max(0.0, 1.0 - timesteps / self.decay_timesteps)
+
+    def apply(self, policy: Any, observations: np.ndarray, timesteps: int) -> dict[str, float]:
+        """One round on ``observations`` (M, D) of the latest rollout; returns ``imitation/*``."""
+        if self.start is None:
+            self.start = timesteps
+        weight = self.weight(timesteps - self.start)
+        if weight == 0.0:
+            return {"imitation/weight": 0.0}
+        pick = self.rng.choice(observations.shape[0], min(self.samples, observations.shape[0]),
+                               replace=False)
+        obs = observations[pick].astype(np.float32)
+        answer = self.expert(dict(enumerate(obs[:, : self.obs_size])))
+        labels = torch.as_tensor(np.stack([answer[i] for i in range(obs.shape[0])]))
+        x = torch.as_tensor(obs)
+        policy.set_training_mode(True)
+        total = 0.0
+        size = -(-obs.shape[0] // self.batches)
+        for k in range(self.batches):
+            rows = slice(k * size, (k + 1) * size)
+            loss = ((mean_action(policy, x[rows]) - labels[rows]) ** 2).sum(-1).mean()
+            policy.optimizer.zero_grad()
+            (weight * loss).backward()
+            torch.nn.utils.clip_grad_norm_(_actor_parameters(policy), MAX_GRAD_NORM)
+            policy.optimizer.step()
+            total += float(loss.detach())
+        policy.set_training_mode(False)
+        return {"imitation/weight": weight, "imitation/action_mse": total / self.batches}

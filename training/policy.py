@@ -53,7 +53,12 @@ class PolicyController:
         self.policy = policy
         self.deterministic = bool(deterministic)
         self.name = name
-        self.obs_dim = int(np.prod(policy.observation_space.shape))
+        width = int(np.prod(policy.observation_space.shape))
+        # A centralised critic's block (training.critic) follows the robot's observation in
+        # training; acting needs the observation only, so the block is padded with zeros.
+        extractor = getattr(policy, "features_extractor", None)
+        self.obs_dim = int(getattr(extractor, "obs_size", width))
+        self._padding = width - self.obs_dim
 
     @classmethod
     def load(cls, path: str | Path, algo: str = "ppo", **kwargs: Any) -> PolicyController:
@@ -83,6 +88,8 @@ class PolicyController:
             )
         if obs.shape[0] == 0:
             return np.zeros((0, ACTION_DIM), np.float32)
+        if self._padding:
+            obs = np.concatenate([obs, np.zeros((obs.shape[0], self._padding), np.float32)], 1)
         actions, _ = self.policy.predict(obs, deterministic=self.deterministic)
         return np.clip(np.asarray(actions, dtype=np.float32), -1.0, 1.0)
 
@@ -181,57 +188,121 @@ class NeighbourhoodExtractor(BaseFeaturesExtractor):
         self.pair_net = _mlp(PAIR_INPUTS, hidden, channels + pooled)
         self.slot_net = _mlp(SLOT_INPUTS + pooled, hidden, 2 * channels + pooled)
 
-    def _field(self, obs: torch.Tensor, name: str, slots: int, hops: int) -> torch.Tensor:
+    def _field(self, obs: torch.Tensor, name: str, slots: int) -> torch.Tensor:
         sl = self.layout.slices[name]
-        x = obs[:, sl].reshape(obs.shape[0], *self.layout.shapes[name])
-        return x[:, :slots, :hops] if name.startswith("hop") else x[:, :slots]
+        return obs[:, sl].reshape(obs.shape[0], *self.layout.shapes[name])[:, :slots]
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        c = self.channels
-        # Empty entries add nothing, so trailing slots and hop columns empty in the whole batch
-        # are cut before the MLPs run: with few neighbours most of the K x K table is empty.
+        c, m = self.channels, obs.shape[0]
+        # Empty slots add nothing, so trailing slots empty in the whole batch are cut, and the
+        # pair MLP runs on the filled hop entries only: at N = 4 to 10 a robot fills about 9 of
+        # its K x K entries, so the dense table would be mostly zeros.
         slots = _used_prefix(obs[:, self.layout.slices["nbr_valid"]])
-        hop_valid = obs[:, self.layout.slices["hop_valid"]].reshape(
-            obs.shape[0], *self.layout.shapes["hop_valid"]
-        )
-        hops = _used_prefix(hop_valid.amax(dim=1))
-
-        def get(o: torch.Tensor, name: str) -> torch.Tensor:
-            return self._field(o, name, slots, hops)
-
-        rel = get(obs, "nbr_rel_pos")  # (M, S, 2)
-        slot_mask = get(obs, "nbr_valid")[..., None]  # (M, S, 1)
+        rel = self._field(obs, "nbr_rel_pos", slots)  # (M, S, 2)
+        slot_mask = self._field(obs, "nbr_valid", slots)  # (M, S)
         dist = torch.linalg.vector_norm(rel, dim=-1, keepdim=True)
         slot_inv = torch.cat(
-            [dist, slot_mask, get(obs, "nbr_is_relay")[..., None], get(obs, "nbr_phase")], dim=-1
-        )  # (M, S, SLOT_INPUTS)
-        hop_rel = get(obs, "hop_rel_pos")  # (M, S, T, 2)
-        pair_mask = get(obs, "hop_valid")[..., None]  # (M, S, T, 1)
-        theta = get(obs, "hop_theta")[..., None]
-        pair_inv = torch.cat(
             [
-                slot_inv[:, :, None, :].expand(-1, -1, hops, -1),
-                torch.linalg.vector_norm(hop_rel, dim=-1, keepdim=True),
-                pair_mask,
-                get(obs, "hop_is_self")[..., None],
-                get(obs, "hop_is_relay")[..., None],
-                get(obs, "hop_is_my_neighbor")[..., None],
-                theta,
-                theta.abs(),
-                get(obs, "hop_phase"),
-                get(obs, "hop_my_phase"),
+                dist,
+                slot_mask[..., None],
+                self._field(obs, "nbr_is_relay", slots)[..., None],
+                self._field(obs, "nbr_phase", slots),
             ],
             dim=-1,
-        )  # (M, S, T, PAIR_INPUTS)
-        pair_out = (self.pair_net(pair_inv) * pair_mask).sum(dim=2)  # (M, S, c + p)
-        slot_out = self.slot_net(torch.cat([slot_inv, pair_out[..., c:]], dim=-1)) * slot_mask
+        )  # (M, S, SLOT_INPUTS)
+        entries = _gather_entries(obs, self.layout, HOP_ENTRY_FIELDS)
+        hop_rel, fields = entries.values[:, :2], entries.values[:, 2:]
+        theta = fields[:, HOP_THETA_COLUMN, None]
+        pair_inv = torch.cat(
+            [
+                slot_inv.reshape(m * slots, -1).index_select(0, entries.slot_row(slots)),
+                torch.linalg.vector_norm(hop_rel, dim=-1, keepdim=True),
+                torch.ones_like(theta),  # hop_valid: only filled entries are here
+                fields[:, :HOP_THETA_COLUMN],
+                theta,
+                theta.abs(),
+                fields[:, HOP_THETA_COLUMN + 1 :],
+            ],
+            dim=-1,
+        )  # (R, PAIR_INPUTS), R filled entries
+        pair_values = self.pair_net(pair_inv)
+        pair_out = pair_values.new_zeros(m * slots, pair_values.shape[-1]).index_add(
+            0, entries.slot_row(slots), pair_values
+        ).reshape(m, slots, -1)  # (M, S, c + p): sums over each slot's entries
+        slot_in = torch.cat([slot_inv, pair_out[..., c:]], dim=-1)
+        slot_out = masked_apply(self.slot_net, slot_in, slot_mask)  # (M, S, 2c + p)
         along = slot_out[..., :c]  # (M, S, c) weights of q_s
         across = slot_out[..., c : 2 * c] + pair_out[..., :c]  # (M, S, c) weights of R_ot q_s
         rot = torch.stack([rel[..., 1], -rel[..., 0]], dim=-1)  # R_ot q_s
-        v_along = torch.einsum("mkc,mkd->mcd", along, rel).reshape(obs.shape[0], 2 * c)
-        v_across = torch.einsum("mkc,mkd->mcd", across, rot).reshape(obs.shape[0], 2 * c)
+        v_along = torch.einsum("mkc,mkd->mcd", along, rel).reshape(m, 2 * c)
+        v_across = torch.einsum("mkc,mkd->mcd", across, rot).reshape(m, 2 * c)
         invariant = slot_out[..., 2 * c :].sum(dim=1)  # (M, p)
         return torch.cat([v_along, v_across, invariant], dim=-1)
+
+
+HOP_ENTRY_FIELDS: tuple[str, ...] = (
+    "hop_rel_pos",
+    "hop_is_self",
+    "hop_is_relay",
+    "hop_is_my_neighbor",
+    "hop_theta",
+    "hop_phase",
+    "hop_my_phase",
+)
+"""Per-entry fields of the two-hop table the pair MLP reads, in the order of its inputs."""
+HOP_THETA_COLUMN: int = 3
+"""Column of ``hop_theta`` among the gathered fields after ``hop_rel_pos``."""
+
+
+class _Entries:
+    """Filled entries ``(m, s, t)`` of the (K, K) hop table, with their fields gathered."""
+
+    def __init__(self, rows: torch.Tensor, entry: torch.Tensor, k: int, values: torch.Tensor):
+        self.rows = rows  # (R,) sample index m
+        self.slot = torch.div(entry, k, rounding_mode="floor")  # (R,) slot s
+        self.values = values  # (R, F) the fields, concatenated in HOP_ENTRY_FIELDS order
+
+    def slot_row(self, slots: int) -> torch.Tensor:
+        """(R,) row ``m * slots + s`` of each entry's slot in a flattened (M, slots) table."""
+        return self.rows * slots + self.slot
+
+
+def _gather_entries(
+    obs: torch.Tensor, layout: ObservationLayout, names: tuple[str, ...]
+) -> _Entries:
+    """The filled entries of the hop table and their ``names`` fields, read in one gather."""
+    k = layout.max_neighbors
+    hop_valid = obs[:, layout.slices["hop_valid"]]  # (M, K * K)
+    rows, entry = torch.nonzero(hop_valid > VALID_THRESHOLD, as_tuple=True)
+    columns = []
+    for name in names:
+        width = int(np.prod(layout.shapes[name][2:], dtype=int))
+        start = layout.slices[name].start
+        columns.append(start + entry[:, None] * width + torch.arange(width))
+    values = obs[rows[:, None], torch.cat(columns, dim=1)]
+    return _Entries(rows, entry, k, values)
+
+
+def masked_apply(net: torch.nn.Module, inputs: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """``net(inputs) * mask`` computed on the set entries only (the others are exact zeros).
+
+    The neighbourhood tables are sparse (at N = 4 to 10 about 9 of a robot's 64 hop entries
+    are filled), so running the MLP on the packed rows of the set entries and scattering the
+    results back does the same arithmetic on a seventh of the rows; the gradient is the same.
+
+    Args:
+        net: maps (R, F) to (R, O).
+        inputs: (..., F) entries.
+        mask: (...) 0/1 flags of the entries that count.
+
+    Returns:
+        (..., O): ``net`` of the set entries, zeros elsewhere.
+    """
+    lead, features = inputs.shape[:-1], inputs.shape[-1]
+    rows = torch.nonzero(mask.reshape(-1) > VALID_THRESHOLD).squeeze(1)
+    values = net(inputs.reshape(-1, features).index_select(0, rows))
+    out = values.new_zeros(lead.numel(), values.shape[-1]).index_add(0, rows, values)
+    return out.reshape(*lead, values.shape[-1])
 
 
 def _used_prefix(valid: torch.Tensor) -> int:
@@ -344,23 +415,31 @@ class LocalNeighbourhoodExtractor(BaseFeaturesExtractor):
             ],
             dim=-1,
         )  # (M, S, LOCAL_SLOT_INPUTS)
-        side = rel[:, None, :, :] - rel[:, :, None, :]  # q_t - q_s at (s, t)
-        cross = rel[:, :, None, 0] * rel[:, None, :, 1] - rel[:, :, None, 1] * rel[:, None, :, 0]
-        dot = (rel[:, :, None, :] * rel[:, None, :, :]).sum(-1)
-        norm = (dist * dist.transpose(1, 2)).clamp_min(EPS)
+        # The pair MLP runs on the pairs of filled slots only (s != t), packed.
         pair_mask = valid * valid.transpose(1, 2) * (1.0 - torch.eye(slots))  # (M, S, S)
+        rows, s_idx, t_idx = torch.nonzero(pair_mask > VALID_THRESHOLD, as_tuple=True)
+        flat_inv = slot_inv.reshape(m * slots, -1)
+        first, second = rows * slots + s_idx, rows * slots + t_idx
+        rel_s, rel_t = rel[rows, s_idx], rel[rows, t_idx]  # (R, 2)
+        norm = (dist[rows, s_idx] * dist[rows, t_idx]).clamp_min(EPS)  # (R, 1)
+        cross = rel_s[:, :1] * rel_t[:, 1:] - rel_s[:, 1:] * rel_t[:, :1]
+        dot = (rel_s * rel_t).sum(-1, keepdim=True)
         pair_inv = torch.cat(
             [
-                slot_inv[:, :, None, :].expand(-1, -1, slots, -1),
-                slot_inv[:, None, :, :].expand(-1, slots, -1, -1),
-                torch.linalg.vector_norm(side, dim=-1, keepdim=True),
-                (dot / norm)[..., None],
-                (cross / norm)[..., None],
+                flat_inv.index_select(0, first),
+                flat_inv.index_select(0, second),
+                torch.linalg.vector_norm(rel_t - rel_s, dim=-1, keepdim=True),
+                dot / norm,
+                cross / norm,
             ],
             dim=-1,
-        )
-        pair_out = (self.pair_net(pair_inv) * pair_mask[..., None]).sum(dim=2)  # (M, S, c + p)
-        slot_out = self.slot_net(torch.cat([slot_inv, pair_out[..., c:]], dim=-1)) * valid
+        )  # (R, 2 * LOCAL_SLOT_INPUTS + LOCAL_PAIR_EXTRA)
+        pair_values = self.pair_net(pair_inv)
+        pair_out = pair_values.new_zeros(m * slots, pair_values.shape[-1]).index_add(
+            0, first, pair_values
+        ).reshape(m, slots, -1)  # (M, S, c + p): sums over t
+        slot_in = torch.cat([slot_inv, pair_out[..., c:]], dim=-1)
+        slot_out = masked_apply(self.slot_net, slot_in, valid[..., 0])
         along = slot_out[..., :c]
         across = slot_out[..., c : 2 * c] + pair_out[..., :c]
         rot = torch.stack([rel[..., 1], -rel[..., 0]], dim=-1)

@@ -19,11 +19,13 @@ that count: deterministic given the checkpoint, though not bit-identical to an u
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback, CallbackList
@@ -33,6 +35,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
 from swarm_env.vector import BatchEnv
 from training.args import SEED_STRIDE, TRAIN_SEED_BASE, TrainArgs
+from training.critic import ActorCriticExtractor, CentralCriticPolicy
 from training.evaluate import (
     EPISODE_METRICS,
     plot_learning_curves,
@@ -56,6 +59,8 @@ BC_MODEL_FILE = "bc_model.zip"
 """The behaviour-cloned policy before any RL update (with ``bc``), to score what RL adds."""
 BC_SEED_OFFSET: int = 7_919
 """Offset of the behaviour-cloning seeds from the training environments' (a prime)."""
+IMITATION_SEED_OFFSET: int = 104_729
+"""Offset of the imitation term's sample choice from ``args.seed`` (a prime)."""
 
 
 ROLLOUT_STATE: tuple[str, ...] = (
@@ -82,11 +87,32 @@ def _env_seed(args: TrainArgs, stage: int, timesteps: int) -> int:
 def make_vec_env(args: TrainArgs, stage: int = 0) -> VecEnv:
     """The monitored adapter over the engines of one training stage."""
     engines, _ = args.stages()[stage]
-    return VecMonitor(SwarmVecEnv([BatchEnv(copies, config) for config, copies in engines]))
+    return VecMonitor(
+        SwarmVecEnv(
+            [BatchEnv(copies, config) for config, copies in engines],
+            critic_state=args.critic == "team",
+        )
+    )
 
 
-def policy_kwargs(args: TrainArgs) -> dict[str, Any]:
-    """SB3 ``policy_kwargs`` of the configured network."""
+def bc_engines(args: TrainArgs) -> list[BatchEnv]:
+    """Behaviour cloning's engines: those of the first stage, with episodes of bc_max_steps."""
+    engines, _ = args.stages()[0]
+    out = []
+    for config, copies in engines:
+        horizon = args.bc_max_steps or config.max_steps
+        out.append(BatchEnv(copies, dataclasses.replace(config, max_steps=horizon)))
+    return out
+
+
+def policy_kwargs(args: TrainArgs, obs_size: int | None = None) -> dict[str, Any]:
+    """SB3 ``policy_kwargs`` of the configured network.
+
+    Args:
+        args: the run's arguments.
+        obs_size: a robot's observation length (needed with ``critic="team"``, where the
+            adapter appends the critic block after it).
+    """
     activation = {"relu": torch.nn.ReLU, "tanh": torch.nn.Tanh}[args.activation]
     net_arch = list(args.net_arch)
     out: dict[str, Any] = {"activation_fn": activation}
@@ -104,6 +130,13 @@ def policy_kwargs(args: TrainArgs) -> dict[str, Any]:
         out["share_features_extractor"] = False
         critic = "vf" if args.algo == "ppo" else "qf"
         out["net_arch"] = {"pi": [], critic: net_arch}
+        if args.critic == "team":
+            if obs_size is None:
+                raise ValueError("critic='team' needs the robot observation size (obs_size)")
+            out["features_extractor_class"] = ActorCriticExtractor
+            out["features_extractor_kwargs"] |= {"obs_size": obs_size, "local": local}
+            # One extractor computes both parts; the value MLP reads only the critic block.
+            out["share_features_extractor"] = True
     elif args.algo == "ppo":
         out["net_arch"] = {"pi": net_arch, "vf": net_arch}
     else:
@@ -123,11 +156,11 @@ def build_model(args: TrainArgs, venv: VecEnv) -> BaseAlgorithm:
         "seed": args.seed,
         "device": args.device,
         "verbose": args.verbose,
-        "policy_kwargs": policy_kwargs(args),
+        "policy_kwargs": policy_kwargs(args, getattr(venv.unwrapped, "robot_obs_size", None)),
     }
     if args.algo == "ppo":
         return ALGORITHMS["ppo"](
-            SettlingPolicy,
+            CentralCriticPolicy if args.critic == "team" else SettlingPolicy,
             venv,
             n_steps=args.n_steps,
             n_epochs=args.n_epochs,
@@ -191,6 +224,44 @@ class _TermLogger(BaseCallback):
         adapter = self.training_env.unwrapped
         for key, value in adapter.pop_log_terms().items():
             self.logger.record(key, value)
+
+
+class _Imitation(BaseCallback):
+    """Applies :class:`training.bc.ImitationTerm` to each rollout before the PPO update."""
+
+    def __init__(self, term: Any) -> None:
+        super().__init__()
+        self.term = term
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        buffer = self.model.rollout_buffer
+        obs = buffer.observations.reshape(-1, buffer.observations.shape[-1])
+        for key, value in self.term.apply(self.model.policy, obs, self.num_timesteps).items():
+            self.logger.record(key, value)
+
+
+def imitation_callback(args: TrainArgs, venv: VecEnv) -> BaseCallback | None:
+    """The imitation term's callback, or None when ``imitation_weight`` is 0."""
+    if not args.imitation_weight:
+        return None
+    from baselines import make_controller
+    from training.bc import ImitationTerm
+
+    adapter = venv.unwrapped
+    return _Imitation(
+        ImitationTerm(
+            make_controller(args.bc_expert, adapter.engines[0]),
+            obs_size=adapter.robot_obs_size,
+            initial_weight=args.imitation_weight,
+            decay_timesteps=args.imitation_timesteps or args.total_timesteps,
+            samples=args.imitation_samples,
+            batches=args.imitation_batches,
+            rng=np.random.default_rng(args.seed + IMITATION_SEED_OFFSET),
+        )
+    )
 
 
 class _PeriodicEval(BaseCallback):
@@ -315,11 +386,10 @@ def train(args: TrainArgs) -> Path:
     if args.bc and args.resume is None:
         from training.bc import warm_start
 
-        engine_config, copies = stages[0][0][0]
         bc_started = time.perf_counter()
         bc_stats = warm_start(
             model,
-            BatchEnv(copies, engine_config),
+            bc_engines(args),
             expert_name=args.bc_expert,
             n_samples=args.bc_samples,
             rounds=args.bc_rounds,
@@ -331,6 +401,7 @@ def train(args: TrainArgs) -> Path:
             gamma=args.gamma,
             seed=_env_seed(args, 0, 0) + BC_SEED_OFFSET,
             logger=model.logger,
+            critic_n_max=venv.unwrapped.n_max if args.critic == "team" else None,
         )
         bc_stats["bc/wall_s"] = time.perf_counter() - bc_started
         if args.algo == "ppo":
@@ -348,6 +419,9 @@ def train(args: TrainArgs) -> Path:
     ]
     if progress is not None:
         callbacks.append(progress)
+    imitation = imitation_callback(args, venv)
+    if imitation is not None:
+        callbacks.insert(0, imitation)
     callback = CallbackList(callbacks)
     try:
         for k in range(stage, len(stages)):

@@ -43,7 +43,8 @@ from stable_baselines3.common.vec_env.base_vec_env import (
 )
 
 from swarm_env.env import AGENT_PREFIX
-from swarm_env.vector import FINAL_INFO_KEY, FINAL_OBS_KEY, BatchEnv
+from swarm_env.vector import FINAL_INFO_KEY, FINAL_OBS_KEY, FINAL_STATE_KEY, BatchEnv
+from training.critic import critic_size, team_view
 
 TERMINAL_OBS_KEY = "terminal_observation"
 """SB3's info key for the last observation of an episode that ended at this step."""
@@ -109,6 +110,9 @@ class SwarmVecEnv(VecEnv):
         full_infos: copy every ``reward/*`` and ``metric/*`` term into each robot's info dict
             (the ParallelEnv's per-agent infos); off by default for speed.
         track_terms: accumulate the terms for :meth:`pop_log_terms`.
+        critic_state: append to every robot's observation its view of the team state
+            (:func:`training.critic.team_view`, for a centralised critic); terminal
+            observations carry the view of the ended episode's last state.
     """
 
     def __init__(
@@ -117,6 +121,7 @@ class SwarmVecEnv(VecEnv):
         *,
         full_infos: bool = False,
         track_terms: bool = True,
+        critic_state: bool = False,
     ) -> None:
         self.engines: tuple[BatchEnv, ...] = (
             (engines,) if isinstance(engines, BatchEnv) else tuple(engines)
@@ -144,6 +149,14 @@ class SwarmVecEnv(VecEnv):
         ]
         low = np.min([e.single_observation_space.low for e in self.engines], axis=0)
         high = np.max([e.single_observation_space.high for e in self.engines], axis=0)
+        # A robot's own observation; the critic block, if any, follows it.
+        self.robot_obs_size = int(low.shape[0])
+        self.critic_state = bool(critic_state)
+        self.n_max = max(e.n_agents for e in self.engines)
+        if self.critic_state:
+            extra = critic_size(self.n_max)
+            low = np.concatenate([low, np.full(extra, -np.inf, np.float32)])
+            high = np.concatenate([high, np.full(extra, np.inf, np.float32)])
         observation_space = gymnasium.spaces.Box(low, high, dtype=np.float32)
         action_space = gymnasium.spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
         super().__init__(int(self._offsets[-1]), observation_space, action_space)
@@ -177,7 +190,10 @@ class SwarmVecEnv(VecEnv):
             seeds = [self._seeds[i] for i in firsts]
             options = self._engine_options(k, firsts)
             block, infos = engine.reset(seed=seeds, options=options)
-            obs[start : start + engine.num_envs * n] = block.reshape(-1, self._obs_dim)
+            stop = start + engine.num_envs * n
+            obs[start:stop, : self.robot_obs_size] = block.reshape(-1, self.robot_obs_size)
+            if self.critic_state:
+                obs[start:stop, self.robot_obs_size :] = self._team_view(engine, engine.state())
             self._store_reset_infos(k, infos, np.ones(engine.num_envs, bool))
         self._reset_seeds()
         self._reset_options()
@@ -206,10 +222,15 @@ class SwarmVecEnv(VecEnv):
             start, n = int(self._offsets[k]), engine.n_agents
             stop = start + engine.num_envs * n
             block = actions[start:stop].reshape(engine.num_envs, n, ACTION_DIM)
-            # A C-contiguous view of this step's fresh array: the engine writes into it, auto-reset
-            # rows included, and keeps no reference to it afterwards.
-            out = obs[start:stop].reshape(engine.num_envs, n, self._obs_dim)
-            _, b_rew, term, trunc, b_infos = engine.step(block, out=out)
+            if self.critic_state:
+                robot_obs, b_rew, term, trunc, b_infos = engine.step(block)
+                obs[start:stop, : self.robot_obs_size] = robot_obs.reshape(-1, self.robot_obs_size)
+                obs[start:stop, self.robot_obs_size :] = self._team_view(engine, engine.state())
+            else:
+                # A C-contiguous view of this step's fresh array: the engine writes into it,
+                # auto-reset rows included, and keeps no reference to it afterwards.
+                out = obs[start:stop].reshape(engine.num_envs, n, self._obs_dim)
+                _, b_rew, term, trunc, b_infos = engine.step(block, out=out)
             rewards[start:stop] = b_rew.reshape(-1)
             done = term | trunc
             dones[start:stop] = np.repeat(done, n)
@@ -226,6 +247,9 @@ class SwarmVecEnv(VecEnv):
                 # The engine's final observations live apart from `out` (overwritten by the
                 # reset); the copy gives each robot its own array, as DummyVecEnv does.
                 final = b_infos[FINAL_OBS_KEY][b]
+                if self.critic_state:
+                    view = self._team_view(engine, b_infos[FINAL_STATE_KEY][b][None])
+                    final = np.concatenate([final, view], axis=1)
                 for m in range(n):
                     block_infos[b * n + m][TERMINAL_OBS_KEY] = final[m].copy()
             infos.extend(block_infos)
@@ -284,6 +308,11 @@ class SwarmVecEnv(VecEnv):
         return out
 
     # -- helpers --------------------------------------------------------------------------------
+    def _team_view(self, engine: BatchEnv, states: np.ndarray) -> np.ndarray:
+        """(B * N, critic block) views of ``states`` (B, S) of ``engine``'s copies."""
+        view = team_view(engine.state_layout, states, self.n_max)
+        return view.reshape(-1, view.shape[-1])
+
     def _accumulate(self, infos: dict[str, np.ndarray], done: np.ndarray) -> None:
         ended = int(done.sum())
         for key, value in infos.items():
