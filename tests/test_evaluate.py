@@ -434,3 +434,32 @@ def test_parallel_workers_give_the_same_report() -> None:
     assert parallel.to_json() == serial.to_json()
     with pytest.raises(ValueError, match="workers must be an int >= 1"):
         evaluate(["zero"], n_agents=(3,), seeds=[1], workers=0)
+
+
+def test_reports_merge_cell_by_cell_and_refuse_other_episodes(tmp_path: Path) -> None:
+    from training.evaluate import EvalReport, evaluate, merge_reports
+
+    a = evaluate(["zero"], n_agents=[3, 4], seeds=[0, 1], max_steps=5)
+    b = evaluate(["random"], n_agents=[3], seeds=[0, 1], max_steps=5)
+    c = evaluate(["random"], n_agents=[4], seeds=[0, 1], max_steps=5)
+    merged = merge_reports([a, b, c])
+    assert merged.controllers == ["zero", "random"] and merged.n_agents == [3, 4]
+    assert merged.summary["random"][4] == c.summary["random"][4]
+    assert merged.episodes["zero"][3] == a.episodes["zero"][3]
+    with pytest.raises(ValueError, match="appears in two reports"):
+        merge_reports([a, a])
+    with pytest.raises(ValueError, match="cells missing"):
+        merge_reports([a, b])
+    other = evaluate(["random"], n_agents=[3, 4], seeds=[2, 3], max_steps=5)
+    with pytest.raises(ValueError, match="seeds"):
+        merge_reports([a, other])
+    for k, report in enumerate((a, b, c)):
+        (tmp_path / f"{k}.json").write_text(json.dumps(report.to_json()))
+    paths = [str(tmp_path / f"{k}.json") for k in range(3)]
+    assert cli_main(["evaluate", "--merge", *paths, "--out", str(tmp_path / "m"), "--no-plot"]) == 0
+    again = EvalReport.from_json(json.loads((tmp_path / "m" / "eval.json").read_text()))
+    assert again.controllers == merged.controllers
+    from swarm_env.cli import CommandLineError
+
+    with pytest.raises(CommandLineError, match="no report at"):
+        cli_main(["evaluate", "--merge", str(tmp_path / "nope.json"), "--out", str(tmp_path / "x")])

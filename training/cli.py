@@ -108,6 +108,8 @@ def _evaluate(ns: argparse.Namespace) -> int:
     from swarm_env.config import make_config
     from training.evaluate import controller_factory
 
+    if ns.merge:
+        return _merge(ns)
     controllers = ns.controller or list(DEFAULT_CONTROLLERS)
     with user_input():
         env_overrides = parse_key_values(ns.env, "--env")
@@ -157,6 +159,28 @@ def _evaluate(ns: argparse.Namespace) -> int:
     return 0
 
 
+def _merge(ns: argparse.Namespace) -> int:
+    """``evaluate --merge A/eval.json B/eval.json --out DIR``: one report, no episode run."""
+    from training.evaluate import EvalReport, format_table, merge_reports, write_report
+
+    with user_input():
+        if ns.out is None:
+            raise ValueError("--merge needs --out, the folder of the merged report")
+        check_output_path("--out", Path(ns.out) / "eval.json")
+        reports = []
+        for path in ns.merge:
+            if not Path(path).is_file():
+                raise ValueError(f"--merge: no report at {str(path)!r}")
+            try:
+                reports.append(EvalReport.from_json(json.loads(Path(path).read_text())))
+            except (json.JSONDecodeError, KeyError, TypeError) as exc:
+                raise ValueError(f"--merge: {str(path)!r} is not an eval.json ({exc})") from None
+        report = merge_reports(reports)
+    write_report(report, Path(ns.out), plot=not ns.no_plot)
+    print(format_table(report))
+    return 0
+
+
 def add_evaluate_command(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``evaluate``."""
     from training.evaluate import DEFAULT_MAX_STEPS, DEFAULT_SCENARIO
@@ -201,6 +225,9 @@ def add_evaluate_command(subparsers: Any) -> argparse.ArgumentParser:
                         help="print the whole report (summary and every episode) as JSON on "
                         "stdout instead of the table; notes and progress go to stderr")
     parser.add_argument("--no-plot", action="store_true", help="skip eval.png")
+    parser.add_argument("--merge", nargs="+", metavar="EVAL_JSON",
+                        help="combine earlier reports (same seeds, budget and scenario) into "
+                             "--out instead of running episodes")
     parser.add_argument("--learning-curves", nargs="*", default=[], metavar="LABEL=RUN_DIR",
                         help="also plot these training runs' curves into learning_curves.png")
     parser.add_argument("--workers", type=_positive_int, default=1,

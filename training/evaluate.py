@@ -490,6 +490,40 @@ def _seed_text(seeds: Sequence[int]) -> str:
     return ", ".join(map(str, seeds))
 
 
+def merge_reports(reports: Sequence[EvalReport]) -> EvalReport:
+    """One report of several runs' cells (e.g. scripted controllers scored once, checkpoints
+    later), in order; they must share seeds, step budget and scenario, and no (controller, N)
+    cell may appear twice."""
+    if not reports:
+        raise ValueError("merge_reports needs at least one report")
+    first = reports[0]
+    for k, r in enumerate(reports[1:], 1):
+        for name in ("seeds", "max_steps", "scenario"):
+            if getattr(r, name) != getattr(first, name):
+                raise ValueError(
+                    f"report {k} has {name}={getattr(r, name)!r}, report 0 has "
+                    f"{getattr(first, name)!r}: only runs on the same episodes merge"
+                )
+    out = EvalReport(controllers=[], n_agents=[], seeds=list(first.seeds),
+                     max_steps=first.max_steps, scenario=first.scenario, episodes={})
+    for r in reports:
+        for spec in r.controllers:
+            if spec not in out.controllers:
+                out.controllers.append(spec)
+                out.episodes[spec], out.summary[spec] = {}, {}
+            for n, eps in r.episodes[spec].items():
+                if n in out.episodes[spec]:
+                    raise ValueError(f"cell ({spec!r}, N = {n}) appears in two reports")
+                out.episodes[spec][n] = eps
+                out.summary[spec][n] = r.summary[spec][n]
+        out.n_agents += [n for n in r.n_agents if n not in out.n_agents]
+    out.n_agents.sort()
+    missing = [(c, n) for c in out.controllers for n in out.n_agents if n not in out.episodes[c]]
+    if missing:
+        raise ValueError(f"cells missing from every report: {missing}")
+    return out
+
+
 def write_report(report: EvalReport, out_dir: Path, *, plot: bool = True) -> dict[str, Path]:
     """``eval.json`` (summary + every episode), ``eval.md`` (the table) and ``eval.png``."""
     out_dir.mkdir(parents=True, exist_ok=True)
