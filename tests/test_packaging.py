@@ -23,7 +23,7 @@ README = REPO_ROOT / "README.md"
 CI_SCRIPT = REPO_ROOT / ".ci" / "run"
 
 DIST_NAME = "swarm-env"
-EXPECTED_EXTRAS = {"render", "train", "bench", "dev", "ray"}
+EXPECTED_EXTRAS = {"render", "train", "bench", "dev", "ray", "marl", "benchmarl"}
 CONSOLE_SCRIPT = "swarm-env"
 CONSOLE_TARGET = "swarm_env.cli:main"
 # The README and .ci/run must run exactly these, so a green CI means the documented path works.
@@ -89,6 +89,24 @@ def test_ray_extra_pins_rllib_and_pulls_train(pyproject: dict[str, Any]) -> None
     assert rllib.extras == {"rllib"} and str(rllib.specifier) == "==2.60.0", rllib
     (self_ref,) = [r for r in ray if canonicalize_name(r.name) == DIST_NAME]
     assert "train" in self_ref.extras
+
+
+def test_marl_extras_pin_versions_that_install_together(pyproject: dict[str, Any]) -> None:
+    # Read from the wheels' metadata (pyproject.toml's comments): agilerl 2.58 pins
+    # tensordict==0.13.0, which torchrl 0.13.x accepts; benchmarl 1.5.2 needs torchrl<0.12.
+    extras = pyproject["project"]["optional-dependencies"]
+
+    def by_name(extra: str) -> dict[str, Requirement]:
+        return {canonicalize_name(Requirement(r).name): Requirement(r) for r in extras[extra]}
+
+    marl = by_name("marl")
+    assert str(marl["torchrl"].specifier) == "==0.13.3"
+    assert str(marl["tensordict"].specifier) == "==0.13.0"
+    assert {"skrl", "agilerl", "peft", "supersuit"} <= set(marl)
+    benchmarl = by_name("benchmarl")
+    assert str(benchmarl["benchmarl"].specifier) == "==1.5.2"
+    assert benchmarl["torchrl"].specifier.contains("0.11.1")
+    assert not benchmarl["torchrl"].specifier.contains("0.12.0")
 
 
 def test_dev_extra_pulls_render_and_train(pyproject: dict[str, Any]) -> None:
