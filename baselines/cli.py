@@ -112,11 +112,14 @@ def run_command(args: argparse.Namespace) -> int:
         controller = make_controller(args.controller, env)
     if args.gif_frames < 1:
         raise CommandLineError(f"--gif-frames must be >= 1, got {args.gif_frames}")
-    figure = Path(args.figure or f"runs/{args.scenario}-{args.controller}.png")
+    if args.seed < 0:
+        raise CommandLineError(f"--seed must be >= 0, got {args.seed}")
+    figure = None
     if args.figure != "none":
-        check_output_path("--figure", figure)
-        if args.gif:
-            check_output_path("--gif", args.gif)
+        figure = Path(args.figure or f"runs/{args.scenario}-{args.controller}.png")
+        check_image_path("--figure", args.figure or str(figure), figure_formats())
+    if args.gif:
+        check_image_path("--gif", args.gif, (GIF_SUFFIX,))
     result = rollout(env, controller, seed=args.seed)
     final = dict(result.final_metrics)
     rows = stage_table(env, result)
@@ -136,28 +139,50 @@ def run_command(args: argparse.Namespace) -> int:
             f"converged at step {result.converged_step}"
         )
         print(format_table(rows, env.relay_names))
-    if args.figure != "none":
+    if figure is not None or args.gif:
         from swarm_env.render import frame_from_env, save_figure, save_gif
 
         title = f"{args.scenario} / {args.controller}"
-        panels = frames_of(env, result, title)
-        path = figure
-        save_figure(panels, path, same_limits=True)
+    if figure is not None:
+        save_figure(frames_of(env, result, title), figure, same_limits=True)
         if not args.json:
-            print(f"figure: {path}")
-        if args.gif:
-            gif = Path(args.gif)
-            stride = max(1, len(result.positions) // args.gif_frames)
-            frames = [
-                frame_from_env(
-                    env, result.positions[t], title=f"{title}: step {int(result.steps[t])}"
-                )
-                for t in range(0, len(result.positions), stride)
-            ]
-            save_gif(frames, gif)
-            if not args.json:
-                print(f"gif: {gif}")
+            print(f"figure: {figure}")
+    if args.gif:
+        gif = Path(args.gif)
+        stride = max(1, len(result.positions) // args.gif_frames)
+        frames = [
+            frame_from_env(env, result.positions[t], title=f"{title}: step {int(result.steps[t])}")
+            for t in range(0, len(result.positions), stride)
+        ]
+        save_gif(frames, gif)
+        if not args.json:
+            print(f"gif: {gif}")
     return 0
+
+
+GIF_SUFFIX = "gif"
+"""The one format ``--gif`` writes."""
+
+
+def figure_formats() -> tuple[str, ...]:
+    """File suffixes matplotlib can save (without the dot)."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return tuple(FigureCanvasBase.get_supported_filetypes())
+
+
+def check_image_path(option: str, raw: str, formats: tuple[str, ...]) -> None:
+    """Refuse a folder or an unknown format for an image file now, then create its folder."""
+    path = Path(raw)
+    if raw.endswith(("/", "\\")) or path.is_dir():
+        example = path / f"run.{'png' if 'png' in formats else formats[0]}"
+        raise CommandLineError(f"{option}: {raw!r} is a folder; give a file name, e.g. {example}")
+    suffix = path.suffix[1:].lower()
+    if suffix not in formats and not (suffix == "" and "png" in formats):
+        raise CommandLineError(
+            f"{option}: cannot write {suffix!r} files ({raw!r}); use one of {', '.join(formats)}"
+        )
+    check_output_path(option, path)
 
 
 def _json_default(value: Any) -> Any:
@@ -188,7 +213,8 @@ def add_run_command(subparsers: Any) -> None:
         default=None,
         help="figure path (default runs/<scenario>-<controller>.png; 'none' to skip)",
     )
-    p.add_argument("--gif", default=None, help="also write an animation to this path")
+    p.add_argument("--gif", default=None,
+                   help="also write an animation to this .gif path (with --figure none too)")
     p.add_argument("--gif-frames", type=int, default=60, help="frames in the GIF")
     add_config_arguments(p)
     p.set_defaults(func=run_command)
@@ -203,6 +229,11 @@ def reproduce_command(args: argparse.Namespace) -> int:
         raise CommandLineError(f"--workers must be >= 1, got {args.workers}")
     if args.beyond is not None and not args.beyond.is_file():
         raise CommandLineError(f"--beyond must be a recorded outcomes file, got {args.beyond}")
+    if args.beyond is not None:
+        from baselines.reproduce import load_outcomes
+
+        with user_input():
+            load_outcomes(args.beyond)  # every line read before any claim runs
     check_output_path("--out", Path(args.out) / "REPRODUCTION.md")
     if args.ray_address is not None:
         from baselines.tasks import connect_ray

@@ -322,9 +322,44 @@ def _scenario_cell(row: dict[str, Any]) -> str:
 
 
 def load_outcomes(path: str | Path) -> list[dict[str, Any]]:
-    """Outcomes recorded one JSON object a line (``benchmarks/beyond_the_paper.py``)."""
-    text = Path(path).read_text(encoding="utf-8")
-    return [json.loads(line) for line in text.splitlines() if line.strip()]
+    """Outcomes recorded one JSON object a line (``benchmarks/beyond_the_paper.py``).
+
+    Raises:
+        FileNotFoundError: no file at ``path``.
+        ValueError: a line that is not a JSON object, or outcomes the table cannot aggregate,
+            naming the file and the line or field.
+    """
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"outcomes file {str(path)!r} is not UTF-8 text ({exc})") from None
+    outcomes = []
+    for number, line in enumerate(text.splitlines(), 1):
+        if not line.strip():
+            continue
+        try:
+            outcome = json.loads(line)
+        except json.JSONDecodeError as exc:
+            raise ValueError(
+                f"outcomes file {str(path)!r}, line {number}: not JSON ({exc})"
+            ) from None
+        if not isinstance(outcome, dict):
+            raise ValueError(f"outcomes file {str(path)!r}, line {number}: not a JSON object")
+        outcomes.append(outcome)
+    if not outcomes:
+        raise ValueError(f"outcomes file {str(path)!r} records no outcome")
+    try:
+        aggregate(outcomes)
+    except KeyError as exc:
+        raise ValueError(
+            f"outcomes file {str(path)!r}: an outcome lacks the field {exc.args[0]!r} "
+            "(record it with benchmarks/beyond_the_paper.py)"
+        ) from None
+    except (TypeError, ValueError) as exc:
+        raise ValueError(
+            f"outcomes file {str(path)!r}: a field has the wrong type ({exc})"
+        ) from None
+    return outcomes
 
 
 def _cell(text: Any) -> str:
@@ -740,13 +775,15 @@ def reproduce(
     out.mkdir(parents=True, exist_ok=True)
     plan = QUICK_PLAN if quick else FULL_PLAN
     runs_of_table = [] if beyond is not None else extended_tasks(plan)
+    # Read the recorded outcomes before any claim runs: a bad file costs nothing.
+    recorded = None if beyond is None else load_outcomes(beyond)
     bar = Progress(len(claim_tasks(plan)) + len(runs_of_table), enabled=progress)
     try:
         results = run_claims(plan, out, bar, ray_address=ray_address)
-        if beyond is None:
+        if recorded is None:
             outcomes = run_extended(runs_of_table, workers, bar, ray_address=ray_address)
         else:
-            outcomes = load_outcomes(beyond)
+            outcomes = recorded
     finally:
         bar.close()
     rows = aggregate(outcomes)

@@ -38,7 +38,9 @@ def user_input() -> Iterator[None]:
     paths) inside it, before any long run, so a bad value costs one line, not a traceback."""
     try:
         yield
-    except (ValueError, TypeError, FileNotFoundError, KeyError) as exc:
+    except (
+        ValueError, TypeError, FileNotFoundError, KeyError, argparse.ArgumentTypeError
+    ) as exc:
         message = exc.args[0] if isinstance(exc, KeyError) and exc.args else exc
         raise CommandLineError(str(message)) from exc
 

@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from swarm_env.scenarios import SCENARIO_NAMES, Relay
+from swarm_env.scenarios.types import COORDINATE_LIMIT_M
 
 CUSTOM_SCENARIO = "custom"
 """Scenario name used when the robots' start positions are given directly."""
@@ -248,6 +249,12 @@ class EnvConfig:
             "convergence_speed",
         ):
             _check_real(name, getattr(self, name))
+        for name in ("d1", "d2", "eta", "switch_tol", "collision_distance"):
+            if abs(getattr(self, name)) > COORDINATE_LIMIT_M:
+                raise ValueError(
+                    f"{name} must be at most {COORDINATE_LIMIT_M:g} m (float64 rounding of the "
+                    f"positions, float32 observation bounds), got {getattr(self, name)!r}"
+                )
         _check_positive("d1", self.d1)
         _check_positive("eta", self.eta)
         _check_positive("switch_tol", self.switch_tol)

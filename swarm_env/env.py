@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import functools
 import weakref
 from typing import Any
@@ -9,6 +10,7 @@ from typing import Any
 import gymnasium
 import numpy as np
 from pettingzoo import ParallelEnv
+from pettingzoo.utils.wrappers import BaseWrapper
 
 from swarm_env import core, faults
 from swarm_env.config import (
@@ -217,11 +219,14 @@ class CompactFormationEnv(ParallelEnv):
             options: ``{"positions": (N, 2)}`` overrides the start positions for this episode.
         """
         options = core.check_reset_options(options)
-        if seed is not None:
-            if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
-                raise ValueError(f"seed must be a non-negative int or None, got {seed!r}")
-            self._rng = np.random.default_rng(seed)
-        scenario = core.start_scenario(self.config, self._rng)
+        if seed is not None and (
+            isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0
+        ):
+            raise ValueError(f"seed must be a non-negative int or None, got {seed!r}")
+        # Draw from a copy, kept only when the reset succeeds: a refused reset (bad options)
+        # leaves the generator where it was.
+        rng = copy.deepcopy(self._rng) if seed is None else np.random.default_rng(seed)
+        scenario = core.start_scenario(self.config, rng)
         positions = scenario.positions
         if options and "positions" in options:
             positions = custom_scenario(options["positions"], scenario.relays).positions
@@ -231,7 +236,7 @@ class CompactFormationEnv(ParallelEnv):
                     f"expected ({self.n_agents}, 2)"
                 )
         relay_positions = np.array([r.position for r in scenario.relays], float).reshape(1, -1, 2)
-        rngs = [self._rng]
+        rngs = [rng]
         self._state, self._outcome = core.reset(
             self.spec,
             positions[None],
@@ -239,6 +244,7 @@ class CompactFormationEnv(ParallelEnv):
             radii=faults.draw_radii(self.config, rngs, self.n_agents),
             draws=faults.draw_step(self.config, rngs, self.n_agents, failures=False),
         )
+        self._rng = rng
         self.agents = list(self.possible_agents)
         return self._obs_dict(), self._infos()
 
@@ -538,20 +544,32 @@ def env(render_mode: str | None = None, **config: Any) -> Any:
     stores actions until the last agent's, so a bad first action would surface only there and
     leave the cycle stuck."""
     from pettingzoo.utils.conversions import parallel_to_aec
-    from pettingzoo.utils.wrappers import BaseWrapper
 
     par = parallel_env(render_mode=render_mode, **config)
+    return CheckedAEC(parallel_to_aec(par), par)
 
-    class CheckedAEC(BaseWrapper):
+
+class CheckedAEC(BaseWrapper):
+    """The AEC env of :func:`env`: PettingZoo's converter, checking each action as it is given.
+
+    A module-level class, so that the AEC env pickles (a class defined inside :func:`env`
+    could not be found by name when unpickling).
+
+    Args:
+        aec: ``parallel_to_aec(parallel)``.
+        parallel: the ParallelEnv it converts.
+    """
+
+    def __init__(self, aec: Any, parallel: CompactFormationEnv) -> None:
+        super().__init__(aec)
+        self._parallel = parallel
         # The ParallelEnv's dicts themselves: PettingZoo's converter rebuilds them per read,
         # with a deprecation warning.
-        observation_spaces = par.observation_spaces
-        action_spaces = par.action_spaces
+        self.observation_spaces = parallel.observation_spaces
+        self.action_spaces = parallel.action_spaces
 
-        def step(self, action: Any) -> None:
-            agent = self.agent_selection
-            if action is not None and not (self.terminations[agent] or self.truncations[agent]):
-                par.check_action(agent, action)
-            super().step(action)
-
-    return CheckedAEC(parallel_to_aec(par))
+    def step(self, action: Any) -> None:
+        agent = self.agent_selection
+        if action is not None and not (self.terminations[agent] or self.truncations[agent]):
+            self._parallel.check_action(agent, action)
+        super().step(action)

@@ -7,6 +7,7 @@ rewards exist once; this module only seeds, draws starts, validates actions and 
 
 from __future__ import annotations
 
+import copy
 from collections.abc import Sequence
 from typing import Any
 
@@ -133,9 +134,22 @@ class BatchEnv:
             ``obs`` (B, N, D) float32 and ``infos`` (dict of arrays).
         """
         options = core.check_reset_options(options)
-        for b, s in enumerate(self._copy_seeds(seed)):
-            if s is not None:
-                self._rngs[b] = np.random.default_rng(s)
+        # Draw from copies, kept only when the reset succeeds: a refused reset (bad options)
+        # leaves every generator where it was.
+        previous = self._rngs
+        self._rngs = [
+            copy.deepcopy(rng) if s is None else np.random.default_rng(s)
+            for rng, s in zip(previous, self._copy_seeds(seed), strict=True)
+        ]
+        try:
+            return self._reset_all(options)
+        except BaseException:
+            self._rngs = previous
+            raise
+
+    def _reset_all(
+        self, options: dict[str, Any] | None
+    ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         override = None
         if options and "positions" in options:
             override = np.asarray(options["positions"], dtype=float)
@@ -274,6 +288,8 @@ class BatchEnv:
         if seed is None:
             return [None] * self.num_envs
         if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            if seed < 0:
+                raise ValueError(f"seed must be a non-negative int, a sequence or None, got {seed}")
             return [int(seed) + b for b in range(self.num_envs)]
         if isinstance(seed, Sequence) and not isinstance(seed, str):
             if len(seed) != self.num_envs:
@@ -283,6 +299,8 @@ class BatchEnv:
             for s in seed:
                 if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer))):
                     raise TypeError(f"seed entries must be ints or None, got {s!r}")
+                if s is not None and s < 0:
+                    raise ValueError(f"seed entries must be non-negative ints or None, got {s}")
             return [None if s is None else int(s) for s in seed]
         raise TypeError(f"seed must be an int, a sequence of ints or None, got {seed!r}")
 

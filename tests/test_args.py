@@ -78,3 +78,21 @@ def test_building_the_cli_imports_neither_torch_nor_sb3() -> None:
     )
     subprocess.run([sys.executable, "-c", code], cwd=REPO_ROOT, check=True,
                    timeout=SUBPROCESS_TIMEOUT_S)
+
+
+# -- issue 22: refused before any run ------------------------------------------------------------
+def test_a_gpu_device_this_machine_lacks_is_refused() -> None:
+    import torch
+
+    if torch.cuda.is_available():
+        pytest.skip("this machine has a CUDA GPU")
+    with pytest.raises(ValueError, match="torch sees no CUDA GPU"):
+        TrainArgs(device="cuda")
+    with pytest.raises(ValueError, match="device must be a torch device"):
+        TrainArgs(device="gpu0")
+    assert TrainArgs(device="cpu").device == "cpu"
+
+
+def test_an_unknown_bc_expert_is_refused() -> None:
+    with pytest.raises(ValueError, match="bc_expert must be a scripted controller"):
+        TrainArgs(bc=True, bc_expert="nope")

@@ -133,3 +133,86 @@ def test_the_traceback_is_there_on_request(monkeypatch) -> None:
     monkeypatch.setenv(TRACEBACK_ENV, "1")
     with pytest.raises(CommandLineError, match="max_steps"):
         main(["run", "--max-steps", "0"])
+
+
+# -- issue 22: every case below printed a traceback (exit 1) or failed after the run -------------
+SHIPPED_ZIP = Path(__file__).resolve().parents[1] / "training" / "checkpoints" / "ppo_scratch.zip"
+TINY_EVAL = ["--seeds", "1", "--n-agents", "4", "--max-steps", "2", "--no-plot"]
+
+
+def _bad_inputs(folder: Path) -> None:
+    """The damaged files the cases below name, in ``folder``."""
+    import zipfile
+
+    data = SHIPPED_ZIP.read_bytes()
+    (folder / "truncated.zip").write_bytes(data[: len(data) // 2])
+    (folder / "corrupt.zip").write_bytes(b"not a zip")
+    with zipfile.ZipFile(SHIPPED_ZIP) as src, zipfile.ZipFile(folder / "damaged.zip", "w") as out:
+        for name in src.namelist():
+            out.writestr(name, b"\x80\x02garbage" if name == "policy.pth" else src.read(name))
+    (folder / "rllib").mkdir()
+    (folder / "rllib" / "module_state.pkl").write_bytes(b"\x80\x04garbage")
+    (folder / "bad.jsonl").write_text('{"scenario": "chain"\n')
+    (folder / "figures").mkdir()
+
+
+@pytest.mark.parametrize(
+    ("argv", "named"),
+    [
+        (["evaluate", "--controller", f"ppo:{SHIPPED_ZIP}", "--env", "observation=local",
+          *TINY_EVAL], "observation='local'"),
+        (["evaluate", "--controller", f"ppo:{SHIPPED_ZIP}", "--env", "max_neighbors=6",
+          *TINY_EVAL], "max_neighbors=6"),
+        (["evaluate", "--controller", f"sac:{SHIPPED_ZIP}", *TINY_EVAL], "not a sac one"),
+        (["evaluate", "--controller", "ppo:truncated.zip", *TINY_EVAL], "truncated.zip"),
+        (["evaluate", "--controller", "ppo:corrupt.zip", *TINY_EVAL], "corrupt.zip"),
+        (["evaluate", "--controller", "ppo:damaged.zip", *TINY_EVAL], "policy.pth"),
+        (["evaluate", "--controller", "rllib:rllib", *TINY_EVAL], "rllib"),
+        (["evaluate", "--controller", "rllib:rllib", "--trust-checkpoint", *TINY_EVAL], "rllib"),
+        (["evaluate", "--controller", "zero", "--scenario", "star", "--n-agents", "2",
+          "--seeds", "1", "--max-steps", "2", "--no-plot"], "star needs n_agents >= 4"),
+        (["evaluate", "--controller", "zero", "--scenario", "paper_case_1", "--n-agents", "7",
+          "--seeds", "1", "--max-steps", "2", "--no-plot"], "paper_case_1 has exactly 4"),
+        (["evaluate", "--controller", "sequential", "--env", "observation=local", *TINY_EVAL],
+         "two-hop"),
+        (["evaluate", "--controller", "zero", "--env", "d1", *TINY_EVAL], "'d1'"),
+        (["evaluate", "--controller", "zero", "--env", "n_agents=5", *TINY_EVAL], "--n-agents"),
+        (["evaluate", "--controller", f"ppo:{SHIPPED_ZIP}", "--threads", "-1", *TINY_EVAL],
+         "--threads"),
+        (["run", "--seed", "-1", "--figure", "none"], "--seed"),
+        (["run", "--figure", "figures/"], "is a folder"),
+        (["run", "--figure", "figures"], "is a folder"),
+        (["run", "--figure", "x.xyz"], "'xyz'"),
+        (["run", "--figure", "none", "--gif", "x.png"], "--gif"),
+        (["reproduce", "--out", "r", "--quick", "--beyond", "bad.jsonl"], "bad.jsonl"),
+        (["train", "--bc", "--bc-expert", "nope", "--out-dir", "r"], "bc_expert"),
+        (["train", "--resume", "corrupt.zip", "--out-dir", "r"], "corrupt.zip"),
+        (["train", "--resume", "damaged.zip", "--out-dir", "r"], "policy.pth"),
+    ],
+)
+def test_each_bad_input_of_issue_22_is_one_line_and_exit_2_before_any_work(
+    argv: list[str], named: str, capsys: pytest.CaptureFixture[str], tmp_path: Path,
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from swarm_env.cli import USAGE_EXIT_CODE
+
+    _bad_inputs(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    capsys.readouterr()
+    assert main(argv) == USAGE_EXIT_CODE
+    captured = capsys.readouterr()
+    err = captured.err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith(f"swarm-env {argv[0]}: error: ") and named in err[0], err
+    # Refused before the run: no table, no figure, no report folder.
+    assert not captured.out and not list(tmp_path.rglob("*.png"))
+    assert not (tmp_path / "r").exists() and not (tmp_path / "runs").exists()
+
+
+def test_run_writes_the_gif_without_the_figure(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.chdir(tmp_path)
+    code = main(["run", "--scenario", "paper_case_3", "--figure", "none", "--gif", "out/x.gif",
+                 "--gif-frames", "3", "--max-steps", "40"])
+    assert code == 0
+    assert (tmp_path / "out" / "x.gif").stat().st_size > 0
+    assert not list(tmp_path.rglob("*.png")) and not (tmp_path / "runs").exists()

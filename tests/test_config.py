@@ -286,3 +286,31 @@ def test_failed_agents_defaults_to_leave() -> None:
 def test_unknown_failed_agents_mode_is_named(value: object) -> None:
     with _raises(ValueError, "failed_agents must be one of ('leave', 'masked')", repr(value)):
         make_config(failed_agents=value)
+
+
+# -- issue 22, item 5: coordinates and lengths stay where float64 and float32 resolve them -------
+@pytest.mark.parametrize(
+    ("fields", "match"),
+    [
+        ({"d2": 3.5e38}, "d2 must be at most 1e\\+06 m"),
+        ({"d1": 2e6, "d2": 3e6}, "d1 must be at most"),
+        ({"positions": ((0.0, 0.0), (1e15, 0.0))}, r"robots \[1\] are at"),
+    ],
+)
+def test_lengths_and_coordinates_are_bounded(fields: dict, match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        EnvConfig(**fields)
+    with pytest.raises(ValueError, match="Relay 'base': position must lie within"):
+        Relay("base", (2e6, 0.0), 1.0)
+    with pytest.raises(ValueError, match="range must be a finite distance > 0 m, at most"):
+        Relay("base", (0.0, 0.0), 3.5e38)
+
+
+def test_the_largest_accepted_lengths_keep_the_observation_bounds_finite() -> None:
+    import numpy as np
+
+    import swarm_env
+
+    env = swarm_env.parallel_env(d1=5e5, d2=1e6, positions=((0.0, 0.0), (4e5, 0.0)))
+    space = env.observation_space(env.possible_agents[0])
+    assert np.isfinite(space.low).all() and np.isfinite(space.high).all()

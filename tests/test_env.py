@@ -853,3 +853,33 @@ def test_a_tensor_numpy_cannot_read_is_named(kind: str) -> None:
         env.step({"robot_0": action})
     # A plain tensor is read like any array.
     env.step({"robot_0": torch.zeros(2)})
+
+
+# -- issue 22, item 5 ------------------------------------------------------------------------------
+def test_a_refused_reset_leaves_the_generator_where_it_was() -> None:
+    bad = {"positions": np.zeros((3, 2))}
+    env = swarm_env.parallel_env(scenario="random_cluster", n_agents=4)
+    twin = swarm_env.parallel_env(scenario="random_cluster", n_agents=4)
+    env.reset(seed=3)
+    twin.reset(seed=3)
+    for kwargs in ({"options": bad}, {"seed": 9, "options": bad}):
+        with pytest.raises(ValueError, match="positions"):
+            env.reset(**kwargs)
+    assert np.array_equal(env.reset()[0]["robot_0"], twin.reset()[0]["robot_0"])
+
+
+def test_the_aec_env_pickles_and_goes_on_identically() -> None:
+    import pickle
+
+    aec = swarm_env.env(scenario="random_cluster", n_agents=4)
+    aec.reset(seed=2)
+    for _ in range(5):
+        aec.step(np.array([0.2, -0.1], np.float32))
+    copy = pickle.loads(pickle.dumps(aec))
+    for env in (aec, copy):
+        for _ in range(6):
+            env.step(np.array([-0.3, 0.4], np.float32))
+    assert copy.agent_selection == aec.agent_selection
+    assert np.array_equal(copy.observe(copy.agent_selection), aec.observe(aec.agent_selection))
+    with pytest.raises(ValueError, match="finite"):  # the copy still checks each action
+        copy.step(np.array([np.nan, 0.0], np.float32))

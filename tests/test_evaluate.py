@@ -268,8 +268,8 @@ def hand_made_scores(monkeypatch: pytest.MonkeyPatch) -> list[tuple[Any, ...]]:
 
     factories: dict[str, Any] = {}
 
-    def fake_factory(spec: str) -> Any:
-        factories[spec] = object()
+    def fake_factory(spec: str, *, trust: bool = False) -> Any:
+        factories[spec] = lambda env: None  # the CLI builds each cell's controller once
         return factories[spec]
 
     monkeypatch.setattr(evaluate_module, "score", fake_score)

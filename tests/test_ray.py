@@ -231,12 +231,13 @@ def test_rllib_trains_two_iterations_and_its_checkpoint_evaluates(
     capsys.readouterr()
     assert main(["evaluate", "--controller", f"rllib:{run / 'checkpoint'}", "--n-agents", "4",
                  "--seeds", "2", "--max-steps", "30", "--env", "observation=local", "--json",
-                 "--ray-address", "local"]) == 0
+                 "--ray-address", "local", "--trust-checkpoint"]) == 0
     report = json.loads(capsys.readouterr().out)
     (spec,) = report["controllers"]
     assert len(report["episodes"][spec]["4"]) == 2
     with pytest.raises(CommandLineError, match="no RLlib policy"):
-        main(["evaluate", "--controller", f"rllib:{tmp_path / 'nothing'}", "--seeds", "1"])
+        main(["evaluate", "--controller", f"rllib:{tmp_path / 'nothing'}", "--seeds", "1",
+              "--trust-checkpoint"])
     # The checkpoint restores the whole algorithm, which trains on from its step count.
     from ray.rllib.algorithms.algorithm import Algorithm
 
@@ -260,7 +261,7 @@ def test_rllib_checkpoint_scores_the_same_here_and_on_ray(local_ray: Any, tmp_pa
     assert main(["train", "--backend", "rllib", "--out-dir", str(run), *TINY_TRAIN]) == 0
     spec = f"rllib:{run}"
     options = {"n_agents": [4], "seeds": [0, 1], "max_steps": 40, "plot": False,
-               "env_overrides": {"observation": "local"}}
+               "env_overrides": {"observation": "local"}, "trust_checkpoints": True}
     assert evaluate([spec], ray_address="local", **options).to_json() == evaluate(
         [spec], **options
     ).to_json()

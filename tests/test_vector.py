@@ -289,3 +289,20 @@ def test_infos_switch_keeps_the_auto_reset_keys(failure_rate: float) -> None:
     assert set(team_infos["final_info"]) == metrics | active
     assert set(none_infos["final_info"]) == active
     assert np.array_equal(none_infos["final_state"][0], full_infos["final_state"][0])
+
+
+# -- issue 22, item 5 ------------------------------------------------------------------------------
+def test_a_refused_batch_reset_leaves_every_generator_and_names_seed() -> None:
+    config = swarm_env.EnvConfig(scenario="random_cluster", n_agents=4)
+    batch, twin = BatchEnv(2, config), BatchEnv(2, config)
+    batch.reset(seed=1)
+    twin.reset(seed=1)
+    for kwargs, match in (
+        ({"options": {"positions": np.zeros((3, 2))}}, "positions"),
+        ({"seed": -1}, "seed must be a non-negative"),
+        ({"seed": [0, -2]}, "seed entries must be non-negative"),
+        ({"seed": 5, "options": {"positions": np.zeros((3, 2))}}, "positions"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            batch.reset(**kwargs)
+    assert np.array_equal(batch.reset()[0], twin.reset()[0])

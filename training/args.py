@@ -32,6 +32,7 @@ from typing import Any
 
 import numpy as np
 
+from baselines import controller_names
 from swarm_env.config import EnvConfig, make_config, make_reward_config
 from swarm_env.scenarios import SCENARIO_NAMES, make_scenario
 
@@ -193,9 +194,15 @@ class TrainArgs:
     checkpoint_every: int = 500_000
     """Save checkpoints/model_<timesteps>.zip every this many timesteps (0: final model only)."""
     resume: Path | None = None
-    """Checkpoint .zip to continue from (weights, optimiser and timestep count)."""
+    """Checkpoint .zip to continue from: its weights, optimiser state and timestep count go into
+    the network these arguments build (pass the run's own arguments; a checkpoint of another
+    network is refused). Only tensors and plain settings are read (training.checkpoint)."""
+    trust_checkpoint: bool = False
+    """resume: load the checkpoint with SB3's own loader instead, which unpickles its objects and
+    so runs code from the file, and takes its saved hyper-parameters; only for a file you
+    trust."""
     device: str = "cpu"
-    """torch device."""
+    """torch device (cpu, cuda, cuda:1, mps); a GPU device must be present."""
     torch_threads: int = 1
     """torch.set_num_threads. One, although the budget is two cores: the networks are small, so a
     second thread bought nothing on an idle 2-core machine (0.07 vs 0.08 s per 8 minibatches of
@@ -293,6 +300,12 @@ class TrainArgs:
                 )
         if self.resume is not None and not self.resume.is_file():
             raise FileNotFoundError(f"resume checkpoint {str(self.resume)!r} does not exist")
+        if self.bc_expert not in controller_names():
+            raise ValueError(
+                f"bc_expert must be a scripted controller, one of {', '.join(controller_names())}"
+                f"; got {self.bc_expert!r}"
+            )
+        _check_device(self.device)
         for engines, _ in self.stages():  # builds every config: named errors on bad fields
             for config, _ in engines:
                 # Paper cases fix N: a mismatch surfaces only when a start is drawn.
@@ -343,6 +356,30 @@ class TrainArgs:
     def save(self, path: Path) -> None:
         """Write :meth:`to_json` to ``path``."""
         path.write_text(json.dumps(self.to_json(), indent=2) + "\n")
+
+
+def _check_device(device: str) -> None:
+    """Refuse a torch device string that torch cannot parse or a GPU this machine lacks."""
+    if device == "cpu":
+        return
+    import torch
+
+    try:
+        parsed = torch.device(device)
+    except (RuntimeError, TypeError) as exc:
+        raise ValueError(f"device must be a torch device such as cpu or cuda, got {device!r} "
+                         f"({exc})") from None
+    if parsed.type == "cuda":
+        count = torch.cuda.device_count() if torch.cuda.is_available() else 0
+        if count == 0:
+            raise ValueError(
+                f"device={device!r}, but torch sees no CUDA GPU here (torch "
+                f"{torch.__version__}); train with --device cpu"
+            )
+        if parsed.index is not None and parsed.index >= count:
+            raise ValueError(f"device={device!r}, but torch sees {count} CUDA GPU(s)")
+    elif parsed.type == "mps" and not torch.backends.mps.is_available():
+        raise ValueError(f"device={device!r}, but MPS is not available here; use --device cpu")
 
 
 def _check_rllib_fields(args: TrainArgs) -> None:

@@ -33,6 +33,10 @@ DEFAULT_EVAL_N: tuple[int, ...] = (4, 7, 10)
 def _train(ns: argparse.Namespace) -> int:
     with user_input():
         args = from_namespace(ns)
+        if args.resume is not None and not args.trust_checkpoint:
+            from training.checkpoint import check_checkpoint
+
+            check_checkpoint(args.resume, args.algo)  # a damaged or unsafe file: one line
     check_output_path("--out-dir", Path(args.out_dir) / "args.json")
     if args.backend == "rllib":
         require_ray()
@@ -41,9 +45,13 @@ def _train(ns: argparse.Namespace) -> int:
         path = train_rllib(args)
         print(f"checkpoint: {path}")
         return 0
+    from training.checkpoint import CheckpointError
     from training.train import train
 
-    path = train(args)
+    try:
+        path = train(args)
+    except CheckpointError as exc:  # resume: the checkpoint does not fit these arguments
+        raise CommandLineError(str(exc)) from exc
     print(f"model: {path}")
     return 0
 
@@ -98,27 +106,56 @@ def _faults(items: Sequence[str]) -> dict[str, Any]:
     return faults
 
 
+EVALUATE_OWN_FIELDS: dict[str, str] = {
+    "n_agents": "--n-agents",
+    "scenario": "--scenario",
+    "max_steps": "--max-steps",
+}
+"""Config fields ``evaluate`` sets from its own options, refused in ``--env``."""
+
+
+def _check_cells(ns: argparse.Namespace, controllers: Sequence[str],
+                 env_overrides: dict[str, Any]) -> None:
+    """Build every (controller, N) cell's env and controller once, so that a bad N, scenario,
+    env field or controller-env mismatch costs one line before any episode runs."""
+    import numpy as np
+
+    import swarm_env
+    from swarm_env.scenarios import make_scenario
+    from training.evaluate import controller_factory
+
+    for key, option in EVALUATE_OWN_FIELDS.items():
+        if key in env_overrides:
+            raise ValueError(f"--env: set {key} with {option}, not --env {key}=...")
+    factories = [controller_factory(spec, trust=ns.trust_checkpoint) for spec in controllers]
+    for n in ns.n_agents:
+        env = swarm_env.parallel_env(
+            scenario=ns.scenario, n_agents=n, max_steps=ns.max_steps, **env_overrides
+        )
+        config = env.config
+        # Paper cases fix N: a mismatch would surface only when a start is drawn.
+        make_scenario(config.scenario, n_agents=config.n_agents, rng=np.random.default_rng(0),
+                      d1=config.d1, d2=config.d2)
+        for factory in factories:
+            factory(env)
+
+
 def _evaluate(ns: argparse.Namespace) -> int:
     from training.evaluate import evaluate, format_table, plot_learning_curves
 
+    if ns.merge:
+        return _merge(ns)
+    if ns.threads < 0:
+        raise CommandLineError(f"--threads must be >= 0 (0: torch's default), got {ns.threads}")
     if ns.threads and any(":" in spec for spec in ns.controller or ()):
         import torch
 
         torch.set_num_threads(ns.threads)
-    from swarm_env.config import make_config
-    from training.evaluate import controller_factory
-
-    if ns.merge:
-        return _merge(ns)
     controllers = ns.controller or list(DEFAULT_CONTROLLERS)
     with user_input():
         env_overrides = parse_key_values(ns.env, "--env")
         env_overrides.update(_faults(ns.fault))
-        make_config(max_steps=ns.max_steps, **env_overrides)  # named errors before any run
-        for spec in controllers:
-            controller_factory(spec)
-        for n in ns.n_agents:
-            make_config(scenario=ns.scenario, n_agents=n)
+        _check_cells(ns, controllers, env_overrides)
         if ns.ray_address is not None:
             from baselines.tasks import connect_ray
 
@@ -141,6 +178,7 @@ def _evaluate(ns: argparse.Namespace) -> int:
             workers=ns.workers,
             ray_address=ns.ray_address,
             progress_bar=True,
+            trust_checkpoints=ns.trust_checkpoint,
         )
         curves = None
         if ns.learning_curves:
@@ -238,7 +276,13 @@ def add_evaluate_command(subparsers: Any) -> argparse.ArgumentParser:
                         "HOST:PORT joins a cluster, local starts Ray here (needs the ray extra; "
                         "the report is the same; --workers is then unused)")
     parser.add_argument("--threads", type=int, default=1,
-                        help="torch threads for checkpoints (default: %(default)s)")
+                        help="torch threads for checkpoints, 0 for torch's default "
+                        "(default: %(default)s)")
+    parser.add_argument("--trust-checkpoint", action="store_true",
+                        help="load checkpoints that need their pickled objects (SB3 zips with "
+                        "settings outside the known list, every rllib:PATH): this RUNS CODE "
+                        "from the files, so only for files you trust; without it an SB3 zip "
+                        "gives its weights only (README, Checkpoints)")
     parser.add_argument("--verbose", action="store_true",
                         help="print each cell to stderr as it finishes")
     parser.set_defaults(func=_evaluate)

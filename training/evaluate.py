@@ -251,10 +251,19 @@ def resolve_seeds(seeds: int | str | Sequence[int] | None) -> list[int]:
 ControllerFactory = Callable[[swarm_env.CompactFormationEnv], Any]
 
 
-def controller_factory(spec: str) -> ControllerFactory:
-    """``env -> controller`` for a baseline name or ``ALGO:PATH`` (a checkpoint, loaded once)."""
+def controller_factory(spec: str, *, trust: bool = False) -> ControllerFactory:
+    """``env -> controller`` for a baseline name or ``ALGO:PATH`` (a checkpoint, loaded once).
+
+    A checkpoint loads its weights only (:mod:`training.checkpoint`); ``trust`` also accepts
+    one that needs its pickled objects, which runs code from the file (RLlib checkpoints
+    always do, so they need ``trust``).
+    """
     algo, sep, path = spec.partition(SPEC_SEPARATOR)
     if sep and algo == RLLIB_ALGO:
+        if not trust:
+            from training.checkpoint import refuse_rllib_checkpoint
+
+            refuse_rllib_checkpoint(path)
         return _rllib_factory(spec, path)
     if sep:
         from training.policy import ALGORITHMS, PolicyController
@@ -264,7 +273,7 @@ def controller_factory(spec: str) -> ControllerFactory:
                 f"controller {spec!r}: a checkpoint spec is ALGO:PATH with ALGO in "
                 f"{sorted(ALGORITHMS)}, got ALGO={algo!r}"
             )
-        policy = PolicyController.load(path, algo=algo, name=spec)
+        policy = PolicyController.load(path, algo=algo, name=spec, trust=trust)
 
         def checked(env: swarm_env.CompactFormationEnv) -> Any:
             size = env.layout.size
@@ -272,8 +281,8 @@ def controller_factory(spec: str) -> ControllerFactory:
                 raise ValueError(
                     f"checkpoint {spec!r} reads observations of {policy.obs_dim} floats, but the "
                     f"env gives {size} (observation={env.config.observation!r}, max_neighbors="
-                    f"{env.config.max_neighbors}); pass the env fields it was trained with, e.g. "
-                    "--env observation=local"
+                    f"{env.config.max_neighbors}); pass the env fields it was trained with"
+                    f"{_trained_layout(policy.obs_dim)}"
                 )
             return policy
 
@@ -286,6 +295,18 @@ def controller_factory(spec: str) -> ControllerFactory:
     return lambda env: make_controller(spec, env)
 
 
+def _trained_layout(size: int) -> str:
+    """``", e.g. --env ..."``: the observation fields whose vector has ``size`` floats."""
+    from training.policy import _layout_for, observation_kind
+
+    try:
+        kind = observation_kind(size)
+        layout = _layout_for(size, kind)
+    except ValueError:
+        return ""
+    return f", e.g. --env observation={kind} max_neighbors={layout.max_neighbors}"
+
+
 def _rllib_factory(spec: str, path: str) -> ControllerFactory:
     """``env -> controller`` for ``rllib:PATH`` (an RLlib checkpoint, loaded once; needs Ray)."""
     try:
@@ -295,7 +316,16 @@ def _rllib_factory(spec: str, path: str) -> ControllerFactory:
             f"controller {spec!r} needs Ray's RLlib ({err}); install the ray extra, "
             '`pip install "torch==2.13.0" -e ".[train,ray]"`'
         ) from err
-    policy = RLlibController.load(path, name=spec)
+    try:
+        policy = RLlibController.load(path, name=spec, trust=True)  # the caller checked trust
+    except FileNotFoundError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a damaged folder fails in many ways inside Ray
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0]
+        raise ValueError(
+            f"controller {spec!r}: cannot load the RLlib checkpoint ({type(exc).__name__}: "
+            f"{first})"
+        ) from exc
 
     def checked(env: swarm_env.CompactFormationEnv) -> Any:
         if policy.obs_dim != env.layout.size:
@@ -348,6 +378,7 @@ def evaluate(
     workers: int = 1,
     ray_address: str | None = None,
     progress_bar: bool = False,
+    trust_checkpoints: bool = False,
 ) -> EvalReport:
     """Score every controller at every N over the same seeds.
 
@@ -368,13 +399,18 @@ def evaluate(
             (``auto``, ``HOST:PORT`` or ``local``: :func:`baselines.tasks.run_tasks`); the
             report is the same as here. Needs the ``ray`` extra.
         progress_bar: with ``ray_address``, a bar over the finished episodes on stderr.
+        trust_checkpoints: load checkpoints with their pickled objects, which runs code from
+            the files (:func:`controller_factory`); only for files you trust.
     """
     seed_list = resolve_seeds(seeds)
     if not controllers:
         raise ValueError("controllers must name at least one controller")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers must be an int >= 1, got {workers!r}")
-    factories = {spec: controller_factory(spec) for spec in controllers}  # named errors first
+    trust = bool(trust_checkpoints)
+    factories = {  # named errors first
+        spec: controller_factory(spec, trust=trust) for spec in controllers
+    }
     report = EvalReport(
         controllers=list(controllers),
         n_agents=[int(n) for n in n_agents],
@@ -395,7 +431,7 @@ def evaluate(
 
     options = {"scenario": scenario, "max_steps": max_steps, "env_overrides": env_overrides}
     if ray_address is not None:
-        jobs = [(spec, n, seed, options) for spec, n in cells for seed in seed_list]
+        jobs = [(spec, n, seed, options, trust) for spec, n in cells for seed in seed_list]
         bar = Progress(len(jobs), enabled=progress_bar, desc="evaluate")
         try:
             episodes = run_tasks(
@@ -414,7 +450,7 @@ def evaluate(
 
         with ProcessPoolExecutor(max_workers=min(workers, len(cells))) as pool:
             futures = {
-                cell: pool.submit(_score_cell, cell[0], cell[1], seed_list, options)
+                cell: pool.submit(_score_cell, cell[0], cell[1], seed_list, options, trust)
                 for cell in cells
             }
             for (spec, n), future in futures.items():
@@ -425,7 +461,7 @@ def evaluate(
 
 
 def _score_cell(
-    spec: str, n: int, seeds: list[int], options: dict[str, Any]
+    spec: str, n: int, seeds: list[int], options: dict[str, Any], trust: bool = False
 ) -> list[dict[str, float]]:
     """:func:`score` of one (controller, N) cell in a worker process (a one-thread torch)."""
     try:
@@ -434,14 +470,14 @@ def _score_cell(
         torch.set_num_threads(1)
     except ImportError:  # scripted controllers only
         pass
-    return score(controller_factory(spec), n, seeds, **options)
+    return score(controller_factory(spec, trust=trust), n, seeds, **options)
 
 
 def _score_episode(
-    spec: str, n: int, seed: int, options: dict[str, Any]
+    spec: str, n: int, seed: int, options: dict[str, Any], trust: bool = False
 ) -> dict[str, float]:
     """:func:`score` of one (controller, N, seed) episode, as one Ray task (a one-thread torch)."""
-    return _score_cell(spec, n, [seed], options)[0]
+    return _score_cell(spec, n, [seed], options, trust)[0]
 
 
 def _fmt(cell: Mapping[str, float], episodes: int | None = None) -> str:

@@ -50,6 +50,12 @@ class PolicyController:
             raise TypeError(
                 f"policy must be an SB3 algorithm or policy, got {type(policy).__name__}"
             )
+        action_shape = tuple(policy.action_space.shape or ())
+        if action_shape != (ACTION_DIM,):
+            raise ValueError(
+                f"policy {name!r} gives actions of shape {action_shape}, but a robot's action "
+                f"has shape ({ACTION_DIM},): it was not trained on swarm_env"
+            )
         self.policy = policy
         self.deterministic = bool(deterministic)
         self.name = name
@@ -61,22 +67,37 @@ class PolicyController:
         self._padding = width - self.obs_dim
 
     @classmethod
-    def load(cls, path: str | Path, algo: str = "ppo", **kwargs: Any) -> PolicyController:
+    def load(
+        cls, path: str | Path, algo: str = "ppo", *, trust: bool = False, **kwargs: Any
+    ) -> PolicyController:
         """Load a checkpoint saved by :func:`training.train.train` (or any SB3 ``.zip``).
+
+        The policy is rebuilt from known classes and the checkpoint's plain settings, and only
+        its weights are read (:func:`training.checkpoint.load_policy`): nothing in the file
+        runs. A checkpoint that needs its pickled objects is refused unless ``trust``.
 
         Args:
             path: the ``.zip`` file.
             algo: ``"ppo"`` or ``"sac"``.
+            trust: load with SB3's own loader, which unpickles (runs) the file's objects; only
+                for a file you trust.
             **kwargs: passed to the constructor.
+
+        Raises:
+            FileNotFoundError: no file at ``path``.
+            training.checkpoint.CheckpointError: a damaged or unsafe checkpoint (a ValueError).
         """
+        from training.checkpoint import load_policy
+
         if algo not in ALGORITHMS:
             raise ValueError(f"algo must be one of {sorted(ALGORITHMS)}, got {algo!r}")
         path = Path(path)
         if not path.is_file():
             raise FileNotFoundError(f"no checkpoint at {str(path)!r}")
-        model = ALGORITHMS[algo].load(path, device="cpu")
         kwargs.setdefault("name", f"{algo}:{path.name}")
-        return cls(model, **kwargs)
+        if trust:
+            return cls(ALGORITHMS[algo].load(path, device="cpu"), **kwargs)
+        return cls(load_policy(path, algo), **kwargs)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         """(M, 2) float32 actions in [-1, 1] for stacked observations (M, D)."""

@@ -51,6 +51,7 @@ import swarm_env
 from swarm_env.config import EnvConfig
 from swarm_env.env import AGENT_PREFIX
 from training.args import TRAIN_SEED_BASE, TrainArgs
+from training.checkpoint import refuse_rllib_checkpoint
 from training.evaluate import score, summarise, validation_score
 
 POLICY_ID = "shared"
@@ -330,7 +331,8 @@ def _progress(args: TrainArgs) -> Any:
 
 def final_evaluation(args: TrainArgs, checkpoint: Path) -> dict[int, dict[str, dict[str, float]]]:
     """The checkpoint scored by the shared rollout loop on the validation seeds, per N."""
-    policy = RLlibController.load(checkpoint)
+    # The checkpoint this process has just written: trusted.
+    policy = RLlibController.load(checkpoint, trust=True)
     seeds = range(args.eval_seed_offset, args.eval_seed_offset + args.eval_seeds)
     return {
         n: summarise(
@@ -359,14 +361,20 @@ class RLlibController:
         self._dist = module.get_inference_action_dist_cls()
 
     @classmethod
-    def load(cls, path: str | Path, **kwargs: Any) -> RLlibController:
+    def load(cls, path: str | Path, *, trust: bool = False, **kwargs: Any) -> RLlibController:
         """Load the policy of a checkpoint written by :func:`train_rllib`.
+
+        RLlib restores a module from pickled objects, so loading runs code from the folder: it
+        is refused (:class:`training.checkpoint.CheckpointError`) unless ``trust``.
 
         Args:
             path: the algorithm checkpoint folder (``<run>/checkpoint``), a run folder holding
                 one, or the RLModule folder itself.
+            trust: the folder is trusted (one you trained): load it.
             **kwargs: passed to the constructor.
         """
+        if not trust:
+            refuse_rllib_checkpoint(path)
         path = Path(path)
         module_dir = resolve_module_path(path)
         kwargs.setdefault("name", f"rllib:{path.name}")

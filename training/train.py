@@ -35,6 +35,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
 from swarm_env.vector import BatchEnv
 from training.args import SEED_STRIDE, TRAIN_SEED_BASE, TrainArgs
+from training.checkpoint import load_training_state
 from training.critic import ActorCriticExtractor, CentralCriticPolicy
 from training.evaluate import (
     EPISODE_METRICS,
@@ -371,9 +372,14 @@ def train(args: TrainArgs) -> Path:
     if args.resume is None:
         model = build_model(args, venv)
         resumed_at = None
-    else:
+    elif args.trust_checkpoint:
         model = algo.load(args.resume, env=venv, device=args.device)
         resumed_at = int(model.num_timesteps)
+        set_random_seed(args.seed + resumed_at)
+    else:
+        # Weights, optimiser state and counters only, into the network these arguments build.
+        model = build_model(args, venv)
+        resumed_at = load_training_state(model, args.resume, args.algo)
         set_random_seed(args.seed + resumed_at)
     model.set_logger(_logger(args, out_dir, resumed_at))
     done = int(model.num_timesteps)

@@ -13,6 +13,12 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
+COORDINATE_LIMIT_M: float = 1e6
+"""Largest |coordinate| or length (m) of a start, a relay or a link radius. float64 resolves
+about 1e-10 m at 1e6 m, far below a step (max_speed * dt, centimetres); at 1e15 m a 1 cm step
+would vanish in rounding, and lengths beyond float32's 3.4e38 make the observation bounds
+infinite. A run can leave this box only by travelling farther than max_speed * dt * max_steps."""
+
 
 @dataclass(frozen=True)
 class Relay:
@@ -40,12 +46,18 @@ class Relay:
             ) from None
         if not (math.isfinite(x) and math.isfinite(y)):
             raise ValueError(f"Relay {self.name!r}: position must be finite, got {self.position!r}")
+        if max(abs(x), abs(y)) > COORDINATE_LIMIT_M:
+            raise ValueError(
+                f"Relay {self.name!r}: position must lie within {COORDINATE_LIMIT_M:g} m of the "
+                f"origin per axis (float64 rounding), got {self.position!r}"
+            )
         object.__setattr__(self, "position", (x, y))
         if isinstance(self.range, bool) or not isinstance(self.range, (int, float, np.floating)):
             raise TypeError(f"Relay {self.name!r}: range must be a number, got {self.range!r}")
-        if not (math.isfinite(self.range) and self.range > 0.0):
+        if not (math.isfinite(self.range) and 0.0 < self.range <= COORDINATE_LIMIT_M):
             raise ValueError(
-                f"Relay {self.name!r}: range must be a finite distance > 0 m, got {self.range!r}"
+                f"Relay {self.name!r}: range must be a finite distance > 0 m, at most "
+                f"{COORDINATE_LIMIT_M:g} m, got {self.range!r}"
             )
         object.__setattr__(self, "range", float(self.range))
 
@@ -103,6 +115,13 @@ def validated_positions(positions: ArrayLike, arg: str) -> np.ndarray:
         raise ValueError(
             f"{arg} must be finite; robots {bad.tolist()} have non-finite coordinates "
             f"{array[bad].tolist()}"
+        )
+    far = np.flatnonzero((np.abs(array) > COORDINATE_LIMIT_M).any(axis=1))
+    if far.size:
+        raise ValueError(
+            f"{arg} must lie within {COORDINATE_LIMIT_M:g} m of the origin per axis (beyond it "
+            f"float64 rounding eats the steps); robots {far.tolist()} are at "
+            f"{array[far].tolist()}; shift the start towards the origin"
         )
     order = np.lexsort((array[:, 1], array[:, 0]))
     ordered = array[order]
