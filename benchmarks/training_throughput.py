@@ -103,8 +103,11 @@ def measure(critic: str, iterations: int, threads: int) -> dict[str, Any]:
 
 
 def commit() -> str:
-    """The checkout's commit (and a mark if its work tree differs)."""
-    here = Path(__file__).resolve().parents[1]
+    """The measured checkout's commit (where ``training`` is imported from), marked if its work
+    tree differs."""
+    import training
+
+    here = Path(training.__file__).resolve().parents[1]
     try:
         head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=here,
                               capture_output=True, text=True, check=True).stdout.strip()
@@ -115,6 +118,32 @@ def commit() -> str:
     return head + ("+changes" if dirty.strip() else "")
 
 
+def markdown(records: list[dict[str, Any]]) -> str:
+    """A table of every recorded row, then the medians per (label, critic, threads)."""
+    lines = [
+        "| label | commit | load (1 min) | critic | torch threads | env step (ms) | policy "
+        "forward (ms) | collect (s) | update (s) | robot-steps/s |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    groups: dict[tuple[str, str, int], list[float]] = {}
+    for r in records:
+        for row in r["rows"]:
+            lines.append(
+                f"| {r['label']} | {r['commit']} | {r['load_before'][0]:.2f} | {row['critic']} | "
+                f"{row['torch_threads']} | {row['env_step_s'] * 1e3:.1f} | "
+                f"{row['policy_forward_s'] * 1e3:.1f} | {row['collect_s']:.2f} | "
+                f"{row['update_s']:.2f} | {row['robot_steps_per_s']:,.0f} |"
+            )
+            key = (r["label"], row["critic"], row["torch_threads"])
+            groups.setdefault(key, []).append(row["robot_steps_per_s"])
+    lines += ["", "| label | critic | torch threads | runs | median robot-steps/s |",
+              "|---|---|---|---|---|"]
+    for (label, critic, threads), rates in groups.items():
+        lines.append(f"| {label} | {critic} | {threads} | {len(rates)} | "
+                     f"{statistics.median(rates):,.0f} |")
+    return "\n".join(lines) + "\n"
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--critic", nargs="+", default=["local"], help="local and/or team")
@@ -122,7 +151,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
     parser.add_argument("--label", default="", help="name of this checkout in the output")
     parser.add_argument("--out", type=Path, help="append the JSON record to this file")
+    parser.add_argument("--markdown", type=Path, metavar="JSONL",
+                        help="only print the table of the records in this file")
     args = parser.parse_args(argv)
+    if args.markdown is not None:
+        records = [json.loads(line) for line in args.markdown.read_text().splitlines() if line]
+        print(markdown(records), end="")
+        return 0
     record = {
         "label": args.label or commit(),
         "commit": commit(),

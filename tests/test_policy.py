@@ -52,6 +52,20 @@ def test_shipped_checkpoint_is_small_loads_and_acts_at_any_n() -> None:
         assert all(np.isfinite(a).all() and np.abs(a).max() <= 1.0 for a in actions.values())
 
 
+def test_shipped_clone_of_lattice_loads_with_its_card_and_deadband() -> None:
+    card = json.loads((SHIPPED / "dagger_lattice.json").read_text())
+    args = TrainArgs.from_json(card["arguments"])
+    assert args.bc and args.bc_expert == "lattice"
+    controller = PolicyController.load(SHIPPED / "dagger_lattice.zip")
+    assert controller.policy.deadband == pytest.approx(0.01)
+    for n in (4, 20):
+        env = swarm_env.parallel_env(scenario="random_cluster", n_agents=n)
+        obs, _ = env.reset(seed=0)
+        actions = controller(obs)
+        assert set(actions) == set(env.possible_agents)
+        assert all(np.isfinite(a).all() and np.abs(a).max() <= 1.0 for a in actions.values())
+
+
 # -- the policy network ----------------------------------------------------------------------------
 def _extractor_and_obs(
     n_agents: int = 6,

@@ -182,3 +182,21 @@ def test_behaviour_cloning_collects_from_every_engine_with_the_bc_horizon(tmp_pa
                    stride=1, noise=0.0, gamma=0.9, rng=np.random.default_rng(0), seed=5)
     assert data.obs.shape == (80, engines[0].layout.size)
     assert data.actions.shape == (80, 2) and np.all(np.abs(data.actions) <= 1)
+
+
+@pytest.mark.smoke
+def test_a_zero_budget_with_bc_ships_the_clone(tmp_path: Path) -> None:
+    from training.train import train
+
+    path = train(_tiny_args(tmp_path / "run", bc=True, bc_samples=64, bc_rounds=1, bc_epochs=1,
+                            total_timesteps=0))
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["timesteps"] == 0 and summary["final_eval"]
+    clone = PolicyController.load(tmp_path / "run" / "bc_model.zip")
+    model = PolicyController.load(path)
+    env = swarm_env.parallel_env(scenario="random_cluster", n_agents=4)
+    obs, _ = env.reset(seed=0)
+    a, b = clone(obs), model(obs)
+    assert all((a[k] == b[k]).all() for k in a)
+    with pytest.raises(ValueError, match="total_timesteps"):
+        _tiny_args(tmp_path / "x", total_timesteps=0)

@@ -87,7 +87,8 @@ class TrainArgs:
     env: dict[str, Any] = field(default_factory=dict)
     """Other environment overrides, KEY=VALUE (fields of swarm_env.EnvConfig, e.g. d2=1.1)."""
     total_timesteps: int = 1_000_000
-    """Training budget in SB3 timesteps: one per robot per env step."""
+    """Training budget in SB3 timesteps: one per robot per env step. 0 with bc: clone only (no RL
+    update; model.zip is the clone)."""
     seed: int = 0
     """Seed of everything: torch, SB3, the environments, behaviour cloning."""
     learning_rate: float = 3e-4
@@ -260,7 +261,8 @@ class TrainArgs:
             raise ValueError(
                 f"scenarios must be names among {', '.join(SCENARIO_NAMES)}, got {self.scenarios}"
             )
-        for name in ("n_envs", "max_steps", "total_timesteps", "n_steps", "batch_size",
+        _check_int("total_timesteps", self.total_timesteps, minimum=0 if self.bc else 1)
+        for name in ("n_envs", "max_steps", "n_steps", "batch_size",
                      "n_epochs", "buffer_size", "bc_samples", "bc_rounds", "bc_stride",
                      "bc_epochs", "imitation_samples", "imitation_batches", "eval_seeds",
                      "eval_max_steps", "torch_threads", "slot_hidden", "slot_channels",

@@ -257,7 +257,7 @@ def imitation_callback(args: TrainArgs, venv: VecEnv) -> BaseCallback | None:
             make_controller(args.bc_expert, adapter.engines[0]),
             obs_size=adapter.robot_obs_size,
             initial_weight=args.imitation_weight,
-            decay_timesteps=args.imitation_timesteps or args.total_timesteps,
+            decay_timesteps=args.imitation_timesteps or args.total_timesteps or 1,
             samples=args.imitation_samples,
             batches=args.imitation_batches,
             rng=np.random.default_rng(args.seed + IMITATION_SEED_OFFSET),
@@ -451,6 +451,9 @@ def train(args: TrainArgs) -> Path:
             progress.close()
     path = out_dir / MODEL_FILE
     save_model(model, path)
+    if getattr(evaluator, "model", None) is None:
+        # No RL update ran (a clone only), so learn() never bound the evaluator.
+        evaluator.init_callback(model)
     final_eval = evaluator.run()
     model.logger.dump(int(model.num_timesteps))
     wall = time.perf_counter() - started
