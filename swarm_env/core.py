@@ -19,7 +19,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, fields, replace
 from functools import cached_property
 
-import gymnasium
 import numpy as np
 
 from swarm_env import faults, kernels, links
@@ -38,6 +37,7 @@ from swarm_env.metrics import Band, LostLinks, band_of, lost_links, step_metrics
 from swarm_env.observations import (
     PHASES,
     Field,
+    FieldLayout,
     ObservationLayout,
     build_local_observations,
     build_observations,
@@ -181,7 +181,7 @@ def make_layout(config: EnvConfig, relay_ranges: np.ndarray) -> ObservationLayou
 
 # -- global state ---------------------------------------------------------------------------------
 @dataclass(frozen=True)
-class StateLayout:
+class StateLayout(FieldLayout):
     """Layout of the global state (``env.state()``) for N robots and R relays, float32.
 
     What a centralised critic needs and a robot's observation lacks: every position in the world
@@ -196,6 +196,9 @@ class StateLayout:
         n_relays: relays R.
         radius_bound: the largest sensing radius a robot can have (m): ``EnvConfig.max_d2``.
     """
+
+    FIELD_KIND = "state"
+    ARRAY_NAME = "state"
 
     n_agents: int
     n_relays: int
@@ -218,51 +221,6 @@ class StateLayout:
                   "robot i's sensing radius (m): d2, or its draw under d2_spread"),
             Field("step_fraction", (1,), 0.0, 1.0, "steps since reset / max_steps"),
         )
-
-    @cached_property
-    def slices(self) -> dict[str, slice]:
-        """Flat slice of each field."""
-        out, start = {}, 0
-        for f in self.fields:
-            out[f.name] = slice(start, start + f.size)
-            start += f.size
-        return out
-
-    @cached_property
-    def shapes(self) -> dict[str, tuple[int, ...]]:
-        """Shape of each field."""
-        return {f.name: f.shape for f in self.fields}
-
-    @cached_property
-    def size(self) -> int:
-        """Length of the flat state vector: 4 N^2 + 4 N + 2 R + 1."""
-        return sum(f.size for f in self.fields)
-
-    def get(self, state: np.ndarray, name: str) -> np.ndarray:
-        """Field ``name`` of ``state`` of shape (..., size), reshaped to (..., *shape)."""
-        if name not in self.slices:
-            raise KeyError(f"unknown state field {name!r}; fields: {', '.join(self.slices)}")
-        state = np.asarray(state)
-        if state.shape[-1] != self.size:
-            raise ValueError(
-                f"state has last dimension {state.shape[-1]}, expected {self.size} for this "
-                "layout"
-            )
-        return state[..., self.slices[name]].reshape(state.shape[:-1] + self.shapes[name])
-
-    def space(self) -> gymnasium.spaces.Box:
-        """The state space (bounds per field)."""
-        low = np.concatenate([np.full(f.size, f.low, np.float32) for f in self.fields])
-        high = np.concatenate([np.full(f.size, f.high, np.float32) for f in self.fields])
-        return gymnasium.spaces.Box(low=low, high=high, dtype=np.float32)
-
-    def describe(self) -> str:
-        """A markdown table of the layout (used in the docs)."""
-        rows = ["| field | shape | offset | meaning |", "|---|---|---|---|"]
-        for f in self.fields:
-            rows.append(f"| `{f.name}` | {f.shape} | {self.slices[f.name].start} | {f.doc} |")
-        return "\n".join(rows)
-
 
 def link_matrices(state: SwarmState) -> tuple[np.ndarray, np.ndarray]:
     """The link memory per ordered robot pair: (B, N, N, 3) one-hot phases and (B, N, N) bool

@@ -37,8 +37,69 @@ class Field:
         return math.prod(self.shape)
 
 
+class FieldLayout:
+    """Named float32 blocks of a flat vector: slices, shapes, bounds and reads by name.
+
+    Subclasses define ``fields`` (:class:`Field` in storage order) and name what they lay out in
+    error messages (``FIELD_KIND``, ``ARRAY_NAME``).
+    """
+
+    FIELD_KIND = "observation"
+    ARRAY_NAME = "obs"
+
+    @property
+    def fields(self) -> tuple[Field, ...]:
+        raise NotImplementedError
+
+    @cached_property
+    def slices(self) -> dict[str, slice]:
+        """Flat slice of each field."""
+        out, start = {}, 0
+        for f in self.fields:
+            out[f.name] = slice(start, start + f.size)
+            start += f.size
+        return out
+
+    @cached_property
+    def shapes(self) -> dict[str, tuple[int, ...]]:
+        """Shape of each field."""
+        return {f.name: f.shape for f in self.fields}
+
+    @cached_property
+    def size(self) -> int:
+        """Length of the flat vector."""
+        return sum(f.size for f in self.fields)
+
+    def get(self, values: np.ndarray, name: str) -> np.ndarray:
+        """Field ``name`` of ``values`` of shape (..., size), reshaped to (..., *shape)."""
+        if name not in self.slices:
+            raise KeyError(
+                f"unknown {self.FIELD_KIND} field {name!r}; fields: {', '.join(self.slices)}"
+            )
+        values = np.asarray(values)
+        if values.shape[-1] != self.size:
+            raise ValueError(
+                f"{self.ARRAY_NAME} has last dimension {values.shape[-1]}, expected {self.size} "
+                "for this layout"
+            )
+        return values[..., self.slices[name]].reshape(values.shape[:-1] + self.shapes[name])
+
+    def space(self) -> gymnasium.spaces.Box:
+        """The Box of the vector (bounds per field)."""
+        low = np.concatenate([np.full(f.size, f.low, np.float32) for f in self.fields])
+        high = np.concatenate([np.full(f.size, f.high, np.float32) for f in self.fields])
+        return gymnasium.spaces.Box(low=low, high=high, dtype=np.float32)
+
+    def describe(self) -> str:
+        """A markdown table of the layout (used in the docs)."""
+        rows = ["| field | shape | offset | meaning |", "|---|---|---|---|"]
+        for f in self.fields:
+            rows.append(f"| `{f.name}` | {f.shape} | {self.slices[f.name].start} | {f.doc} |")
+        return "\n".join(rows)
+
+
 @dataclass(frozen=True)
-class ObservationLayout:
+class ObservationLayout(FieldLayout):
     """Layout of each robot's observation for ``K = max_neighbors`` slots.
 
     Slot ``s`` is the robot's s-th closest neighbour in range (robot or relay); entry ``(s, t)`` of
@@ -98,50 +159,6 @@ class ObservationLayout:
             Field("hop_phase", (k, k, n_ph), 0.0, 1.0, "one-hot phase of link j-k"),
             Field("hop_my_phase", (k, k, n_ph), 0.0, 1.0, "one-hot phase of own link to k"),
         )
-
-    @cached_property
-    def slices(self) -> dict[str, slice]:
-        """Flat slice of each field."""
-        out, start = {}, 0
-        for f in self.fields:
-            out[f.name] = slice(start, start + f.size)
-            start += f.size
-        return out
-
-    @cached_property
-    def shapes(self) -> dict[str, tuple[int, ...]]:
-        """Shape of each field."""
-        return {f.name: f.shape for f in self.fields}
-
-    @cached_property
-    def size(self) -> int:
-        """Length of the flat observation vector."""
-        return sum(f.size for f in self.fields)
-
-    def get(self, obs: np.ndarray, name: str) -> np.ndarray:
-        """Field ``name`` of ``obs`` of shape (..., size), reshaped to (..., *shape)."""
-        if name not in self.slices:
-            raise KeyError(f"unknown observation field {name!r}; fields: {', '.join(self.slices)}")
-        obs = np.asarray(obs)
-        if obs.shape[-1] != self.size:
-            raise ValueError(
-                f"obs has last dimension {obs.shape[-1]}, expected {self.size} for this layout"
-            )
-        return obs[..., self.slices[name]].reshape(obs.shape[:-1] + self.shapes[name])
-
-    def space(self) -> gymnasium.spaces.Box:
-        """The observation space (bounds per field)."""
-        low = np.concatenate([np.full(f.size, f.low, np.float32) for f in self.fields])
-        high = np.concatenate([np.full(f.size, f.high, np.float32) for f in self.fields])
-        return gymnasium.spaces.Box(low=low, high=high, dtype=np.float32)
-
-    def describe(self) -> str:
-        """A markdown table of the layout (used in the docs)."""
-        rows = ["| field | shape | offset | meaning |", "|---|---|---|---|"]
-        for f in self.fields:
-            rows.append(f"| `{f.name}` | {f.shape} | {self.slices[f.name].start} | {f.doc} |")
-        return "\n".join(rows)
-
 
 def one_hot_phase(phase: np.ndarray) -> np.ndarray:
     """(..., len(PHASES)) float32 one-hot of int8 link phases; NONE is all zeros."""

@@ -78,66 +78,47 @@ def collect(
     """
     if isinstance(engines, BatchEnv):
         engines = [engines]
-    parts = [
-        _collect_one(e, expert, actor, n_samples=n_samples, stride=stride, noise=noise,
-                     gamma=gamma, rng=rng, seed=seed, critic_n_max=critic_n_max)
-        for e in engines
-    ]
+    parts = []
+    for engine in engines:
+        robots = engine.num_envs * engine.n_agents
+        steps = -(-n_samples * stride // robots)
+        obs, _ = engine.reset(seed=seed)
+        flat_obs, labels, rewards, dones = [], [], [], []
+        for t in range(steps):
+            plain = obs.reshape(robots, -1)
+            answer = expert(dict(enumerate(plain)))
+            label = np.stack([answer[i] for i in range(robots)]).astype(np.float32)
+            flat = plain
+            if critic_n_max is not None:
+                # A centralised critic's block after the observation, as the adapter builds it.
+                view = team_view(engine.state_layout, engine.state(), critic_n_max)
+                flat = np.concatenate([plain, view.reshape(robots, -1)], axis=1)
+            drive = label if actor is None else actor(flat)
+            executed = np.clip(drive + noise * rng.standard_normal(drive.shape), -1.0, 1.0)
+            if t % stride == 0:
+                flat_obs.append(flat.astype(STORAGE_DTYPE))
+                labels.append(label)
+            obs, reward, terminated, truncated, _ = engine.step(
+                executed.reshape(engine.num_envs, engine.n_agents, ACTION_DIM)
+            )
+            rewards.append(reward.reshape(robots))
+            dones.append(np.repeat(terminated | truncated, engine.n_agents))
+        # Discounted returns backwards; the tail is cut at the end of the collection (a warm
+        # start only needs the value's scale and shape, not its exact tail).
+        returns = np.zeros((steps, robots))
+        running = np.zeros(robots)
+        for t in range(steps - 1, -1, -1):
+            running = rewards[t] + gamma * running * ~dones[t]
+            returns[t] = running
+        parts.append(Dataset(
+            obs=np.concatenate(flat_obs)[:n_samples],
+            actions=np.concatenate(labels)[:n_samples],
+            returns=returns[::stride].reshape(-1)[:n_samples].astype(np.float32),
+        ))
     return Dataset(
         obs=np.concatenate([d.obs for d in parts]),
         actions=np.concatenate([d.actions for d in parts]),
         returns=np.concatenate([d.returns for d in parts]),
-    )
-
-
-def _collect_one(
-    engine: BatchEnv,
-    expert: Callable[[dict[int, np.ndarray]], dict[int, np.ndarray]],
-    actor: Callable[[np.ndarray], np.ndarray] | None,
-    *,
-    n_samples: int,
-    stride: int,
-    noise: float,
-    gamma: float,
-    rng: np.random.Generator,
-    seed: int,
-    critic_n_max: int | None,
-) -> Dataset:
-    """:func:`collect` on one engine."""
-    robots = engine.num_envs * engine.n_agents
-    steps = -(-n_samples * stride // robots)
-    obs, _ = engine.reset(seed=seed)
-    flat_obs, labels, rewards, dones = [], [], [], []
-    for t in range(steps):
-        plain = obs.reshape(robots, -1)
-        answer = expert(dict(enumerate(plain)))
-        label = np.stack([answer[i] for i in range(robots)]).astype(np.float32)
-        flat = plain
-        if critic_n_max is not None:
-            # A centralised critic's block after the observation, as the adapter builds it.
-            view = team_view(engine.state_layout, engine.state(), critic_n_max)
-            flat = np.concatenate([plain, view.reshape(robots, -1)], axis=1)
-        drive = label if actor is None else actor(flat)
-        executed = np.clip(drive + noise * rng.standard_normal(drive.shape), -1.0, 1.0)
-        if t % stride == 0:
-            flat_obs.append(flat.astype(STORAGE_DTYPE))
-            labels.append(label)
-        obs, reward, terminated, truncated, _ = engine.step(
-            executed.reshape(engine.num_envs, engine.n_agents, ACTION_DIM)
-        )
-        rewards.append(reward.reshape(robots))
-        dones.append(np.repeat(terminated | truncated, engine.n_agents))
-    # Discounted returns backwards; the tail is cut at the end of the collection (a warm start
-    # only needs the value's scale and shape, not its exact tail).
-    returns = np.zeros((steps, robots))
-    running = np.zeros(robots)
-    for t in range(steps - 1, -1, -1):
-        running = rewards[t] + gamma * running * ~dones[t]
-        returns[t] = running
-    return Dataset(
-        obs=np.concatenate(flat_obs)[:n_samples],
-        actions=np.concatenate(labels)[:n_samples],
-        returns=returns[::stride].reshape(-1)[:n_samples].astype(np.float32),
     )
 
 

@@ -231,12 +231,12 @@ class NeighbourhoodExtractor(BaseFeaturesExtractor):
             ],
             dim=-1,
         )  # (M, S, SLOT_INPUTS)
-        entries = _gather_entries(obs, self.layout, HOP_ENTRY_FIELDS)
-        hop_rel, fields = entries.values[:, :2], entries.values[:, 2:]
+        slot_rows, values = _gather_entries(obs, self.layout, HOP_ENTRY_FIELDS, slots)
+        hop_rel, fields = values[:, :2], values[:, 2:]
         theta = fields[:, HOP_THETA_COLUMN, None]
         pair_inv = torch.cat(
             [
-                slot_inv.reshape(m * slots, -1).index_select(0, entries.slot_row(slots)),
+                slot_inv.reshape(m * slots, -1).index_select(0, slot_rows),
                 torch.linalg.vector_norm(hop_rel, dim=-1, keepdim=True),
                 torch.ones_like(theta),  # hop_valid: only filled entries are here
                 fields[:, :HOP_THETA_COLUMN],
@@ -248,7 +248,7 @@ class NeighbourhoodExtractor(BaseFeaturesExtractor):
         )  # (R, PAIR_INPUTS), R filled entries
         pair_values = self.pair_net(pair_inv)
         pair_out = pair_values.new_zeros(m * slots, pair_values.shape[-1]).index_add(
-            0, entries.slot_row(slots), pair_values
+            0, slot_rows, pair_values
         ).reshape(m, slots, -1)  # (M, S, c + p): sums over each slot's entries
         slot_in = torch.cat([slot_inv, pair_out[..., c:]], dim=-1)
         slot_out = masked_apply(self.slot_net, slot_in, slot_mask)  # (M, S, 2c + p)
@@ -275,23 +275,15 @@ HOP_THETA_COLUMN: int = 3
 """Column of ``hop_theta`` among the gathered fields after ``hop_rel_pos``."""
 
 
-class _Entries:
-    """Filled entries ``(m, s, t)`` of the (K, K) hop table, with their fields gathered."""
-
-    def __init__(self, rows: torch.Tensor, entry: torch.Tensor, k: int, values: torch.Tensor):
-        self.rows = rows  # (R,) sample index m
-        self.slot = torch.div(entry, k, rounding_mode="floor")  # (R,) slot s
-        self.values = values  # (R, F) the fields, concatenated in HOP_ENTRY_FIELDS order
-
-    def slot_row(self, slots: int) -> torch.Tensor:
-        """(R,) row ``m * slots + s`` of each entry's slot in a flattened (M, slots) table."""
-        return self.rows * slots + self.slot
-
-
 def _gather_entries(
-    obs: torch.Tensor, layout: ObservationLayout, names: tuple[str, ...]
-) -> _Entries:
-    """The filled entries of the hop table and their ``names`` fields, read in one gather."""
+    obs: torch.Tensor, layout: ObservationLayout, names: tuple[str, ...], slots: int
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """The filled entries ``(m, s, t)`` of the hop table, read in one gather.
+
+    Returns:
+        (R,) row ``m * slots + s`` of each entry's slot in a flattened (M, slots) table, and
+        (R, F) the entries' ``names`` fields, concatenated in that order.
+    """
     k = layout.max_neighbors
     hop_valid = obs[:, layout.slices["hop_valid"]]  # (M, K * K)
     rows, entry = torch.nonzero(hop_valid > VALID_THRESHOLD, as_tuple=True)
@@ -301,7 +293,7 @@ def _gather_entries(
         start = layout.slices[name].start
         columns.append(start + entry[:, None] * width + torch.arange(width))
     values = obs[rows[:, None], torch.cat(columns, dim=1)]
-    return _Entries(rows, entry, k, values)
+    return rows * slots + torch.div(entry, k, rounding_mode="floor"), values
 
 
 def masked_apply(net: torch.nn.Module, inputs: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
