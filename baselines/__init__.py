@@ -3,11 +3,13 @@
 ``make_controller(name, env, **params)`` builds one from the env's public ``layout`` and
 ``config``; :func:`rollout` runs any controller (or learned policy) through the one shared loop.
 Names: ``sequential`` (eq. 5.2, constant gain), ``sequential-variable`` (variable gain, eq. 4.4),
-``extended`` and ``lattice`` (beyond the paper), ``dispersion`` (eq. 3.2 only), ``bishop``,
+``extended``, ``lattice`` and ``lattice-connect`` (beyond the paper; the last for
+``protect="connectivity"``), ``dispersion`` (eq. 3.2 only), ``bishop``,
 ``zero``, ``random``.
 """
 
 from baselines.bishop import BishopController
+from baselines.connected import ConnectedLatticeController
 from baselines.dispersion import DispersionController
 from baselines.extended import ExtendedController
 from baselines.lattice import LatticeController
@@ -24,6 +26,7 @@ from baselines.simple import RandomController, ZeroController
 
 __all__ = [
     "BishopController",
+    "ConnectedLatticeController",
     "Controller",
     "DispersionController",
     "ExtendedController",

@@ -34,8 +34,7 @@ import math
 
 import numpy as np
 
-from baselines.dispersion import _positive
-from baselines.protocol import ObservationController, read_neighbours, register
+from baselines.protocol import ObservationController, positive, read_neighbours, register
 from swarm_env.config import EnvConfig
 from swarm_env.observations import ObservationLayout
 
@@ -67,12 +66,13 @@ class BishopController(ObservationController):
         target: float = DEFAULT_TARGET,
     ) -> None:
         super().__init__(layout, config)
-        self.gain = _positive("gain", gain)
-        self.target = _positive("target", target)
+        self.gain = positive("gain", gain)
+        self.target = positive("target", target)
         if not self.target < math.pi:
             raise ValueError(f"target must lie in (0, pi) rad, got {target!r}")
 
     def velocities(self, obs: np.ndarray) -> np.ndarray:
+        """(N, 2) velocities (m/s): the bearing-only law on each robot's neighbour slots."""
         view = read_neighbours(self.layout, obs)
         robot = view.nbr_robot
         # Stable sort of "not a robot" keeps the robot slots first, closest first.
@@ -88,4 +88,5 @@ class BishopController(ObservationController):
         return speed[:, None] * (b1 + b2)
 
     def params(self) -> dict[str, float]:
+        """The gain and the target angle (for reports)."""
         return {"gain": self.gain, "target": self.target}

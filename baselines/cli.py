@@ -13,14 +13,15 @@ from typing import Any
 
 import numpy as np
 
-from baselines.figures import frames_of
 from baselines.protocol import controller_names, make_controller
+from baselines.reproduction.figures import frames_of
 from baselines.rollout import Rollout, rollout
 from swarm_env.cli import (
     CommandLineError,
     add_config_arguments,
     check_output_path,
     config_overrides,
+    parse_key_values,
     user_input,
 )
 
@@ -36,11 +37,18 @@ TABLE_METRICS: tuple[tuple[str, str], ...] = (
     ("coverage", "hull area (m²)"),
     ("links_lost", "links lost (protected)"),
     ("new_links_dropped", "new links dropped"),
+    ("components", "components"),
+    ("relays_reachable", "relays reached"),
+    ("connectivity_lost", "connectivity lost"),
 )
 """Columns of the printed table: metric key and header. ``in G``: every robot a vertex of an
 in-band triangle (G(d1, d2)); ``links lost`` counts protected links (held since reset or
-CONFINED), ``new links dropped`` the NEW links that appeared and broke again."""
-RUN_COUNTERS: tuple[str, ...] = ("links_lost", "new_links_dropped")
+CONFINED), ``new links dropped`` the NEW links that appeared and broke again; ``components`` of
+the working robots and relays, the share of relays reached and the pieces cut off the network
+since the start (``connectivity lost``)."""
+RUN_OWN_FIELDS: dict[str, str] = {"scenario": "--scenario", "n_agents": "--n-agents"}
+"""Config fields ``run`` sets with its own options, refused in ``--env``."""
+RUN_COUNTERS: tuple[str, ...] = ("links_lost", "new_links_dropped", "connectivity_lost")
 """Metrics counted since the reset: the stage table reads them from the run, not a snapshot."""
 
 
@@ -108,6 +116,11 @@ def run_command(args: argparse.Namespace) -> int:
     if args.n_agents is not None:
         config["n_agents"] = args.n_agents
     with user_input():
+        extra = parse_key_values(args.env, "--env")
+        for key, option in RUN_OWN_FIELDS.items():
+            if key in extra:
+                raise ValueError(f"--env: set {key} with {option}, not --env {key}=...")
+        config.update(extra)
         env = swarm_env.parallel_env(**config)
         controller = make_controller(args.controller, env)
     if args.gif_frames < 1:
@@ -216,72 +229,8 @@ def add_run_command(subparsers: Any) -> None:
     p.add_argument("--gif", default=None,
                    help="also write an animation to this .gif path (with --figure none too)")
     p.add_argument("--gif-frames", type=int, default=60, help="frames in the GIF")
+    p.add_argument("--env", nargs="*", default=[], metavar="KEY=VALUE",
+                   help="swarm_env.EnvConfig overrides, as evaluate takes them, e.g. "
+                   "protect=connectivity (the connectivity task) or d2=1.1")
     add_config_arguments(p)
     p.set_defaults(func=run_command)
-
-
-def reproduce_command(args: argparse.Namespace) -> int:
-    """Handler of ``swarm-env reproduce``."""
-    # Imported here: the report pulls in matplotlib, which `swarm-env run --figure none` avoids.
-    from baselines.reproduce import reproduce
-
-    if args.workers < 1:
-        raise CommandLineError(f"--workers must be >= 1, got {args.workers}")
-    if args.beyond is not None and not args.beyond.is_file():
-        raise CommandLineError(f"--beyond must be a recorded outcomes file, got {args.beyond}")
-    if args.beyond is not None:
-        from baselines.reproduce import load_outcomes
-
-        with user_input():
-            load_outcomes(args.beyond)  # every line read before any claim runs
-    check_output_path("--out", Path(args.out) / "REPRODUCTION.md")
-    if args.ray_address is not None:
-        from baselines.tasks import connect_ray
-
-        with user_input():
-            connect_ray(args.ray_address)
-    report = reproduce(
-        args.out,
-        quick=args.quick,
-        progress=not args.no_progress,
-        workers=args.workers,
-        ray_address=args.ray_address,
-        beyond=args.beyond,
-    )
-    print(f"report: {report}")
-    return 0
-
-
-def add_reproduce_command(subparsers: Any) -> None:
-    """Register ``swarm-env reproduce``."""
-    p = subparsers.add_parser(
-        "reproduce",
-        help="run every claim of the paper and write REPRODUCTION.md with figures",
-        description="Run every claim of the paper's Sections 3-6 with the default parameters, "
-        "then the extended-vs-faithful comparison, and write DIR/REPRODUCTION.md (claim, the "
-        "paper's statement, measured numbers, verdict), claims.json and the Fig. 9-12 figures.",
-    )
-    p.add_argument("--out", required=True, type=Path, help="output folder (created if needed)")
-    p.add_argument(
-        "--quick",
-        action="store_true",
-        help="fewer seeds, N = 5 and short budgets: a pipeline check, labelled as quick",
-    )
-    p.add_argument("--workers", type=int, default=1, help="processes for the extended table's runs")
-    p.add_argument(
-        "--beyond",
-        type=Path,
-        default=None,
-        help="JSON-lines outcomes (benchmarks/beyond_the_paper.py) for the 'beyond the paper' "
-        "table instead of running its cells",
-    )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
-    p.add_argument(
-        "--ray-address",
-        default=None,
-        metavar="ADDRESS",
-        help="run each claim and each extended-table run as a Ray task: auto or HOST:PORT joins "
-        "a cluster, local starts Ray here (needs the ray extra; the numbers are the same; "
-        "--workers is then unused)",
-    )
-    p.set_defaults(func=reproduce_command)

@@ -48,8 +48,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from swarm_env.geometry import rot_cw
-from swarm_env.metrics import TARGET_ANGLE
+from baselines.protocol import positive
+from swarm_env.geometry import TARGET_ANGLE, rot_cw
 
 STAR_ANGLE: float = 2.0 * math.pi / 3
 """Inter-agent angle of Theorem 4.2's singular star (rad)."""
@@ -70,7 +70,7 @@ class ConstantGain:
     gain: float = DEFAULT_GAIN
 
     def __post_init__(self) -> None:
-        _check_positive("gain", self.gain, "1/(s rad)")
+        positive("gain", self.gain, "1/(s rad)")
 
     def __call__(self, abs_theta: np.ndarray) -> np.ndarray:
         """Gain (1/(s rad)) at ``|theta|`` (rad)."""
@@ -86,9 +86,9 @@ class VariableGain:
     k_offset: float = DEFAULT_K_OFFSET
 
     def __post_init__(self) -> None:
-        _check_positive("gain", self.gain, "1/(s rad)")
-        _check_positive("width", self.width, "rad")
-        _check_positive("k_offset", self.k_offset, "dimensionless")
+        positive("gain", self.gain, "1/(s rad)")
+        positive("width", self.width, "rad")
+        positive("k_offset", self.k_offset, "dimensionless")
 
     def shape(self, abs_theta: np.ndarray) -> np.ndarray:
         """The paper's ``k(|theta|) = 1 / (c + K* w exp(-(|theta| - 2 pi/3) / w))``, > 0, rising."""
@@ -132,8 +132,3 @@ def compactness_velocity(
     # Every triplet on slot s pushes along the same direction -R_ot q_ji: sum chi over t first.
     return -np.einsum("ns,nsd->nd", c.sum(axis=-1), rot_cw(q_ji))
 
-
-def _check_positive(name: str, value: float, unit: str) -> None:
-    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-    if not (ok and math.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be a finite number > 0 ({unit}), got {value!r}")

@@ -39,7 +39,13 @@ from __future__ import annotations
 import numpy as np
 
 from baselines.potentials import pair_force_coefficient
-from baselines.protocol import NeighbourView, ObservationController, read_neighbours, register
+from baselines.protocol import (
+    NeighbourView,
+    ObservationController,
+    positive,
+    read_neighbours,
+    register,
+)
 from swarm_env.config import EnvConfig
 from swarm_env.observations import ObservationLayout
 
@@ -100,9 +106,9 @@ class DispersionController(ObservationController):
         psi_scale: float = DEFAULT_PSI_SCALE,
     ) -> None:
         super().__init__(layout, config)
-        self.alpha = _positive("alpha", alpha)
-        self.gamma_scale = _positive("gamma_scale", gamma_scale)
-        self.psi_scale = _positive("psi_scale", psi_scale)
+        self.alpha = positive("alpha", alpha)
+        self.gamma_scale = positive("gamma_scale", gamma_scale)
+        self.psi_scale = positive("psi_scale", psi_scale)
 
     def u1(self, view: NeighbourView) -> np.ndarray:
         """``u1`` (m/s) without the weight alpha."""
@@ -110,14 +116,10 @@ class DispersionController(ObservationController):
         return dispersion_velocity(view, c.d1, c.eta, self.gamma_scale, self.psi_scale)
 
     def velocities(self, obs: np.ndarray) -> np.ndarray:
+        """(N, 2) velocities (m/s): ``alpha u1``, the dispersion term alone."""
         return self.alpha * self.u1(read_neighbours(self.layout, obs))
 
     def params(self) -> dict[str, float]:
+        """``alpha`` and the potentials' scales (for reports)."""
         return {"alpha": self.alpha, "gamma_scale": self.gamma_scale, "psi_scale": self.psi_scale}
 
-
-def _positive(name: str, value: float) -> float:
-    ok = isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)
-    if not (ok and np.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return float(value)

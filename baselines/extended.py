@@ -125,12 +125,15 @@ class ExtendedController(SequentialController):
         return ConstantGain(gain) if self._width is None else VariableGain(gain, self._width)
 
     def gate(self, view: ObsView) -> np.ndarray:
+        """Per-triplet weight of ``u2``: the chain-end gate (:func:`end_gate`)."""
         return end_gate(view)
 
     def u2(self, view: ObsView) -> np.ndarray:
+        """``u2`` (m/s) without the weight lambda: the chain ends' term plus the reaction."""
         ends = compactness_velocity(view.nbr_rel, view.hop_theta, self.gate(view), self.gain)
         return ends + reaction_velocity(view, self.gain)
 
     def velocities(self, obs: np.ndarray) -> np.ndarray:
+        """(N, 2) velocities (m/s): ``alpha u1 + lambda u2``."""
         view = read_view(self.layout, obs)
         return self.alpha * self.u1(view) + self.lam * self.u2(view)

@@ -90,15 +90,14 @@ from baselines.dispersion import (
     DEFAULT_GAMMA_SCALE,
     DEFAULT_PSI_SCALE,
     MIN_BETA,
-    _positive,
 )
 from baselines.extended import adjacent, centre_triplets, reaction_velocity
 from baselines.potentials import dgamma_dbeta, dpsi_dbeta
-from baselines.protocol import ObservationController, ObsView, read_view, register
+from baselines.protocol import ObservationController, ObsView, positive, read_view, register
 from baselines.sequential import DEFAULT_LAMBDA, sequential_gate
 from swarm_env.config import EnvConfig
+from swarm_env.geometry import TARGET_ANGLE
 from swarm_env.links import CONFINED, DISPERSING, NEW
-from swarm_env.metrics import TARGET_ANGLE
 from swarm_env.observations import ObservationLayout
 
 DEFAULT_K_NEW: float = 0.5
@@ -226,20 +225,20 @@ class LatticeController(ObservationController):
         one_side: bool = True,
     ) -> None:
         super().__init__(layout, config)
-        self.alpha = _positive("alpha", alpha)
-        self.lam = _positive("lam", lam)
-        gain = _positive("gain", gain)
+        self.alpha = positive("alpha", alpha)
+        self.lam = positive("lam", lam)
+        gain = positive("gain", gain)
         if width is None:
             self.gain: Gain = ConstantGain(gain)
         else:
             # VariableGain is parametrised by its value at 2 pi/3 (baselines.compactness).
-            at_star = gain * math.exp(-(STAR_ANGLE - TARGET_ANGLE) / _positive("width", width))
+            at_star = gain * math.exp(-(STAR_ANGLE - TARGET_ANGLE) / positive("width", width))
             self.gain = VariableGain(at_star, width)
-        self.gamma_scale = _positive("gamma_scale", gamma_scale)
-        self.psi_scale = _positive("psi_scale", psi_scale)
-        self.k_new = _positive("k_new", k_new)
-        self.k_dispersing = _positive("k_dispersing", k_dispersing)
-        self.gamma_speed = _positive("gamma_speed", gamma_speed)
+        self.gamma_scale = positive("gamma_scale", gamma_scale)
+        self.psi_scale = positive("psi_scale", psi_scale)
+        self.k_new = positive("k_new", k_new)
+        self.k_dispersing = positive("k_dispersing", k_dispersing)
+        self.gamma_speed = positive("gamma_speed", gamma_speed)
         if not 0.0 <= safety < 1.0:
             raise ValueError(f"safety must lie in [0, 1), got {safety!r}")
         if not deadband >= 0.0:
@@ -303,7 +302,11 @@ class LatticeController(ObservationController):
         return margin.min(axis=-1, initial=np.inf)
 
     def velocities(self, obs: np.ndarray) -> np.ndarray:
-        view = read_view(self.layout, obs)
+        """(N, 2) velocities (m/s) from stacked two-hop observations."""
+        return self.view_velocities(read_view(self.layout, obs))
+
+    def view_velocities(self, view: ObsView) -> np.ndarray:
+        """(N, 2) velocities (m/s) of the decoded observation ``view`` (items 1-4)."""
         pair, stiffness = self.pair_velocity(view)
         v = self.alpha * pair + self.lam * self.angle_velocity(view)
         dt, vmax = self.config.dt, self.config.max_speed
@@ -320,6 +323,7 @@ class LatticeController(ObservationController):
         return np.where((speed < self.deadband)[:, None], 0.0, v)
 
     def params(self) -> dict[str, object]:
+        """The law's gains and scales (for reports)."""
         return {
             "alpha": self.alpha,
             "lam": self.lam,

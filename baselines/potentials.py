@@ -24,11 +24,10 @@ finite time. The switching instant ``t*_ij`` of eq. (3.1) is therefore detected 
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numpy.typing import ArrayLike
 
+from baselines.protocol import positive
 from swarm_env.links import CONFINED, DISPERSING, NEW, NONE
 
 UNIT_SCALE: float = 1.0
@@ -56,19 +55,12 @@ domain edges (``sqrt(A**2 / ((A + C) PSI_SLOPE_CAP))`` in ``b``).
 _PHASE_CODES: tuple[int, ...] = (NONE, DISPERSING, CONFINED, NEW)
 
 
-def _check_positive(value: float, name: str, unit: str) -> float:
-    is_real = isinstance(value, (int, float, np.integer, np.floating))
-    if isinstance(value, bool) or not (is_real and math.isfinite(value) and value > 0):
-        raise ValueError(f"{name} must be a finite number > 0 ({unit}), got {value!r}")
-    return float(value)
-
-
 def _check_d1(d1: float) -> float:
-    return _check_positive(d1, "d1", "m")
+    return positive("d1", d1, "m")
 
 
 def _check_eta(eta: float, d1: float) -> float:
-    eta = _check_positive(eta, "eta", "m")
+    eta = positive("eta", eta, "m")
     if eta >= d1:
         # psi's inner barrier sits at (d1 - eta)**2, which must be a positive squared distance.
         raise ValueError(f"eta must be smaller than d1 = {d1!r} (m), got eta = {eta!r}")
@@ -76,7 +68,7 @@ def _check_eta(eta: float, d1: float) -> float:
 
 
 def _check_scale(scale: float, name: str = "scale") -> float:
-    return _check_positive(scale, name, "m^2/s")
+    return positive(name, scale, "m^2/s")
 
 
 def _check_beta(beta: ArrayLike) -> np.ndarray:

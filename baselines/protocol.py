@@ -22,6 +22,7 @@ component, which would bend the vector); the env then moves each robot by at mos
 from __future__ import annotations
 
 import importlib
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
@@ -39,6 +40,7 @@ BUILTIN_MODULES: tuple[str, ...] = (
     "baselines.sequential",
     "baselines.extended",
     "baselines.lattice",
+    "baselines.connected",
     "baselines.bishop",
 )
 """Modules whose import registers the built-in controllers."""
@@ -92,6 +94,16 @@ def decode_phase(one_hot: np.ndarray) -> np.ndarray:
     codes = np.asarray(PHASES, dtype=np.int8)
     hot = np.asarray(one_hot) > 0.5
     return np.where(hot.any(axis=-1), codes[np.argmax(hot, axis=-1)], links.NONE).astype(np.int8)
+
+
+def positive(name: str, value: float, unit: str | None = None) -> float:
+    """``value`` as a float, or a ValueError naming ``name`` (and its ``unit``) unless it is a
+    finite real number above 0 (a bool is refused): the check of every gain, scale and radius."""
+    is_real = isinstance(value, (int, float, np.integer, np.floating))
+    if isinstance(value, bool) or not (is_real and math.isfinite(value) and value > 0):
+        units = f" ({unit})" if unit else ""
+        raise ValueError(f"{name} must be a finite number > 0{units}, got {value!r}")
+    return float(value)
 
 
 TWO_HOP_KIND: str = "two_hop"
@@ -179,7 +191,77 @@ def check_two_hop(layout: ObservationLayout, who: str) -> None:
         )
 
 
-class ObservationController(ABC):
+class ArrayController(ABC):
+    """Base of every controller that acts on stacked observations: stack the dict, act, unstack.
+
+    The scripted controllers (:class:`ObservationController`) and the learned policies
+    (``training.policy.PolicyController``, ``training.rllib.RLlibController``) all act on an
+    (M, :attr:`obs_dim`) array of the robots' observations; this base turns the env's observation
+    dict into that array and the (M, 2) actions back into a dict, and holds the one check of the
+    observation size (:meth:`check_obs` per call, :meth:`check_layout` against an env's layout).
+    """
+
+    name: str = ""
+    obs_dim: int
+    """Floats in one robot's observation vector."""
+    size_hint: str = ""
+    """Appended to a size error: the likely cause (a policy trained on another layout)."""
+
+    @abstractmethod
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """(M, 2) float32 actions in [-1, 1] for stacked observations (M, :attr:`obs_dim`)."""
+
+    def reset(self, seed: int | None = None) -> None:  # noqa: B027 (a no-op by design)
+        """Memoryless by default (the link memory is in the observation): nothing to reset."""
+
+    def check_obs(self, obs: np.ndarray) -> None:
+        """Raise a ValueError unless ``obs`` has shape (M, :attr:`obs_dim`)."""
+        if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
+            raise ValueError(
+                f"observations must have shape (M, {self.obs_dim}) for "
+                f"{self.name or type(self).__name__!r}, got {obs.shape}{self.size_hint}"
+            )
+
+    def check_layout(self, layout: ObservationLayout, *, who: str = "", hint: str = "") -> None:
+        """Raise a ValueError unless ``layout`` (an env's) gives :attr:`obs_dim` floats a robot.
+
+        Args:
+            layout: the env's observation layout (``env.layout``).
+            who: how the message names this controller (default: by its name).
+            hint: appended to the message, e.g. the env fields of a matching layout.
+        """
+        if layout.size != self.obs_dim:
+            who = who or f"controller {self.name or type(self).__name__!r}"
+            raise ValueError(
+                f"{who} reads observations of {self.obs_dim} "
+                f"floats, but the env gives {layout.size} (observation={layout.kind!r}, "
+                f"max_neighbors={layout.max_neighbors}); pass the env fields it was trained "
+                f"with{hint}"
+            )
+
+    def stack(self, observations: Mapping[str, np.ndarray]) -> tuple[list[str], np.ndarray]:
+        """Agent names and their observations stacked to (N, :attr:`obs_dim`), in dict order."""
+        if not isinstance(observations, Mapping):
+            raise TypeError(
+                f"observations must be a mapping agent -> observation, got "
+                f"{type(observations).__name__}"
+            )
+        agents = list(observations)
+        if not agents:
+            return agents, np.zeros((0, self.obs_dim), np.float32)
+        obs = np.stack([np.asarray(observations[a]) for a in agents])
+        self.check_obs(obs)
+        return agents, obs
+
+    def __call__(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """One action per agent of the observation dict: float32 arrays of shape (2,)."""
+        agents, obs = self.stack(observations)
+        if not agents:
+            return {}
+        return dict(zip(agents, self.act(obs), strict=True))
+
+
+class ObservationController(ArrayController):
     """Base of the scripted controllers: stack, compute velocities, saturate.
 
     Args:
@@ -192,7 +274,6 @@ class ObservationController(ABC):
             ``layout`` is of another kind.
     """
 
-    name: str = ""
     needs_two_hop: bool = False
     """Whether the controller reads the two-hop fields (``nbr_pair_*``, ``hop_*``); those that do
     not work on every observation kind."""
@@ -207,37 +288,18 @@ class ObservationController(ABC):
         self.layout = layout
         self.config = config
 
+    @property
+    def obs_dim(self) -> int:  # type: ignore[override]
+        """Floats in one robot's observation (``layout.size``)."""
+        return self.layout.size
+
     @abstractmethod
     def velocities(self, obs: np.ndarray) -> np.ndarray:
         """(N, 2) velocities (m/s) from stacked observations (N, layout.size)."""
 
-    def reset(self, seed: int | None = None) -> None:  # noqa: B027 (a no-op by design)
-        """Scripted controllers are memoryless (the link memory is in the observation)."""
-
-    def stack(self, observations: Mapping[str, np.ndarray]) -> tuple[list[str], np.ndarray]:
-        """Agent names and their observations stacked to (N, layout.size), in the dict's order."""
-        if not isinstance(observations, Mapping):
-            raise TypeError(
-                f"observations must be a mapping agent -> observation, got "
-                f"{type(observations).__name__}"
-            )
-        agents = list(observations)
-        if not agents:
-            return agents, np.zeros((0, self.layout.size), np.float32)
-        obs = np.stack([np.asarray(observations[a]) for a in agents])
-        if obs.shape[1:] != (self.layout.size,):
-            raise ValueError(
-                f"each observation must have shape ({self.layout.size},) for this layout, got "
-                f"stacked shape {obs.shape}"
-            )
-        return agents, obs
-
-    def __call__(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-        agents, obs = self.stack(observations)
-        if not agents:
-            return {}
-        actions = velocities_to_actions(self.velocities(obs), self.config.max_speed)
-        return dict(zip(agents, actions, strict=True))
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """(N, 2) float32 actions: :meth:`velocities` saturated by :func:`velocities_to_actions`."""
+        return velocities_to_actions(self.velocities(obs), self.config.max_speed)
 
     def __repr__(self) -> str:
         params = ", ".join(f"{k}={v!r}" for k, v in self.params().items())
@@ -248,8 +310,7 @@ class ObservationController(ABC):
         return {}
 
 
-ControllerFactory = Callable[..., ObservationController]
-_REGISTRY: dict[str, ControllerFactory] = {}
+_REGISTRY: dict[str, type[ObservationController]] = {}
 
 
 def register(name: str) -> Callable[[type[ObservationController]], type[ObservationController]]:

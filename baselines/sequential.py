@@ -1,4 +1,4 @@
-"""The paper's sequential controller (eq. 5.2): ``u = alpha u1 + lambda u2``, ``alpha >> lambda``.
+r"""The paper's sequential controller (eq. 5.2): ``u = alpha u1 + lambda u2``, ``alpha >> lambda``.
 
 u1 is the dispersion law (:mod:`baselines.dispersion`, always on, with its per-link switching at
 ``t*_ij`` and ``t**_ij``); u2 is the compactness law (:mod:`baselines.compactness`) applied to the
@@ -9,7 +9,7 @@ Gating, our reading of eq. (5.2) and of the pitfalls in the issue: a triplet act
 when links ``j-i`` (``nbr_phase[s]``) and ``j-k`` (``hop_phase[s, t]``) are both CONFINED, and it
 stays on until its third side ``i-k`` is itself CONFINED (``hop_my_phase[s, t]``), i.e. until the
 triplet has become a confined Complete Triplet. Two literal readings fail: the paper's
-``(i, k) in N^2_{j,d2} \\ N^2_{j,d1}`` is empty on the theorems' own start set ``E(d1)`` (both
+``(i, k) in N^2_{j,d2} \ N^2_{j,d1}`` is empty on the theorems' own start set ``E(d1)`` (both
 sides exactly ``d1``), and switching off as soon as ``i-k`` enters ``d2`` parks that side near
 ``d2``, beyond ``d1 + eta`` where psi^h (constant there) cannot pull it in. Keeping the force on
 until ``i-k`` reaches ``d1 + switch_tol`` (the NEW -> CONFINED switch of ``t**_ik``) hands the
@@ -44,9 +44,8 @@ from baselines.dispersion import (
     DEFAULT_GAMMA_SCALE,
     DEFAULT_PSI_SCALE,
     DispersionController,
-    _positive,
 )
-from baselines.protocol import ObsView, read_view, register
+from baselines.protocol import ObsView, positive, read_view, register
 from swarm_env.config import EnvConfig
 from swarm_env.links import CONFINED
 from swarm_env.observations import ObservationLayout
@@ -96,7 +95,7 @@ class SequentialController(DispersionController):
         psi_scale: float = DEFAULT_PSI_SCALE,
     ) -> None:
         super().__init__(layout, config, alpha=alpha, gamma_scale=gamma_scale, psi_scale=psi_scale)
-        self.lam = _positive("lam", lam)
+        self.lam = positive("lam", lam)
         self.gain = self._make_gain(gain)
 
     def _make_gain(self, gain: float) -> Gain:
@@ -111,10 +110,12 @@ class SequentialController(DispersionController):
         return compactness_velocity(view.nbr_rel, view.hop_theta, self.gate(view), self.gain)
 
     def velocities(self, obs: np.ndarray) -> np.ndarray:
+        """(N, 2) velocities (m/s): ``alpha u1 + lambda u2`` (eq. 5.2)."""
         view = read_view(self.layout, obs)
         return self.alpha * self.u1(view) + self.lam * self.u2(view)
 
     def params(self) -> dict[str, object]:
+        """The dispersion parameters, ``lambda`` and the gain (for reports)."""
         return {**super().params(), "lam": self.lam, "gain": self.gain}
 
 

@@ -14,6 +14,7 @@ class ZeroController(ObservationController):
     """Zero velocity for every robot: the floor any controller must beat."""
 
     def velocities(self, obs: np.ndarray) -> np.ndarray:
+        """(N, 2) zeros."""
         return np.zeros((obs.shape[0], 2))
 
 
@@ -41,6 +42,7 @@ class RandomController(ObservationController):
         self._rng = np.random.default_rng(seed)
 
     def velocities(self, obs: np.ndarray) -> np.ndarray:
+        """(N, 2) velocities (m/s) uniform on the disk of radius ``max_speed``."""
         n = obs.shape[0]
         # Uniform on the disk: sqrt of a uniform radius, uniform heading.
         radius = self.config.max_speed * np.sqrt(self._rng.random(n))

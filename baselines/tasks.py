@@ -71,6 +71,7 @@ class Progress:
         print(f"[{self.done}/{self.total}] {label} ({elapsed:.0f} s)", file=self.stream, flush=True)
 
     def close(self) -> None:
+        """Close the bar, if one is drawn."""
         if self._bar is not None:
             self._bar.close()
 

@@ -2,9 +2,10 @@
 
 Runs every cell of :data:`SCHEDULE` on the held-out seeds :data:`HELD_OUT_SEEDS` (disjoint from the
 tuning seeds :data:`TUNING_SEEDS` the ``lattice`` defaults were chosen on), one process, one run
-at a time, appending each run's outcome (:func:`baselines.claims.formation_outcome`) as a JSON
-line to ``benchmarks/results/beyond_the_paper.jsonl``; a run already in the file is skipped, so
-an interrupted job resumes. ``swarm-env reproduce --beyond FILE`` builds its
+at a time, appending each run's outcome
+(:func:`baselines.reproduction.beyond.formation_outcome`) as a JSON line to
+``benchmarks/results/beyond_the_paper.jsonl``; a run already in the file is skipped, so an
+interrupted job resumes. ``swarm-env reproduce --beyond FILE`` builds its
 "beyond the paper" table from such a file.
 
     python benchmarks/beyond_the_paper.py
@@ -20,7 +21,8 @@ from pathlib import Path
 import numpy as np
 
 import swarm_env
-from baselines.claims import formation_outcome, has_k4, in_band_triangle
+from baselines.reproduction.beyond import formation_outcome
+from baselines.reproduction.measures import has_k4, in_band_triangle
 
 RESULTS = Path(__file__).parent / "results" / "beyond_the_paper.jsonl"
 TUNING_SEEDS: tuple[int, ...] = tuple(range(1000, 1040))

@@ -18,7 +18,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-import run as bench  # noqa: E402
+import measure as bench  # noqa: E402
 
 from swarm_env.vector import BatchEnv  # noqa: E402
 

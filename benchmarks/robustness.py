@@ -1,10 +1,11 @@
 """Robustness table: controllers under each fault at three levels, on held-out seeds.
 
 For each controller, fault and level (plus the fault-free row), every episode runs through
-``training.evaluate.evaluate`` (the rollout loop every controller is scored by) with that fault
-as an env override, and the table gives the mean ± 95 % CI of the final compactness, the in_G
-rate, the protected links lost and whether the working robots' graph is connected at the end,
-plus the first level at which each controller loses a protected link.
+``training.evaluate.evaluate`` (which loads the PPO checkpoint of the default rows; every
+controller is scored by :func:`baselines.scoring.score`, the one rollout loop) with that fault as
+an env override, and the table gives the mean ± 95 % CI of the final compactness, the in_G rate,
+the protected links lost and whether the working robots' graph is connected at the end, plus the
+first level at which each controller loses a protected link.
 
     python benchmarks/robustness.py                      # the README's table (~30 min, 2 cores)
     python benchmarks/robustness.py --seeds 2 --levels 1 --max-steps 200 --out /tmp/r  # smoke
@@ -43,7 +44,8 @@ FAULT_LEVELS: dict[str, tuple[float, ...]] = {
 """Three levels per fault, mild to severe."""
 COLUMNS = ("compactness", "in_G", "links_lost", "connected", "failed_agents")
 N_AGENTS = 7
-HELD_OUT_SEEDS = 10
+SEED_COUNT = 10
+"""Episodes per row: the first SEED_COUNT held-out report seeds (``training.args.report_seeds``)."""
 
 
 def _label(spec: str) -> str:
@@ -129,7 +131,7 @@ def to_markdown(result: dict[str, Any]) -> str:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--controller", action="append", default=None)
-    parser.add_argument("--seeds", type=int, default=HELD_OUT_SEEDS,
+    parser.add_argument("--seeds", type=int, default=SEED_COUNT,
                         help="the first SEEDS held-out report seeds (default: %(default)s)")
     parser.add_argument("--levels", type=int, default=3, choices=(1, 2, 3))
     parser.add_argument("--max-steps", type=int, default=3000)

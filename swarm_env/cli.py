@@ -9,6 +9,7 @@ function ``add(subparsers)`` that registers its subparser with ``set_defaults(fu
 from __future__ import annotations
 
 import argparse
+import ast
 import contextlib
 import dataclasses
 import json
@@ -16,12 +17,15 @@ import os
 import sys
 from collections.abc import Iterator, Sequence
 from importlib.metadata import entry_points
+from typing import Any
 
 import numpy as np
 
 COMMAND_GROUP = "swarm_env.commands"
 USAGE_EXIT_CODE: int = 2
 """Exit status of a command refused for a bad argument (argparse's own)."""
+KEY_VALUE_SEPARATOR = "="
+"""Between the key and the value of a ``KEY=VALUE`` option item (``--env``, ``--fault``)."""
 TRACEBACK_ENV = "SWARM_ENV_TRACEBACK"
 """Set this environment variable to 1 to see the traceback behind a refused argument."""
 
@@ -119,6 +123,25 @@ def config_overrides(args: argparse.Namespace) -> dict[str, object]:
 
     names = {f.name for f in dataclasses.fields(EnvConfig)} - {"positions", "relays", "reward"}
     return {k: v for k, v in vars(args).items() if k in names and v is not None}
+
+
+def parse_key_values(items: list[str], arg: str) -> dict[str, Any]:
+    """``["a=1", "b=x"]`` -> ``{"a": 1, "b": "x"}`` (values read as Python literals if they can).
+
+    Raises:
+        argparse.ArgumentTypeError: naming ``arg`` and the item, for an item without ``=`` or
+            without a key.
+    """
+    out = {}
+    for item in items:
+        key, sep, raw = item.partition(KEY_VALUE_SEPARATOR)
+        if not sep or not key:
+            raise argparse.ArgumentTypeError(f"{arg} expects KEY=VALUE items, got {item!r}")
+        try:
+            out[key.replace("-", "_")] = ast.literal_eval(raw)
+        except (ValueError, SyntaxError):
+            out[key.replace("-", "_")] = raw
+    return out
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -23,6 +23,10 @@ CUSTOM_SCENARIO = "custom"
 DEFAULT_SCENARIO = "paper_case_1"
 
 
+MAX_ACTION_NORM: float = math.sqrt(2.0)
+"""Largest norm of an action: the Box [-1, 1]^2 is clipped per component, so a diagonal action
+(1, 1) has norm sqrt(2) and moves a robot by sqrt(2) * max_speed * dt; the step rule
+(:attr:`EnvConfig.max_link_step`) must bound that step, not a unit one."""
 REWARD_WEIGHT_LIMIT: float = 1e6
 """Largest |weight| of a reward term: a squeezed blob's potential is ~1e4, so larger weights
 would only serve to overflow float64 rewards."""
@@ -52,6 +56,12 @@ MASKED_AGENTS = "masked"
 ACTIVE_KEY = "active"
 """``infos`` key saying which robots have not failed: per agent under
 ``failed_agents="masked"``, and the batch engine's (B, N) bool mask."""
+PROTECT_LINKS = "links"
+"""The :data:`PROTECT_MODES` entry of the paper's task: every protected link must survive."""
+PROTECT_CONNECTIVITY = "connectivity"
+"""The :data:`PROTECT_MODES` entry of the connectivity task: the network must stay connected."""
+PROTECT_MODES: tuple[str, ...] = (PROTECT_LINKS, PROTECT_CONNECTIVITY)
+"""What the task protects (see :attr:`EnvConfig.protect`)."""
 
 
 @dataclass(frozen=True)
@@ -153,9 +163,11 @@ class EnvConfig:
     dt: float = 0.05
     """Environment step (s): the action is held for dt (zero-order hold of q_dot = u, eq. 2.1)."""
     max_speed: float = 0.2
-    """Speed (m/s) of an action of norm-1 components: u = max_speed * a. With dt it bounds a link's
-    change per step to 2 * max_speed * dt = 2 cm, well inside the barrier margin
-    eta - switch_tol."""
+    """Speed (m/s) of a unit-norm action: u = max_speed * a, with a clipped to [-1, 1] per
+    component, so a diagonal action moves a robot at up to sqrt(2) * max_speed
+    (:data:`MAX_ACTION_NORM`). With dt it bounds a link's change per step to
+    2 * sqrt(2) * max_speed * dt = 2.83 cm (:attr:`max_link_step`), inside the barrier margin
+    eta - switch_tol = 6 cm."""
     observation: str = "two_hop"
     """Observation kind (:data:`OBSERVATION_KINDS`): ``two_hop``, what the
     paper's sequential law reads (1144 floats per robot at K = 8), or ``local``, the neighbourhood
@@ -177,16 +189,29 @@ class EnvConfig:
     convergence_speed: float = 1e-3
     """Speed threshold (m/s) for convergence."""
     enforce_step_rule: bool = True
-    """Refuse configurations with ``2 * max_speed * dt >= eta - switch_tol``: beyond it one step
-    can carry a CONFINED link across psi's barrier, and Theorem 3.2's guarantee (no link lost) no
-    longer holds for the sampled system. False allows such steps (e.g. to study link loss)."""
+    """Refuse configurations with ``2 * sqrt(2) * max_speed * dt >= eta - switch_tol``
+    (:attr:`max_link_step`, both ends of a link moving at the largest action norm): beyond it one
+    step can carry a link CONFINED within ``switch_tol`` of d1 across psi's barrier, and Theorem
+    3.2's guarantee (no link lost) no longer holds for the sampled system. False allows such
+    steps (e.g. to study link loss, or with ``barrier_guard``)."""
     barrier_guard: bool = False
-    """Keep Theorem 3.2's invariant in the sampled step by construction
-    (:func:`swarm_env.dynamics.guard_step`): a step that would carry a CONFINED link across psi's
-    barrier ``d1 -+ eta``, or a link held since reset beyond ``d2``, is halved for both ends of
-    that link until it does not (a robot is held still after ``GUARD_HALVINGS`` halvings).
-    ``metric/guarded_robots`` counts the robots whose step was shortened. Off, the commanded step
-    is integrated as given and only the step rule bounds it."""
+    """Keep Theorem 3.2's invariant in the sampled step by construction, at any step length
+    (:func:`swarm_env.dynamics.guard_step`): a step that would carry a protected link (held since
+    reset or CONFINED) beyond its pair's ``d2``, a CONFINED link across psi's barrier
+    ``d1 -+ eta``, or a DISPERSING or NEW link that this step promotes past the band's far side,
+    is halved for both ends of that link until it does not (a robot is held still after
+    ``GUARD_HALVINGS`` halvings). So no protected link held in a table is lost and every CONFINED
+    link stays in psi's band. ``metric/guarded_robots`` counts the robots whose step was
+    shortened. Off, the commanded step is integrated as given and only the step rule bounds it."""
+    protect: str = PROTECT_LINKS
+    """What the task protects, one of :data:`PROTECT_MODES`. ``"links"`` (the paper's Theorem
+    3.2): every protected link (held since reset or CONFINED) must survive, and the reward's
+    ``links_lost`` weight is charged per protected link lost. ``"connectivity"``: a link may
+    break as long as the network of working robots and reachable relays stays connected; the
+    ``links_lost`` weight is charged per ``connectivity_lost`` event (a robot, a group of robots
+    or a reachable relay cut off, split evenly over the robots) instead, and ``links_lost`` is
+    still reported. The compiled step charges protected links only, so ``"connectivity"`` runs
+    the numpy stages."""
     position_noise_std: float = 0.0
     """Fault: standard deviation (m) of the Gaussian noise on every relative position a robot
     observes, its own measurements and those its neighbours report (the paper's "noise on
@@ -212,7 +237,7 @@ class EnvConfig:
     infos: str = "full"
     """What each step's ``infos`` carry, one of :data:`INFOS_MODES`. ``"full"``: every live
     robot's dict holds its weighted reward terms ``reward/<term>``, the team metrics
-    ``metric/<name>`` (:data:`swarm_env.metrics.STEP_METRICS`) and its own ``metric/degree``.
+    ``metric/<name>`` (:data:`swarm_env.metrics.TEAM_METRICS`) and its own ``metric/degree``.
     ``"team"``: the team metrics only, ``metric/<name>`` as flat float entries, in one dict that
     every live robot's entry is (the same object, built once per step, so do not mutate it):
     flat so that wrappers turning each info value into a tensor (TorchRL's
@@ -301,13 +326,19 @@ class EnvConfig:
                 f"failed_agents must be one of {FAILED_AGENTS_MODES}, got {self.failed_agents!r}; "
                 "'masked' keeps failed robots in env.agents"
             )
-        if self.enforce_step_rule and not 2 * self.max_speed * self.dt < self.eta - self.switch_tol:
+        if self.protect not in PROTECT_MODES:
             raise ValueError(
-                f"2 * max_speed * dt must be smaller than eta - switch_tol (a step must not carry "
-                f"a confined link across psi's barrier, Theorem 3.2), got max_speed="
-                f"{self.max_speed!r}, dt={self.dt!r}: {2 * self.max_speed * self.dt:g} >= "
-                f"{self.eta - self.switch_tol:g}; lower max_speed or dt, or pass "
-                "enforce_step_rule=False"
+                f"protect must be one of {PROTECT_MODES}, got {self.protect!r}; 'links' (the "
+                "default, the paper's Theorem 3.2) keeps every protected link, 'connectivity' "
+                "keeps the network connected"
+            )
+        if self.enforce_step_rule and not self.max_link_step < self.eta - self.switch_tol:
+            raise ValueError(
+                f"2 * sqrt(2) * max_speed * dt must be smaller than eta - switch_tol (a diagonal "
+                f"action has norm sqrt(2), and a step must not carry a confined link across psi's "
+                f"barrier, Theorem 3.2), got max_speed={self.max_speed!r}, dt={self.dt!r}: "
+                f"{self.max_link_step:g} >= {self.eta - self.switch_tol:g}; lower max_speed or "
+                "dt, or pass enforce_step_rule=False"
             )
         for name in (
             "terminate_on_collision", "terminate_on_convergence", "enforce_step_rule",
@@ -335,6 +366,12 @@ class EnvConfig:
     def faults_on(self) -> bool:
         """Any fault field is non-zero."""
         return any(getattr(self, name) != 0 for name in FAULT_FIELDS)
+
+    @property
+    def max_link_step(self) -> float:
+        """The most a link's length changes in one step (m): 2 * sqrt(2) * max_speed * dt, both
+        ends moving apart (or together) at the largest action norm :data:`MAX_ACTION_NORM`."""
+        return 2.0 * MAX_ACTION_NORM * self.max_speed * self.dt
 
     @property
     def max_d2(self) -> float:

@@ -22,7 +22,11 @@ from functools import cached_property
 import numpy as np
 
 from swarm_env import faults, kernels, links
-from swarm_env.config import EnvConfig, unknown_key_hints
+from swarm_env.config import (
+    PROTECT_CONNECTIVITY,
+    EnvConfig,
+    unknown_key_hints,
+)
 from swarm_env.dynamics import guard_step, integrate
 from swarm_env.faults import StepFaults
 from swarm_env.geometry import (
@@ -33,7 +37,16 @@ from swarm_env.geometry import (
     central_triplets,
     two_hop,
 )
-from swarm_env.metrics import Band, LostLinks, band_of, lost_links, step_metrics
+from swarm_env.metrics import (
+    Band,
+    Connectivity,
+    LostLinks,
+    band_of,
+    connectivity,
+    connectivity_metrics,
+    lost_links,
+    step_metrics,
+)
 from swarm_env.observations import (
     PHASES,
     Field,
@@ -64,6 +77,8 @@ class SwarmState:
     potential: np.ndarray  # (B, T, N) float64 raw potentials (swarm_env.rewards.potentials)
     radii: np.ndarray  # (B, N) float64 robot sensing radii (m): d2, or drawn (d2_spread)
     alive: np.ndarray  # (B, N) bool, the robot has not failed (failure_rate)
+    component_labels: np.ndarray  # (B, N + R) int64 smallest node of each node's component
+    connectivity_lost: np.ndarray  # (B,) int64 pieces cut off the network since reset
 
     def radius(self, config: EnvConfig) -> Radius:
         """The sensing radius the geometry reads: d2, or the per-robot radii when drawn."""
@@ -152,6 +167,12 @@ class Spec:
     relay_ranges: np.ndarray  # (R,) relay ranges (m)
     layout: ObservationLayout
     state_layout: StateLayout
+
+    @cached_property
+    def kernel_constants(self) -> kernels.Constants | None:
+        """What the compiled step reads of this spec (:func:`swarm_env.kernels.constants`),
+        built at its first use; None when the kernel does not model the configuration."""
+        return kernels.constants(self.config, self.layout, self.relay_ranges, self.n_agents)
 
 
 def make_spec(config: EnvConfig) -> Spec:
@@ -388,6 +409,7 @@ def _advance(
     potential: np.ndarray,
     lost: LostLinks,
     alive: np.ndarray,
+    network: Connectivity,
 ) -> SwarmState:
     """The state one step on from ``state``: the step's positions, tables, losses and potentials."""
     dropped_count, dropped_pairs = _record_drops(state, lost.dropped)
@@ -404,6 +426,8 @@ def _advance(
         potential=potential,
         radii=state.radii,
         alive=alive,
+        component_labels=network.labels,
+        connectivity_lost=state.connectivity_lost + network.cut,
     )
 
 
@@ -482,15 +506,19 @@ def reset(
     if radii is None:
         radii = np.full((batch, n), config.d2)
     radii = np.array(radii, dtype=float)
+    radius = radii if config.d2_spread else config.d2
     compiled_path = draws is None and (const := _kernel_constants(spec)) is not None
     if compiled_path:
         res = kernels.sense_step(const, spec.layout, positions, relay_positions)
         sensed, potential = _sensed_of(res), res.potential
     else:
-        radius = radii if config.d2_spread else config.d2
         sensed = sense(config, positions, relay_positions, spec.relay_ranges, None, radius)
         potential = potentials(sensed.table, sensed.band, sensed.protected, config.d1, config.eta)
     zeros_b = np.zeros(batch, np.int64)
+    alive = np.ones((batch, n), bool)
+    network = connectivity(
+        sensed.table, positions, relay_positions, spec.relay_ranges, radius, alive
+    )
     state = SwarmState(
         positions=positions,
         relay_positions=relay_positions,
@@ -503,7 +531,9 @@ def reset(
         dropped_pairs=np.zeros((0, 3), np.int64),
         potential=potential,
         radii=radii,
-        alive=np.ones((batch, n), bool),
+        alive=alive,
+        component_labels=network.labels,
+        connectivity_lost=zeros_b.copy(),
     )
     if compiled_path:
         obs = res.obs
@@ -517,6 +547,7 @@ def reset(
         metrics = step_metrics(
             sensed.table, sensed.triplets, sensed.band, state.links_lost, state.new_links_dropped
         )
+    metrics.update(connectivity_metrics(network, state.connectivity_lost))
     zeros = np.zeros((batch, n))
     outcome = Outcome(
         obs=obs,
@@ -533,14 +564,17 @@ def reset(
 
 def compiled(spec: Spec) -> bool:
     """Whether :func:`reset` and :func:`step` run the compiled kernel (:mod:`swarm_env.kernels`)
-    for this spec, or the numpy stages (numba missing, switched off, or a fault configured)."""
+    for this spec, or the numpy stages (numba missing or switched off, or a configuration
+    :func:`swarm_env.kernels.supports` leaves out: faults, the barrier guard, the connectivity
+    task)."""
     return _kernel_constants(spec) is not None
 
 
 def _kernel_constants(spec: Spec) -> kernels.Constants | None:
+    # kernels.constants is None for what the kernel does not model (kernels.supports).
     if not kernels.enabled():
         return None
-    return kernels.constants(spec.config, spec.layout, spec.relay_ranges, spec.n_agents)
+    return spec.kernel_constants
 
 
 def _sensed_of(res: kernels.StepResult) -> Sensed:
@@ -591,24 +625,30 @@ def step(
     if config.barrier_guard:
         positions, guarded = guard_step(
             state.positions, positions, state.link_ids, prev_protected,
-            state.link_phase == links.CONFINED, d1=config.d1, eta=config.eta, d2=radius,
+            state.link_phase, d1=config.d1, eta=config.eta, d2=radius,
         )
     sensed = sense(config, positions, state.relay_positions, spec.relay_ranges, state, radius)
     prev_robot = (state.link_ids >= 0) & (state.link_ids < positions.shape[1])
     lost: LostLinks = lost_links(positions, state.link_ids, prev_robot, prev_protected, radius)
     potential = potentials(sensed.table, sensed.band, sensed.protected, config.d1, config.eta)
-    new_state = _advance(state, positions, sensed, potential, lost, alive)
+    network = connectivity(
+        sensed.table, positions, state.relay_positions, spec.relay_ranges, radius, alive,
+        state.component_labels, state.link_ids, state.alive,
+    )
+    new_state = _advance(state, positions, sensed, potential, lost, alive, network)
     metrics = step_metrics(
         sensed.table, sensed.triplets, sensed.band, new_state.links_lost,
         new_state.new_links_dropped, None if all_alive else (~alive).sum(axis=-1),
         None if guarded is None else guarded.sum(axis=-1),
     )
+    metrics.update(connectivity_metrics(network, new_state.connectivity_lost))
     rewards, terms = compute_rewards(
         config.reward,
         potential_before=state.potential,
         potential_after=potential,
         protected_lost_per_robot=lost.protected_per_robot,
         actions=actions,
+        connectivity_lost=network.cut if config.protect == PROTECT_CONNECTIVITY else None,
     )
     speeds = np.linalg.norm(velocities, axis=-1)
     terminated, truncated = terminal(config, metrics, speeds, new_state.steps)
@@ -662,10 +702,17 @@ def _step_compiled(
     )
     speeds = res.speeds
     sensed = _sensed_of(res)
-    new_state = _advance(state, res.positions, sensed, res.potential, res.lost, state.alive)
+    network = connectivity(
+        res.table, res.positions, state.relay_positions, spec.relay_ranges,
+        state.radius(config), state.alive, state.component_labels, state.link_ids, state.alive,
+    )
+    new_state = _advance(
+        state, res.positions, sensed, res.potential, res.lost, state.alive, network
+    )
     metrics = kernels.ordered_metrics(
         res.metrics, new_state.links_lost, new_state.new_links_dropped
     )
+    metrics.update(connectivity_metrics(network, new_state.connectivity_lost))
     terminated, truncated = terminal(config, metrics, speeds, new_state.steps)
     outcome = Outcome(
         obs=res.obs,
@@ -681,5 +728,12 @@ def _step_compiled(
 
 
 def team_value(spec: Spec, state: SwarmState) -> np.ndarray:
-    """(B,) :func:`swarm_env.rewards.formation_value` of the current state."""
-    return formation_value(spec.config.reward, state.potential, state.links_lost)
+    """(B,) :func:`swarm_env.rewards.formation_value` of the current state: the losses it
+    charges are the protected links lost, or under ``protect="connectivity"`` the pieces cut off
+    the network."""
+    charged = (
+        state.connectivity_lost
+        if spec.config.protect == PROTECT_CONNECTIVITY
+        else state.links_lost
+    )
+    return formation_value(spec.config.reward, state.potential, charged)

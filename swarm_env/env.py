@@ -21,7 +21,7 @@ from swarm_env.config import (
     EnvConfig,
     make_config,
 )
-from swarm_env.metrics import STEP_METRICS, graph_metrics
+from swarm_env.metrics import TEAM_METRICS, graph_metrics
 from swarm_env.scenarios import custom_scenario
 
 AGENT_PREFIX = "robot_"
@@ -43,6 +43,9 @@ class CompactFormationEnv(ParallelEnv):
     ## Action space
     ``Box(-1, 1, (2,), float32)`` per robot: a velocity, scaled by ``max_speed`` (m/s) and held for
     ``dt`` (s). Components outside [-1, 1] are clipped; float64 and integer arrays are accepted.
+    Clipping is per component, so a diagonal action has norm sqrt(2) and a robot moves up to
+    ``sqrt(2) * max_speed * dt`` per step; the step rule (``EnvConfig.enforce_step_rule``)
+    bounds that, not the unit step.
     A robot missing from the action dict stays still (zero velocity). An unknown agent, a wrong
     shape, a non-numeric value, NaN or inf raise ``ValueError``/``TypeError`` before any state
     changes.
@@ -86,18 +89,23 @@ class CompactFormationEnv(ParallelEnv):
     lattice (:mod:`swarm_env.rewards`, ``docs/reward.md``): a robot earns the change of its
     weighted potentials ``band_links`` (+1 per link in psi's band (d1 - eta, d1 + eta)),
     ``spacing`` (finite gamma and psi) and ``angle`` (gaps between angularly adjacent
-    neighbours towards pi/3), minus ``links_lost`` per protected link lost and ``effort``, each
-    blended with the team mean by ``reward.team_ratio``. ``reward.mode="state"`` pays the
+    neighbours towards pi/3), minus ``links_lost`` per protected link lost (per
+    ``connectivity_lost`` event under ``protect="connectivity"``, the task where links may break
+    while the network stays connected) and ``effort``, each blended with the team mean by
+    ``reward.team_ratio``. ``reward.mode="state"`` pays the
     potentials themselves every step instead. Each weighted term is reported as
     ``infos[agent]["reward/<term>"]``; :meth:`formation_value` gives the team's Phi.
 
     ## Metrics
     ``infos[agent]["metric/<name>"]`` carries the per-step team metrics of
-    :data:`swarm_env.metrics.STEP_METRICS` plus the robot's own ``degree``: the paper's goal
+    :data:`swarm_env.metrics.TEAM_METRICS` plus the robot's own ``degree``: the paper's goal
     (``band_links``, ``compactness`` = band_links / a(N) with Harborth's a(N), ``in_G``,
-    ``fraction_in_band_triangle``, ``triangle_angle_error_deg``), connectivity (``links_lost``:
+    ``fraction_in_band_triangle``, ``triangle_angle_error_deg``), links (``links_lost``:
     protected links, those held since reset or CONFINED, that broke; ``new_links_dropped``: NEW
-    links that appeared and broke, once per pair) and the rest; :meth:`metrics` adds the graph
+    links that appeared and broke, once per pair), connectivity (``components`` of the working
+    robots and relays; ``relays_reachable``, the share of relays connected to a working robot;
+    ``connectivity_lost``, events since reset in which a robot, a group of robots or a reachable
+    relay was cut off from the rest) and the rest; :meth:`metrics` adds the graph
     metrics (algebraic connectivity, connectivity, hops from the base, coverage).
     ``infos="team"`` (:class:`swarm_env.config.EnvConfig`) keeps the team metrics only, as flat
     ``metric/<name>`` floats in one dict that is every live robot's entry (the same object, built
@@ -523,7 +531,7 @@ class CompactFormationEnv(ParallelEnv):
         return f"metric/{name}" if key is None else key
 
 
-_METRIC_KEYS: dict[str, str] = {name: f"metric/{name}" for name in STEP_METRICS}
+_METRIC_KEYS: dict[str, str] = {name: f"metric/{name}" for name in TEAM_METRICS}
 """``infos`` key of each per-step metric, built once."""
 
 
@@ -569,6 +577,7 @@ class CheckedAEC(BaseWrapper):
         self.action_spaces = parallel.action_spaces
 
     def step(self, action: Any) -> None:
+        """Check the selected agent's action (unless it is done), then step."""
         agent = self.agent_selection
         if action is not None and not (self.terminations[agent] or self.truncations[agent]):
             self._parallel.check_action(agent, action)

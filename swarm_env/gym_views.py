@@ -71,11 +71,13 @@ class SwarmGymEnv(gymnasium.Env):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset the ParallelEnv; the robots' observations stacked flat, the team infos."""
         super().reset(seed=seed)
         obs, infos = self.parallel.reset(seed=seed, options=options)
         return self._stack(obs), _team_infos(infos)
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """One step of every robot from an (N, 2) action; the team reward is the sum."""
         a = np.asarray(action)
         if a.shape != self.action_space.shape:
             raise ValueError(
@@ -96,9 +98,11 @@ class SwarmGymEnv(gymnasium.Env):
         )
 
     def render(self) -> np.ndarray | None:
+        """The ParallelEnv's frame."""
         return self.parallel.render()
 
     def close(self) -> None:
+        """Close the ParallelEnv."""
         self.parallel.close()
 
     def _stack(self, obs: Mapping[str, np.ndarray]) -> np.ndarray:
@@ -149,11 +153,13 @@ class OneRobotGymEnv(gymnasium.Env):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Reset the ParallelEnv; this robot's observation and infos."""
         super().reset(seed=seed)
         self._obs, infos = self.parallel.reset(seed=seed, options=options)
         return self._obs[self.agent], infos[self.agent]
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Step with this robot's action, the others' from the controller."""
         par = self.parallel
         actions: dict[str, Any] = {}
         others = {a: o for a, o in self._obs.items() if a != self.agent}
@@ -172,9 +178,11 @@ class OneRobotGymEnv(gymnasium.Env):
         )
 
     def render(self) -> np.ndarray | None:
+        """The ParallelEnv's frame."""
         return self.parallel.render()
 
     def close(self) -> None:
+        """Close the ParallelEnv."""
         self.parallel.close()
 
 

@@ -14,11 +14,7 @@ from functools import cached_property
 import numpy as np
 
 from swarm_env import graph
-
-# TARGET_ANGLE and angle_error are triplet geometry (Triplets caches the errors); they stay
-# importable from here.
-from swarm_env.geometry import (  # noqa: F401
-    TARGET_ANGLE,
+from swarm_env.geometry import (
     NeighborTable,
     Radius,
     Triplets,
@@ -59,6 +55,11 @@ GRAPH_METRICS: tuple[str, ...] = (
     "coverage",
 )
 """Metrics computed on demand by :func:`graph_metrics`."""
+CONNECTIVITY_METRICS: tuple[str, ...] = ("components", "relays_reachable", "connectivity_lost")
+"""Team connectivity metrics computed every step on both paths (each a (B,) array); see
+:func:`connectivity` and :func:`connectivity_metrics`."""
+TEAM_METRICS: tuple[str, ...] = STEP_METRICS + CONNECTIVITY_METRICS
+"""Every per-step team metric, in the order ``infos`` and ``env.metrics()`` report them."""
 
 
 def max_unit_pairs(n_agents: int) -> int:
@@ -303,4 +304,115 @@ def graph_metrics(
         ),
         "hops_from_base": hops,
         "coverage": graph.convex_hull_area(positions),
+    }
+
+
+@dataclass(frozen=True)
+class Connectivity:
+    """The network of a step: the working robots and the relays, and what it cut off."""
+
+    labels: np.ndarray  # (B, N + R) int64 smallest node of each node's component, -1: failed
+    components: np.ndarray  # (B,) int64 components of working robots and relays
+    relays_reachable: np.ndarray  # (B,) float64 share of relays connected to a working robot
+    cut: np.ndarray  # (B,) int64 pieces cut off since the previous step (0 at reset)
+
+
+def connectivity(
+    table: NeighborTable,
+    positions: np.ndarray,
+    relay_positions: np.ndarray,
+    relay_ranges: np.ndarray,
+    d2: Radius,
+    alive: np.ndarray,
+    previous: np.ndarray | None = None,
+    previous_ids: np.ndarray | None = None,
+    previous_alive: np.ndarray | None = None,
+) -> Connectivity:
+    """The network's components, the relays it reaches and the pieces it lost (every step).
+
+    Links are read from the step's neighbour tables (which both the compiled and the numpy
+    step build identically), relay-relay links from the relay positions. A robot whose table
+    overflowed (``overflow`` > 0: nodes in range left out of its K slots) may miss links there,
+    so the copies where any did take their links from the positions instead
+    (:func:`swarm_env.graph.node_edges`, the same rules): the result is exact in every case.
+
+    Args:
+        table: the step's neighbour tables.
+        positions: (B, N, 2) robot positions (m).
+        relay_positions: (B, R, 2) relay positions (m).
+        relay_ranges: (R,) relay ranges (m).
+        d2: sensing radius (m) or (B, N) per-robot radii (:data:`swarm_env.geometry.Radius`).
+        alive: (B, N) bool, the robots that have not failed (a failed robot relays nothing).
+        previous: (B, N + R) labels of the previous step, or None at reset.
+        previous_ids: (B, N, K) the previous step's neighbour ids, with ``previous_alive``
+            (B, N): when every robot's set of neighbours, the working robots and hence the
+            network are unchanged and no table is full (so none overflowed, now or then),
+            ``previous`` is the answer and nothing is solved (most steps).
+
+    Returns:
+        The :class:`Connectivity`; ``cut`` counts :func:`swarm_env.graph.cut_events`.
+    """
+    n = positions.shape[1]
+    unchanged = (
+        previous is not None and previous_ids is not None and previous_alive is not None
+        # Slots fill closest first: an empty last slot everywhere means no table is full.
+        and not table.valid[..., -1].any()
+        and np.array_equal(alive, previous_alive)
+        # Slots are sorted by distance, so compare each robot's set of neighbours, not the
+        # order; the same order (most steps) is the same set without sorting.
+        and (
+            np.array_equal(table.ids, previous_ids)
+            or np.array_equal(np.sort(table.ids, axis=-1), np.sort(previous_ids, axis=-1))
+        )
+    )
+    if unchanged:
+        # Relays never move, so the network is the previous step's.
+        return Connectivity(
+            labels=previous,
+            components=graph.component_count(previous),
+            relays_reachable=graph.relays_reachable(previous, n),
+            cut=np.zeros(positions.shape[0], np.int64),
+        )
+    extra = None
+    overflowing = np.flatnonzero(table.overflow.any(axis=-1))
+    if overflowing.size:
+        # Rare (squeezed starts): the few copies whose tables are incomplete, one by one.
+        rows = []
+        for b in overflowing.tolist():
+            radius = d2 if np.ndim(d2) == 0 else d2[b]
+            edges = graph.node_edges(positions[b], relay_positions[b], relay_ranges, radius)
+            rows.append(np.column_stack([np.full(edges.shape[0], b, np.int64), edges]))
+        extra = np.concatenate(rows)
+    labels = graph.batch_component_labels(
+        table.ids, table.valid, alive, graph.relay_links(relay_positions, relay_ranges), extra
+    )
+    cut = (
+        np.zeros(positions.shape[0], np.int64)
+        if previous is None
+        else graph.cut_events(previous, labels, n)
+    )
+    return Connectivity(
+        labels=labels,
+        components=graph.component_count(labels),
+        relays_reachable=graph.relays_reachable(labels, n),
+        cut=cut,
+    )
+
+
+def connectivity_metrics(
+    network: Connectivity, connectivity_lost_total: np.ndarray
+) -> dict[str, np.ndarray]:
+    """The per-step connectivity metrics (:data:`CONNECTIVITY_METRICS`).
+
+    Returns:
+        ``components`` connected components of the working robots and the relays (1 when the
+        swarm is one network that reaches every relay); ``relays_reachable`` the share of relays
+        connected to a working robot (1.0 without relays); ``connectivity_lost`` events since
+        reset in which a robot, a group of robots or a reachable relay was cut off from the rest
+        (:func:`swarm_env.graph.cut_events`; a failure that splits the working robots counts).
+    """
+    return {
+        "components": network.components,
+        "relays_reachable": network.relays_reachable,
+        "connectivity_lost": np.asarray(connectivity_lost_total),
     }

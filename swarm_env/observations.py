@@ -49,6 +49,7 @@ class FieldLayout:
 
     @property
     def fields(self) -> tuple[Field, ...]:
+        """The fields in storage order (defined by each subclass)."""
         raise NotImplementedError
 
     @cached_property

@@ -136,6 +136,17 @@ def links_lost_term(protected_lost_per_robot: np.ndarray) -> np.ndarray:
     return -HALF * protected_lost_per_robot
 
 
+def connectivity_lost_term(events: np.ndarray, n_agents: int) -> np.ndarray:
+    """(B, N) minus each step's connectivity-loss events (:func:`swarm_env.graph.cut_events`),
+    split evenly over the N robots (``EnvConfig.protect="connectivity"``).
+
+    A cut is the network's, not one link's: which robot could have kept it is not known to any of
+    them, so the team shares it, and the team pays one unit per event as it pays one per
+    protected link lost under ``protect="links"``.
+    """
+    return -np.asarray(events, float)[:, None] * np.full(n_agents, 1.0 / n_agents)
+
+
 def effort_term(actions: np.ndarray) -> np.ndarray:
     """(B, N) minus ||a||^2 of each robot's normalised action."""
     return -np.einsum("...k,...k->...", actions, actions)
@@ -180,6 +191,7 @@ def compute_rewards(
     potential_after: np.ndarray,
     protected_lost_per_robot: np.ndarray,
     actions: np.ndarray,
+    connectivity_lost: np.ndarray | None = None,
 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """Per-robot rewards of one step and their weighted, blended terms.
 
@@ -189,6 +201,10 @@ def compute_rewards(
         potential_after: (B, T, N) after it.
         protected_lost_per_robot: (B, N) protected links each robot lost in the step.
         actions: (B, N, 2) normalised actions applied.
+        connectivity_lost: (B,) connectivity-loss events of the step under
+            ``protect="connectivity"``: the ``links_lost`` term then charges these
+            (:func:`connectivity_lost_term`) instead of the protected links; None (the default,
+            ``protect="links"``) charges the protected links.
 
     Returns:
         ``total`` (B, N) and ``terms`` name -> (B, N) weighted, blended contribution.
@@ -197,7 +213,12 @@ def compute_rewards(
         earned = potential_after - potential_before
     else:
         earned = potential_after
-    events = np.stack([links_lost_term(protected_lost_per_robot), effort_term(actions)], axis=1)
+    loss = (
+        links_lost_term(protected_lost_per_robot)
+        if connectivity_lost is None
+        else connectivity_lost_term(connectivity_lost, actions.shape[1])
+    )
+    events = np.stack([loss, effort_term(actions)], axis=1)
     raw = np.concatenate([earned, events], axis=1)
     stacked = weights(reward)[None, :, None] * blend(raw, reward.team_ratio)
     terms = {name: stacked[:, t] for t, name in enumerate(TERM_NAMES)}

@@ -54,7 +54,9 @@ class BatchEnv:
     ## Spaces
     ``single_observation_space`` / ``single_action_space`` are one robot's spaces (those of the
     ParallelEnv). Observations come as a (B, N, D) float32 array, actions go in as a (B, N, 2)
-    array of normalised velocities in [-1, 1] (clipped; any real dtype; NaN/inf rejected).
+    array of normalised velocities in [-1, 1] (clipped per component, as in the ParallelEnv, so
+    an action's norm reaches sqrt(2) and the step rule counts it; any real dtype; NaN/inf
+    rejected).
 
     ## Returns
     ``reset`` -> ``(obs, infos)``; ``step`` -> ``(obs, rewards, terminated, truncated, infos)``

@@ -70,6 +70,17 @@ def test_run_accepts_config_fields(capsys: pytest.CaptureFixture[str]) -> None:
     assert json.loads(capsys.readouterr().out)["steps"] == 5
 
 
+def test_run_takes_env_overrides_like_evaluate(capsys: pytest.CaptureFixture[str]) -> None:
+    argv = ["run", "--scenario", "chain", "--n-agents", "4", "--json", "--figure", "none",
+            "--controller", "zero", "--env", "protect=connectivity", "max_steps=5"]
+    assert main(argv) == 0
+    report = json.loads(capsys.readouterr().out)
+    assert report["steps"] == 5
+    assert (report["components"], report["relays_reachable"], report["connectivity_lost"]) == (
+        1, 1.0, 0
+    )
+
+
 def test_run_table_speaks_the_paper_measures(capsys: pytest.CaptureFixture[str]) -> None:
     code = main(["run", "--scenario", "paper_case_3", "--figure", "none"])
     assert code == 0
@@ -105,6 +116,10 @@ def test_run_rejects_an_unknown_controller() -> None:
         (["run", "--gif-frames", "0", "--gif", "x.gif"], "--gif-frames"),
         (["run", "--figure", "/proc/no/such/folder/f.png"], "--figure"),
         (["run", "--controller", "sequential", "--observation", "local"], "two_hop"),
+        (["run", "--env", "protect=link", "--figure", "none"], "protect"),
+        (["run", "--env", "d3=1.0", "--figure", "none"], "d3"),
+        (["run", "--env", "d1", "--figure", "none"], "'d1'"),
+        (["run", "--env", "n_agents=5", "--figure", "none"], "--n-agents"),
         (["reproduce", "--out", "r", "--workers", "0"], "--workers"),
         (["evaluate", "--controller", "ppo:missing.zip"], "missing.zip"),
         (["evaluate", "--n-agents", "0"], "n_agents"),

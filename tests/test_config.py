@@ -5,8 +5,10 @@ from __future__ import annotations
 import dataclasses
 import re
 
+import numpy as np
 import pytest
 
+import swarm_env
 from swarm_env import Relay
 from swarm_env.config import (
     CUSTOM_SCENARIO,
@@ -17,6 +19,7 @@ from swarm_env.config import (
     make_config,
     make_reward_config,
 )
+from swarm_env.links import CONFINED
 from swarm_env.scenarios import SCENARIO_NAMES
 
 TRIANGLE = ((0.0, 0.0), (0.8, 0.0), (0.4, 0.6))
@@ -51,6 +54,57 @@ def test_non_positive_eta_is_rejected(eta: float) -> None:
 def test_non_positive_dt_is_rejected(dt: float) -> None:
     with _raises(ValueError, "dt", repr(dt), "> 0"):
         EnvConfig(dt=dt)
+
+
+def _largest_accepted_speed(**fields: float) -> float:
+    """The largest max_speed (m/s) the step rule accepts, found by bisection on refusals."""
+    accepted, refused = EnvConfig(**fields).max_speed, 1e3
+    while refused - accepted > 1e-12:
+        middle = (accepted + refused) / 2
+        try:
+            EnvConfig(max_speed=middle, **fields)
+        except ValueError:
+            refused = middle
+        else:
+            accepted = middle
+    return accepted
+
+
+@pytest.mark.parametrize("max_speed", [0.59, 0.425])
+def test_the_step_rule_counts_the_diagonal_action(max_speed: float) -> None:
+    """Issue 22: actions are clipped per component, so a diagonal one has norm sqrt(2) and a link
+    changes by 2 sqrt(2) max_speed dt per step: 0.59 m/s (8.3 cm, accepted by a rule written
+    with 2 max_speed dt) and 0.425 m/s (6.01 cm) break the 6 cm margin eta - switch_tol."""
+    with _raises(ValueError, "2 * sqrt(2) * max_speed * dt", f"max_speed={max_speed!r}",
+                 "eta - switch_tol", "enforce_step_rule=False"):
+        EnvConfig(max_speed=max_speed)
+    assert EnvConfig(max_speed=max_speed, enforce_step_rule=False).max_speed == max_speed
+    c = EnvConfig()  # the default step keeps well inside it: 2.83 cm < 6 cm
+    assert c.max_link_step < c.eta - c.switch_tol
+
+
+@pytest.mark.parametrize("direction", [1.0, -1.0], ids=["apart", "together"])
+def test_at_the_largest_accepted_speed_a_diagonal_step_keeps_a_confined_link(
+    direction: float,
+) -> None:
+    """A link CONFINED at reset just inside switch_tol of d1, its ends driven diagonally apart
+    (or together) at the largest max_speed the rule accepts: one step leaves it inside psi's
+    band (d1 - eta, d1 + eta), so it is still CONFINED and not lost."""
+    c = EnvConfig()
+    speed = _largest_accepted_speed()
+    start = c.d1 + direction * 0.99 * c.switch_tol
+    corner = start / np.sqrt(2.0)
+    env = swarm_env.parallel_env(positions=((0.0, 0.0), (corner, corner)), max_speed=speed)
+    env.reset(seed=0)
+    assert env.swarm_state.link_phase[0, 0, 0] == CONFINED
+    diagonal = direction * np.ones(2, np.float32)
+    _, _, _, _, infos = env.step({"robot_0": -diagonal, "robot_1": diagonal})
+    q = env.swarm_state.positions[0]
+    length = float(np.linalg.norm(q[1] - q[0]))
+    assert abs(length - start) == pytest.approx(2 * np.sqrt(2) * speed * c.dt)
+    assert c.d1 - c.eta < length < c.d1 + c.eta
+    assert env.swarm_state.link_phase[0, 0, 0] == CONFINED
+    assert infos["robot_0"]["metric/links_lost"] == 0
 
 
 @pytest.mark.parametrize("value", [float("nan"), float("inf")])

@@ -60,7 +60,8 @@ def test_parallel_api_with_termination_enabled() -> None:
 
 
 def test_parallel_api_and_seed_with_the_barrier_guard_acting() -> None:
-    # Three times the step rule's speed, so that random actions make the guard shorten steps.
+    # Three times the default speed, beyond the step rule's 0.424 m/s, so that random actions
+    # make the guard shorten steps.
     config = {"barrier_guard": True, "max_speed": 0.6, "enforce_step_rule": False}
     parallel_api_test(
         swarm_env.parallel_env(scenario="random_cluster", **config), num_cycles=API_CYCLES

@@ -39,6 +39,7 @@ EXPECTED_NAMES = {
     "sequential-variable",
     "extended",
     "lattice",
+    "lattice-connect",
     "dispersion",
     "bishop",
     "zero",
@@ -47,7 +48,9 @@ EXPECTED_NAMES = {
 CONFIG = swarm_env.EnvConfig()
 D1, D2, ETA, TOL = CONFIG.d1, CONFIG.d2, CONFIG.eta, CONFIG.switch_tol
 LAW_CONTROLLERS = ("dispersion", "sequential", "sequential-variable", "extended")
-TWO_HOP_CONTROLLERS = ("sequential", "sequential-variable", "extended", "lattice")
+TWO_HOP_CONTROLLERS = (
+    "sequential", "sequential-variable", "extended", "lattice", "lattice-connect"
+)
 """Controllers that read the two-hop fields (nbr_pair_*, hop_*)."""
 NEIGHBOUR_CONTROLLERS = ("dispersion", "bishop", "zero", "random")
 """Controllers that read the neighbour slots only: they work on every observation kind."""

@@ -113,3 +113,44 @@ def test_terminal_conditions(collision: bool, convergence: bool) -> None:
     terminated, truncated = core.terminal(config, metrics, speeds, np.array([3, 10]))
     np.testing.assert_array_equal(terminated, [True, False])
     np.testing.assert_array_equal(truncated, [False, True])
+
+
+@pytest.mark.parametrize(
+    "fields",
+    [
+        {"scenario": "paper_case_1"},
+        {"scenario": "random_cluster", "n_agents": 10},
+        {"scenario": "star", "n_agents": 7, "max_neighbors": 3},
+    ],
+)
+def test_connectivity_is_the_same_on_the_compiled_and_the_numpy_step(fields) -> None:
+    from swarm_env import kernels
+    from swarm_env.metrics import CONNECTIVITY_METRICS
+
+    spec = _spec(**fields, max_speed=1.0, enforce_step_rule=False)
+    if not core.compiled(spec):
+        pytest.skip("the compiled step is not available")
+    rng = np.random.default_rng(0)
+    starts, relays = core.start_batch(spec.config, [np.random.default_rng(s) for s in range(3)])
+    relay_positions = np.repeat(
+        np.array([r.position for r in relays], float).reshape(1, -1, 2), 3, axis=0
+    )
+    actions = rng.uniform(-1.0, 1.0, (80, 3, spec.n_agents, 2))
+    runs = []
+    for enabled in (True, False):
+        kernels.set_enabled(enabled)
+        try:
+            state, outcome = core.reset(spec, starts, relay_positions)
+            rows = [[outcome.metrics[name] for name in CONNECTIVITY_METRICS]]
+            for a in actions:
+                state, outcome = core.step(spec, state, a)
+                rows.append([outcome.metrics[name] for name in CONNECTIVITY_METRICS])
+        finally:
+            kernels.set_enabled(None)
+        runs.append((rows, state.component_labels))
+    (compiled_rows, compiled_labels), (numpy_rows, numpy_labels) = runs
+    for got, want in zip(compiled_rows, numpy_rows, strict=True):
+        for a, b in zip(got, want, strict=True):
+            np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(compiled_labels, numpy_labels)
+    assert numpy_rows[-1][2].sum() > 0, "the fast random moves should cut the network"

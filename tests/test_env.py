@@ -24,7 +24,7 @@ import pytest
 import swarm_env
 from swarm_env import Relay, graph
 from swarm_env.env import CompactFormationEnv
-from swarm_env.metrics import STEP_METRICS
+from swarm_env.metrics import TEAM_METRICS
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 DETERMINISM_STEPS = 60
@@ -476,12 +476,13 @@ def test_integer_and_half_actions_are_accepted(dtype: type) -> None:
     "action", [[3.0, -0.5], [-7.0, 2.0], [1e6, -1e6], [5, -5]], ids=["x", "xy", "huge", "int"]
 )
 def test_out_of_range_actions_are_clipped(action: list[float]) -> None:
-    env = swarm_env.parallel_env(scenario="paper_case_2", max_speed=0.3, dt=0.08)
+    # A non-default speed and step inside the step rule: 2 sqrt(2) 0.25 * 0.08 = 5.7 cm < 6 cm.
+    env = swarm_env.parallel_env(scenario="paper_case_2", max_speed=0.25, dt=0.08)
     env.reset(seed=0)
     before = env.swarm_state.positions[0].copy()
     env.step({"robot_2": np.asarray(action)})
     displacement = env.swarm_state.positions[0] - before
-    expected = 0.3 * 0.08 * np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
+    expected = 0.25 * 0.08 * np.clip(np.asarray(action, dtype=float), -1.0, 1.0)
     np.testing.assert_allclose(displacement[2], expected, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(np.delete(displacement, 2, axis=0), 0.0)
 
@@ -673,7 +674,7 @@ def test_team_infos_are_one_shared_dict_of_the_team_metrics() -> None:
     assert set(team) == set(env.possible_agents)
     shared = team["robot_0"]
     assert all(info is shared for info in team.values())
-    assert list(shared) == [f"metric/{name}" for name in STEP_METRICS]
+    assert list(shared) == [f"metric/{name}" for name in TEAM_METRICS]
     assert shared == {key: full["robot_0"][key] for key in shared}
     assert all(type(value) is float or type(value) is int for value in shared.values())
     _, reset_infos = env.reset(seed=0)
@@ -883,3 +884,89 @@ def test_the_aec_env_pickles_and_goes_on_identically() -> None:
     assert np.array_equal(copy.observe(copy.agent_selection), aec.observe(aec.agent_selection))
     with pytest.raises(ValueError, match="finite"):  # the copy still checks each action
         copy.step(np.array([np.nan, 0.0], np.float32))
+
+
+# -- connectivity and the two tasks (EnvConfig.protect) ---------------------------------------
+# Robots 0 and 1 are pulled apart along x; robot 2, above their midpoint, stays linked to both,
+# so the 0-1 link breaks (a protected loss) while the network stays one piece.
+TRIANGLE = ((0.0, 0.0), (1.0, 0.0), (0.5, 0.3))
+PULL_APART = {"robot_0": np.array([-1.0, 0.0]), "robot_1": np.array([1.0, 0.0])}
+PULL_STEPS = 8
+"""Steps after which the 1.0 m link has grown past d2 = 1.1 m (2 cm per step)."""
+
+
+def _pull(protect: str, positions: tuple = TRIANGLE) -> tuple[CompactFormationEnv, list[dict]]:
+    env = swarm_env.parallel_env(positions=positions, protect=protect)
+    env.reset(seed=0)
+    infos = [env.step(PULL_APART)[-1] for _ in range(PULL_STEPS)]
+    return env, infos
+
+
+def _team_sum(info: dict, key: str) -> float:
+    return sum(agent_info[key] for agent_info in info.values())
+
+
+def test_connectivity_metrics_are_in_infos_and_metrics() -> None:
+    env, infos = _pull("links")
+    last = infos[-1]["robot_0"]
+    assert (last["metric/links_lost"], last["metric/components"]) == (1, 1)
+    assert (last["metric/relays_reachable"], last["metric/connectivity_lost"]) == (1.0, 0)
+    metrics = env.metrics()
+    assert {name: metrics[name] for name in ("components", "relays_reachable",
+                                             "connectivity_lost")} == {
+        "components": 1, "relays_reachable": 1.0, "connectivity_lost": 0}
+
+
+def test_a_robot_cut_off_is_one_connectivity_loss_under_both_tasks() -> None:
+    pair = ((0.0, 0.0), (1.0, 0.0), (5.0, 5.0))  # robot 2 starts alone: not an event
+    for protect in ("links", "connectivity"):
+        env, infos = _pull(protect, pair)
+        metrics = env.metrics()
+        assert (metrics["components"], metrics["connectivity_lost"]) == (3, 1), protect
+        assert metrics["links_lost"] == 1
+
+
+def test_the_links_task_charges_the_protected_link_the_connectivity_task_does_not() -> None:
+    _, links_infos = _pull("links")
+    _, conn_infos = _pull("connectivity")
+    weight = swarm_env.RewardConfig().links_lost
+    charged = [_team_sum(info, "reward/links_lost") for info in links_infos]
+    assert sum(charged) == pytest.approx(-weight)
+    assert all(_team_sum(info, "reward/links_lost") == 0.0 for info in conn_infos)
+    assert conn_infos[-1]["robot_0"]["metric/links_lost"] == 1
+
+
+def test_the_connectivity_task_charges_each_cut_over_the_team() -> None:
+    pair = ((0.0, 0.0), (1.0, 0.0), (0.5, 0.3))
+    env = swarm_env.parallel_env(positions=pair, protect="connectivity")
+    env.reset(seed=0)
+    weight = swarm_env.RewardConfig().links_lost
+    away = {"robot_2": np.array([0.0, 1.0])}  # robot 2 leaves both of its links
+    infos = [env.step(away)[-1] for _ in range(100)]  # 0.7 m up: both links past d2
+    lost = [info["robot_0"]["metric/connectivity_lost"] for info in infos]
+    assert lost[-1] == 1
+    cut_step = lost.index(1)
+    assert _team_sum(infos[cut_step], "reward/links_lost") == pytest.approx(-weight)
+    assert [info["reward/links_lost"] for info in infos[cut_step].values()] == pytest.approx(
+        [-weight / 3] * 3
+    )
+    assert env.metrics()["links_lost"] == 2
+
+
+def test_formation_value_charges_what_the_task_protects() -> None:
+    env_links, _ = _pull("links")
+    env_conn, _ = _pull("connectivity")
+    weight = swarm_env.RewardConfig().links_lost
+    # Same positions, same potentials: the values differ by the lost link's charge alone.
+    assert env_conn.formation_value() - env_links.formation_value() == pytest.approx(weight)
+
+
+def test_protect_connectivity_runs_the_numpy_stages() -> None:
+    from swarm_env import core
+
+    assert not core.compiled(swarm_env.parallel_env(protect="connectivity").spec)
+
+
+def test_unknown_protect_is_named() -> None:
+    with pytest.raises(ValueError, match=r"protect must be one of \('links', 'connectivity'\)"):
+        swarm_env.parallel_env(protect="link")

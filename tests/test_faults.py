@@ -71,14 +71,14 @@ def test_faults_are_off_by_default_and_draw_nothing() -> None:
 
 
 def test_step_rule_is_enforced_unless_waived() -> None:
-    # 2 * max_speed * dt = 0.1 m > eta - switch_tol = 0.06 m.
-    with pytest.raises(ValueError, match="2 \\* max_speed \\* dt must be smaller"):
+    # 2 * sqrt(2) * max_speed * dt = 0.14 m > eta - switch_tol = 0.06 m.
+    with pytest.raises(ValueError, match="2 \\* sqrt\\(2\\) \\* max_speed \\* dt must be smaller"):
         make_config(max_speed=1.0)
     config = make_config(max_speed=1.0, enforce_step_rule=False)
     assert config.max_speed == 1.0
-    # The default step sits inside the rule: 0.02 m < 0.06 m.
+    # The default step sits inside the rule: 0.028 m < 0.06 m.
     c = make_config()
-    assert 2 * c.max_speed * c.dt < c.eta - c.switch_tol
+    assert c.max_link_step < c.eta - c.switch_tol
 
 
 def test_failure_probability_per_step() -> None:

@@ -522,3 +522,185 @@ def test_helpers_enumerate_all_pairs() -> None:
     # Guard the oracle helpers themselves.
     assert len(complete_edges(5)) == len(list(itertools.combinations(range(5), 2)))
     np.testing.assert_array_equal(cycle_edges(3), [[0, 1], [1, 2], [2, 0]])
+
+
+# ----------------------------------------------------------------------------------------------
+# Batched connectivity: components, relays reached, pieces cut off (hand-built graphs)
+# ----------------------------------------------------------------------------------------------
+
+EMPTY_SLOT = -1
+
+
+def slot_table(rows: list[list[int]], k: int) -> tuple[np.ndarray, np.ndarray]:
+    """(1, N, k) ids and valid flags of a neighbour table given as each robot's neighbour list."""
+    ids = np.full((1, len(rows), k), EMPTY_SLOT)
+    for i, row in enumerate(rows):
+        ids[0, i, : len(row)] = row
+    return ids, ids >= 0
+
+
+def labels_of(
+    rows: list[list[int]],
+    n_relays: int = 0,
+    working: list[bool] | None = None,
+    relay_pairs: tuple[tuple[int, int], ...] = (),
+) -> np.ndarray:
+    """Labels of one copy whose robots list ``rows`` as neighbours (4 slots each)."""
+    ids, valid = slot_table(rows, k=4)
+    alive = np.ones((1, len(rows)), bool) if working is None else np.array([working])
+    linked = np.zeros((1, n_relays, n_relays), bool)
+    for a, b in relay_pairs:
+        linked[0, a, b] = linked[0, b, a] = True
+    return graph.batch_component_labels(ids, valid, alive, linked)[0]
+
+
+def labels_of_k(rows: list[list[int]], k: int) -> np.ndarray:
+    """Labels of one copy without relays, every robot working, ``k`` slots per robot."""
+    ids, valid = slot_table(rows, k)
+    return graph.batch_component_labels(
+        ids, valid, np.ones((1, len(rows)), bool), np.zeros((1, 0, 0), bool)
+    )[0]
+
+
+def test_relay_links_follow_the_stronger_radio() -> None:
+    # Case 1: base (5 m) and operator (1.75 m) 6.68 m apart are not linked; 4.9 m apart they are.
+    np.testing.assert_array_equal(
+        graph.relay_links(CASE1_RELAYS[None], CASE1_RANGES)[0], np.zeros((2, 2), bool)
+    )
+    near = np.array([[[0.0, 0.0], [4.9, 0.0]]])
+    np.testing.assert_array_equal(
+        graph.relay_links(near, CASE1_RANGES)[0], [[False, True], [True, False]]
+    )
+
+
+def test_labels_are_the_smallest_node_of_each_component() -> None:
+    # Path 0-1-2, robot 3 alone, relay 4 heard by robot 2: two components {0, 1, 2, 4}, {3}.
+    labels = labels_of([[1], [0, 2], [1, 4], []], n_relays=1)
+    np.testing.assert_array_equal(labels, [0, 0, 0, 3, 0])
+    assert graph.component_count(labels[None])[0] == 2
+    assert graph.relays_reachable(labels[None], 4)[0] == 1.0
+
+
+def test_a_failed_robot_relays_nothing() -> None:
+    # The same path with robot 1 failed: {0}, {2, relay 4}, {3}; robot 1 is in no component.
+    labels = labels_of([[1], [0, 2], [1, 4], []], n_relays=1, working=[True, False, True, True])
+    np.testing.assert_array_equal(labels, [0, graph.NOT_IN_NETWORK, 2, 3, 2])
+    assert graph.component_count(labels[None])[0] == 3
+
+
+def test_a_link_listed_by_one_end_only_still_joins() -> None:
+    np.testing.assert_array_equal(labels_of([[2], [], []]), [0, 1, 0])
+
+
+def test_relays_linked_only_to_each_other_are_not_reachable() -> None:
+    # Robots 0-1; relays 2 and 3 hear each other but no robot: 2 components, no relay reached.
+    labels = labels_of([[1], [0]], n_relays=2, relay_pairs=((0, 1),))
+    np.testing.assert_array_equal(labels, [0, 0, 2, 2])
+    assert graph.component_count(labels[None])[0] == 2
+    assert graph.relays_reachable(labels[None], 2)[0] == 0.0
+    # One of the two relays heard by robot 1: both are reached (through each other).
+    labels = labels_of([[1], [0, 2]], n_relays=2, relay_pairs=((0, 1),))
+    assert graph.relays_reachable(labels[None], 2)[0] == 1.0
+
+
+def test_relays_reachable_is_a_share_and_vacuous_without_relays() -> None:
+    labels = labels_of([[1, 2], [0]], n_relays=2)  # relay 2 heard, relay 3 not
+    assert graph.relays_reachable(labels[None], 2)[0] == 0.5
+    assert graph.relays_reachable(labels_of([[1], [0]])[None], 2)[0] == 1.0
+
+
+def test_labels_of_a_long_chain_in_any_numbering() -> None:
+    # A chain of 40 whose ids are shuffled: one component, labelled 0.
+    order = np.random.default_rng(3).permutation(40)
+    rows: list[list[int]] = [[] for _ in range(40)]
+    for a, b in zip(order[:-1], order[1:], strict=True):
+        rows[a].append(int(b))
+        rows[b].append(int(a))
+    np.testing.assert_array_equal(labels_of_k(rows, 2), np.zeros(40, np.int64))
+
+
+def test_copies_are_solved_independently_and_extra_edges_join() -> None:
+    ids = np.full((2, 3, 2), EMPTY_SLOT)
+    ids[0, 0, 0], ids[0, 1, 0] = 1, 0  # copy 0: 0-1, 2 alone
+    ids[1, 1, 0], ids[1, 2, 0] = 2, 1  # copy 1: 1-2, 0 alone
+    alive = np.ones((2, 3), bool)
+    no_relays = np.zeros((2, 0, 0), bool)
+    labels = graph.batch_component_labels(ids, ids >= 0, alive, no_relays)
+    np.testing.assert_array_equal(labels, [[0, 0, 2], [0, 1, 1]])
+    joined = graph.batch_component_labels(
+        ids, ids >= 0, alive, no_relays, extra_edges=np.array([[1, 0, 2]])
+    )
+    np.testing.assert_array_equal(joined, [[0, 0, 2], [0, 0, 0]])
+
+
+@given(
+    robots=hnp.arrays(np.float64, st.tuples(st.integers(1, 12), st.just(2)),
+                      elements=st.floats(0.0, 3.0)),
+    relays=hnp.arrays(np.float64, st.tuples(st.integers(0, 2), st.just(2)),
+                      elements=st.floats(-2.0, 5.0)),
+    dead=st.integers(0, 2 ** 12 - 1),
+)
+@settings(max_examples=60, deadline=None)
+def test_labels_match_the_components_of_node_edges(
+    robots: np.ndarray, relays: np.ndarray, dead: int
+) -> None:
+    n, r = robots.shape[0], relays.shape[0]
+    ranges = np.linspace(1.5, 4.0, r)
+    working = np.array([(dead >> i) & 1 == 0 for i in range(n)])
+    edges = graph.node_edges(robots, relays, ranges, CASE1_D2)
+    # Each robot's full neighbour list as its table (every slot it needs).
+    rows: list[list[int]] = [[] for _ in range(n)]
+    for a, b in edges.tolist():
+        if a < n:
+            rows[a].append(b)
+        if b < n:
+            rows[b].append(a)
+    ids, valid = slot_table(rows, k=max(1, n + r))
+    labels = graph.batch_component_labels(
+        ids, valid, working[None], graph.relay_links(relays[None], ranges)
+    )[0]
+    keep = np.concatenate([working, np.ones(r, bool)])
+    kept = edges[keep[edges[:, 0]] & keep[edges[:, 1]]]
+    _, oracle = graph.connected_components(n + r, kept)
+    smallest = {}
+    for node, label in enumerate(oracle.tolist()):
+        smallest.setdefault(label, node)
+    want = [smallest[label] if keep[i] else graph.NOT_IN_NETWORK for i, label in enumerate(oracle)]
+    np.testing.assert_array_equal(labels, want)
+
+
+def test_cut_events_count_the_pieces_cut_off() -> None:
+    one = np.array([[0, 0, 0, 0]])
+    # Nothing changes, or two components merge: no event.
+    assert graph.cut_events(one, one, 4)[0] == 0
+    assert graph.cut_events(np.array([[0, 0, 2, 2]]), one, 4)[0] == 0
+    # Robot 3 cut off: one event; split in three: two events.
+    assert graph.cut_events(one, np.array([[0, 0, 0, 3]]), 4)[0] == 1
+    assert graph.cut_events(one, np.array([[0, 0, 2, 3]]), 4)[0] == 2
+    # Two components each split once in the same step: two events.
+    assert graph.cut_events(np.array([[0, 0, 2, 2]]), np.array([[0, 1, 2, 3]]), 4)[0] == 2
+
+
+def test_cut_events_follow_reachable_relays_only() -> None:
+    # Robots 0-2, relays 3 and 4 (nodes >= 3). Relay 4 reached, then lost: one event.
+    assert graph.cut_events(np.array([[0, 0, 0, 3, 0]]), np.array([[0, 0, 0, 3, 4]]), 3)[0] == 1
+    # A relay that was never reached is not followed, whatever becomes of it.
+    assert graph.cut_events(np.array([[0, 0, 0, 3, 3]]), np.array([[0, 0, 0, 3, 4]]), 3)[0] == 0
+
+
+def test_cut_events_leave_out_failed_robots_but_count_the_split_they_cause() -> None:
+    failed = graph.NOT_IN_NETWORK
+    # Robot 1 of the path 0-1-2 fails: 0 and 2 are cut apart (one event), 1 itself counts none.
+    assert graph.cut_events(np.array([[0, 0, 0]]), np.array([[0, failed, 2]]), 3)[0] == 1
+    # A leaf fails: the rest stays together, no event.
+    assert graph.cut_events(np.array([[0, 0, 0]]), np.array([[0, 0, failed]]), 3)[0] == 0
+
+
+def test_batched_connectivity_errors_name_the_argument() -> None:
+    ids, valid = slot_table([[1], [0]], k=2)
+    with pytest.raises(ValueError, match="working must have shape"):
+        graph.batch_component_labels(ids, valid, np.ones((1, 3), bool), np.zeros((1, 0, 0)))
+    with pytest.raises(ValueError, match="ids must index nodes"):
+        graph.batch_component_labels(ids + 5, valid, np.ones((1, 2), bool), np.zeros((1, 0, 0)))
+    with pytest.raises(ValueError, match="previous and labels"):
+        graph.cut_events(np.zeros((1, 3)), np.zeros((1, 4)), 3)

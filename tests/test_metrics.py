@@ -699,3 +699,99 @@ def test_graph_metrics_of_a_triangle_with_a_base() -> None:
     assert far["hops_from_base"] is None
     assert not far["connected"] and far["robots_connected"]
     assert far["algebraic_connectivity"] == 0.0
+
+
+# -- connectivity (every step) -------------------------------------------------------------------
+def _network(positions: np.ndarray, relays: np.ndarray, ranges: np.ndarray, k: int = 8,
+             alive: np.ndarray | None = None, **previous: np.ndarray):
+    from swarm_env.metrics import connectivity
+
+    pos, rel = positions[None], relays.reshape(1, -1, 2)
+    table = neighbor_table(pos, rel, ranges, D2, k)
+    working = np.ones((1, positions.shape[0]), bool) if alive is None else alive[None]
+    return table, connectivity(table, pos, rel, ranges, D2, working, **previous)
+
+
+# Case 1 (Table 1): four robots with the base station (5 m) and the operator (1.75 m).
+CASE1_ROBOTS = np.array([[1.2, 0.8], [1.3, 1.4], [0.78, 1.91], [1.0, 2.7]])
+CASE1_RELAYS = np.array([[-4.0, 1.5], [2.4, -0.4]])
+CASE1_RANGES = np.array([5.0, 1.75])
+
+
+def test_case_1_start_is_one_network_reaching_both_relays() -> None:
+    _, net = _network(CASE1_ROBOTS, CASE1_RELAYS, CASE1_RANGES)
+    np.testing.assert_array_equal(net.labels[0], np.zeros(6, np.int64))
+    assert net.components[0] == 1
+    assert net.relays_reachable[0] == 1.0
+    assert net.cut[0] == 0
+
+
+def test_the_operator_cut_off_is_one_event() -> None:
+    _, start = _network(CASE1_ROBOTS, CASE1_RELAYS, CASE1_RANGES)
+    # Robot 0 drifts 0.3 m away from the operator, past its 1.75 m range (still linked to 1).
+    moved = CASE1_ROBOTS + np.array([[-0.3, 0.3], [0, 0], [0, 0], [0, 0]])
+    _, after = _network(moved, CASE1_RELAYS, CASE1_RANGES, previous=start.labels)
+    assert after.components[0] == 2
+    assert after.relays_reachable[0] == 0.5
+    assert after.cut[0] == 1
+
+
+def test_a_robot_pulled_away_is_one_event_and_a_rejoin_is_none() -> None:
+    pair = np.array([[0.0, 0.0], [1.0, 0.0]])
+    _, linked = _network(pair, np.zeros((0, 2)), np.zeros(0))
+    _, apart = _network(pair + [[0, 0], [0.2, 0]], np.zeros((0, 2)), np.zeros(0),
+                        previous=linked.labels)
+    assert (apart.components[0], apart.cut[0]) == (2, 1)
+    _, back = _network(pair, np.zeros((0, 2)), np.zeros(0), previous=apart.labels)
+    assert (back.components[0], back.cut[0]) == (1, 0)
+
+
+def test_an_overflowing_table_still_gives_the_exact_network() -> None:
+    # Two tight triples joined by the 1.05 m link 2-3 alone; with two slots each, robots 2 and 3
+    # fill theirs with their own triple, so the tables miss the link: the positions decide.
+    blobs = np.array(
+        [[-1.3, 0.0], [-1.3, 0.1], [-1.2, 0.05], [-0.15, 0.05], [-0.05, 0.0], [-0.05, 0.1]]
+    )
+    table, net = _network(blobs, np.zeros((0, 2)), np.zeros(0), k=2)
+    assert table.overflow.sum() > 0
+    assert not (table.ids[0, 2] == 3).any() and not (table.ids[0, 3] == 2).any()
+    assert net.components[0] == 1
+    _, full = _network(blobs, np.zeros((0, 2)), np.zeros(0))
+    np.testing.assert_array_equal(net.labels, full.labels)
+
+
+def test_an_unchanged_network_is_read_from_the_previous_step() -> None:
+    pair = np.array([[0.0, 0.0], [1.0, 0.0]])
+    table, first = _network(pair, np.zeros((0, 2)), np.zeros(0))
+    _, again = _network(pair + 0.01, np.zeros((0, 2)), np.zeros(0), previous=first.labels,
+                        previous_ids=table.ids, previous_alive=np.ones((1, 2), bool))
+    assert again.labels is first.labels
+    assert (again.components[0], again.relays_reachable[0], again.cut[0]) == (1, 1.0, 0)
+
+
+def test_connectivity_metrics_report_the_episode_total() -> None:
+    from swarm_env.metrics import CONNECTIVITY_METRICS, connectivity_metrics
+
+    _, net = _network(CASE1_ROBOTS, CASE1_RELAYS, CASE1_RANGES)
+    got = connectivity_metrics(net, np.array([3]))
+    assert tuple(got) == CONNECTIVITY_METRICS
+    assert (got["components"][0], got["relays_reachable"][0], got["connectivity_lost"][0]) == (
+        1, 1.0, 3
+    )
+
+
+def test_a_reordered_table_is_the_same_network_and_a_new_link_is_not() -> None:
+    pair = np.array([[0.0, 0.0], [1.0, 0.0], [0.5, 0.8]])
+    table, first = _network(pair, np.zeros((0, 2)), np.zeros(0))
+    swapped = table.ids.copy()
+    swapped[0, 0, :2] = swapped[0, 0, 1::-1]  # robot 0 lists its two neighbours the other way
+    _, again = _network(pair, np.zeros((0, 2)), np.zeros(0), previous=first.labels,
+                        previous_ids=swapped, previous_alive=np.ones((1, 3), bool))
+    assert again.labels is first.labels
+    # The previous step had robot 2 alone: the tables differ, so the network is solved again.
+    lonely = np.full_like(table.ids, -1)
+    lonely[0, 0, 0], lonely[0, 1, 0] = 1, 0
+    _, joined = _network(pair, np.zeros((0, 2)), np.zeros(0), previous=np.array([[0, 0, 2]]),
+                         previous_ids=lonely, previous_alive=np.ones((1, 3), bool))
+    np.testing.assert_array_equal(joined.labels, [[0, 0, 0]])
+    assert (joined.components[0], joined.cut[0]) == (1, 0)

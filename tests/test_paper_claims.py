@@ -1,10 +1,11 @@
 """The paper's claims (Sections 3-6) as tests of the scripted controllers in the env loop.
 
-The claim logic (runs, measurements, verdicts) lives once, in :mod:`baselines.claims`; each test
-here calls one claim function and asserts on its ``ClaimResult.measured`` values, so it fails if
-the outcome is lost. Tolerances come from the convergence criterion, not from the measured values
-(see the constants in :mod:`baselines.claims`). Where a claim does not reproduce, the test
-asserts what we measured and says why in a comment. ``paper``-marked tests are the longer sweeps.
+The claim logic (runs, measurements, verdicts) lives once, in the section modules of
+:mod:`baselines.reproduction`; each test here calls one claim function and asserts on its
+``ClaimResult.measured`` values, so it fails if the outcome is lost. Tolerances come from the
+convergence criterion, not from the measured values (see
+:mod:`baselines.reproduction.tolerances`). Where a claim does not reproduce, the test asserts
+what we measured and says why in a comment. ``paper``-marked tests are the longer sweeps.
 
 Measured with the defaults (d1 = 1, d2 = 1.1, eta = 0.08 m, dt = 0.05 s, max_speed = 0.2 m/s;
 alpha = 1, gamma 0.3 m^2/s, psi 0.01 m^2/s, lambda = 0.05, K = K* = 1, w = pi/6):
@@ -45,21 +46,28 @@ from typing import Any
 import numpy as np
 import pytest
 
-from baselines import claims
-from baselines.claims import (
+from baselines.reproduction import beyond, measures, section_3, section_4, section_6
+from baselines.reproduction.runs import Runs
+from baselines.reproduction.tolerances import (
     BISHOP_ANGLE_TOL_DEG,
+    CASE_5_SCALE_CHECK,
     D1,
     D2,
     ETA,
+    EXTENDED_DRIFT_MAX_M,
+    FAITHFUL_DRIFT_MIN_M,
+    INVARIANCE_CASES,
     INVARIANCE_TOL,
+    ROBUST_SEEDS,
     STAR_ANGLE_TOL_DEG,
     TABLE_1_PAPER_START,
     TRIANGLE_ANGLE_TOL_DEG,
     TRIANGLE_SIDE_TOL,
 )
+from baselines.reproduction.verdict import ClaimResult
 
 CLUSTER_IN_F_MEASURED = 8
-"""Seeds of claims.CLUSTER_SEEDS ending in F(d1, eta), measured (the others explained below)."""
+"""Seeds of tolerances.CLUSTER_SEEDS ending in F(d1, eta), measured (the others explained below)."""
 TABLE_1_LINKS = {
     # Robot-robot links: start, after dispersion (the dispersion-only run's end, Fig. 9(c)-(d)),
     # after compaction (the sequential run's end, Fig. 9(e)-(f)). Measured; the paper gives no
@@ -86,7 +94,7 @@ def assert_in_g_and_f(m: dict[str, Any]) -> None:
 
 
 def test_thm_3_2_case_1_keeps_every_link_and_ends_in_f() -> None:
-    m = claims.thm_3_2_case_1().measured
+    m = section_3.thm_3_2_case_1().measured
     assert m["converged"] and m["links_lost"] == 0
     assert_barrier_kept(m)
     assert len(m["link_lengths"]) == 3
@@ -95,7 +103,7 @@ def test_thm_3_2_case_1_keeps_every_link_and_ends_in_f() -> None:
 
 @pytest.mark.paper
 def test_thm_3_2_random_clusters() -> None:
-    result = claims.thm_3_2_random_clusters()
+    result = section_3.thm_3_2_random_clusters()
     for s in result.measured["per_seed"]:
         # "Loses no link" and confinement hold on every seed.
         assert s["links_lost"] == 0, s["seed"]
@@ -118,7 +126,7 @@ def test_thm_3_2_random_clusters() -> None:
 
 
 def test_thm_4_3_case_3_ends_equilateral() -> None:
-    m = claims.thm_4_3_case_3().measured
+    m = section_4.thm_4_3_case_3().measured
     assert m["converged"] and m["links_lost"] == 0
     assert_barrier_kept(m)
     np.testing.assert_allclose(m["link_lengths"], D1, atol=TRIANGLE_SIDE_TOL)
@@ -133,14 +141,14 @@ def assert_star_run(m: dict[str, Any]) -> None:
 
 def test_thm_4_2_case_4_constant_gain_ends_at_the_star() -> None:
     # Case 4's centre is agent 3 (robot 2); after dispersion its three arms are confined at d1.
-    m = claims.thm_4_2_case_4_constant().measured
+    m = section_4.thm_4_2_case_4_constant().measured
     assert_star_run(m)
     np.testing.assert_allclose(m["centre_gaps_deg"], 120.0, atol=STAR_ANGLE_TOL_DEG)
     assert m["complete_triplets"] == 0
 
 
 def test_thm_4_4_case_4_variable_gain_escapes_to_g() -> None:
-    m = claims.thm_4_4_case_4_variable().measured
+    m = section_4.thm_4_4_case_4_variable().measured
     assert m["converged"] and m["links_lost"] == 0
     assert_barrier_kept(m)
     assert_in_g_and_f(m)
@@ -150,7 +158,7 @@ def test_thm_4_4_case_4_variable_gain_escapes_to_g() -> None:
 
 
 def assert_chain_of_four(seed: int) -> None:
-    (s,) = claims.thm_4_1_chain_of_four(seeds=(seed,)).measured["per_seed"]
+    (s,) = section_4.thm_4_1_chain_of_four(seeds=(seed,)).measured["per_seed"]
     assert s["converged"] and s["links_lost"] == 0
     assert_barrier_kept(s)
     assert_in_g_and_f(s)
@@ -167,7 +175,7 @@ def test_thm_4_1_5_1_chain_of_four_ends_in_g() -> None:
 @pytest.mark.paper
 @pytest.mark.parametrize("scenario", ["paper_case_1", "paper_case_2"])
 def test_table_1_neighbours_and_hops(scenario: str) -> None:
-    m = claims.table_1(scenarios=(scenario,)).measured[scenario]
+    m = section_6.table_1(scenarios=(scenario,)).measured[scenario]
     start, after_dispersion, after = m["start"], m["after_dispersion"], m["after_compaction"]
     assert {k: start[k] for k in ("neighbours", "hops")} == TABLE_1_PAPER_START[scenario]
     n = m["n_agents"]
@@ -217,13 +225,13 @@ def test_table_1_neighbours_and_hops(scenario: str) -> None:
 
 
 def test_case_5_sequential_ends_equilateral_at_d1() -> None:
-    m = claims.case_5().measured["sequential"]
+    m = section_6.case_5().measured["sequential"]
     assert m["converged"] and m["links_lost"] == 0
     np.testing.assert_allclose(m["link_lengths"], D1, atol=TRIANGLE_SIDE_TOL)
 
 
 def test_case_5_bishop_reaches_sixty_degrees_without_keeping_d1() -> None:
-    m = claims.case_5().measured["bishop"]
+    m = section_6.case_5().measured["bishop"]
     assert m["converged"]
     for angle in m["angles_deg"]:
         assert abs(angle - 60.0) < BISHOP_ANGLE_TOL_DEG
@@ -238,8 +246,8 @@ def test_case_5_bishop_reaches_sixty_degrees_without_keeping_d1() -> None:
 
 def test_case_5_scale_is_not_reproduced() -> None:
     # The scale (about 15 d2 in the paper) is what distinguishes Case 5: its failure decides.
-    result = claims.case_5()
-    assert not result.measured["checks"][claims.CASE_5_SCALE_CHECK]
+    result = section_6.case_5()
+    assert not result.measured["checks"][CASE_5_SCALE_CHECK]
     assert result.verdict == "not reproduced"
     assert "0.11 d2" in result.summary and "15 d2" in result.summary
 
@@ -250,7 +258,7 @@ def test_case_1_neighbour_counts_of_agents_1_and_3() -> None:
     # Measured after compaction, relays included: agents 1-4 have 3, 3, 4, 2. Agent 3 has four;
     # agent 1 has three: the operator link it starts with (1.70 m, range 1.75 m) is not governed
     # by the law and is gone (Table 1's note).
-    m = claims.table_1(scenarios=("paper_case_1",)).measured
+    m = section_6.table_1(scenarios=("paper_case_1",)).measured
     after = m["paper_case_1"]["after_compaction"]["neighbours"]
     assert after[:4] == [3, 3, 4, 2]
     name = "Case 1: after compaction agents 1 and 3 have 4 neighbours (base and operator included)"
@@ -262,9 +270,9 @@ def test_case_1_neighbour_counts_of_agents_1_and_3() -> None:
 
 
 @pytest.mark.paper
-@pytest.mark.parametrize("seed", claims.ROBUST_SEEDS)
+@pytest.mark.parametrize("seed", ROBUST_SEEDS)
 def test_star_seeds(seed: int) -> None:
-    (s,) = claims.star_robustness(seeds=(seed,)).measured["per_seed"]
+    (s,) = beyond.star_robustness(seeds=(seed,)).measured["per_seed"]
     assert_star_run(s["constant"])
     np.testing.assert_allclose(s["constant"]["centre_gaps_deg"], 120.0, atol=STAR_ANGLE_TOL_DEG)
     v = s["variable"]
@@ -273,15 +281,15 @@ def test_star_seeds(seed: int) -> None:
 
 
 @pytest.mark.paper
-@pytest.mark.parametrize("seed", claims.ROBUST_SEEDS)
+@pytest.mark.parametrize("seed", ROBUST_SEEDS)
 def test_chain_seeds(seed: int) -> None:
     assert_chain_of_four(seed)
 
 
 @pytest.mark.paper
-@pytest.mark.parametrize(("scenario", "name"), claims.INVARIANCE_CASES)
+@pytest.mark.parametrize(("scenario", "name"), INVARIANCE_CASES)
 def test_outcome_is_invariant_under_rotation_and_translation(scenario: str, name: str) -> None:
-    (c,) = claims.invariance(cases=((scenario, name),)).measured["per_case"]
+    (c,) = beyond.invariance(cases=((scenario, name),)).measured["per_case"]
     assert c["moved_steps"] == c["steps"]
     np.testing.assert_allclose(c["final_positions"], c["expected_positions"], atol=INVARIANCE_TOL)
 
@@ -291,31 +299,32 @@ def test_extended_does_not_drift_where_the_faithful_law_does() -> None:
     # The faithful law's triplet forces have a non-zero resultant and the centre takes no
     # reaction, so a seven-robot chain's formation translates forever (measured: 2 m in 150 s);
     # the extended law's forces sum to zero and it converges in place.
-    m = claims.extended_no_drift().measured
+    m = beyond.extended_no_drift().measured
     assert m["extended"]["converged"]
     assert m["extended"]["in_G"] and m["extended"]["fraction_in_band_triangle"] == 1.0
     assert m["extended"]["links_lost"] == 0
-    assert m["sequential"]["drift"] > claims.FAITHFUL_DRIFT_MIN_M
-    assert m["extended"]["drift"] < claims.EXTENDED_DRIFT_MAX_M
+    assert m["sequential"]["drift"] > FAITHFUL_DRIFT_MIN_M
+    assert m["extended"]["drift"] < EXTENDED_DRIFT_MAX_M
 
 
 @pytest.mark.paper
 def test_sampled_barrier_unguarded_long_steps_cross_and_the_guard_keeps_every_barrier() -> None:
-    rows = claims.sampled_barrier().measured["per_speed"]
+    rows = beyond.sampled_barrier().measured["per_speed"]
     default, *long_steps = rows
     assert default["guarded_steps"] == 0 and default["same_run_as_unguarded"]
     assert default["unguarded_margin_mm"] > 0
-    # Beyond the step rule the faithful law's sampled loop crosses psi's barrier (measured:
-    # -9.6 mm at 0.4 m/s, -32.7 mm at 0.8 m/s); the guard keeps it.
+    # At 2 and 4 times the default speed the faithful law's sampled loop crosses psi's barrier
+    # (measured: -9.6 mm at 0.4 m/s, just inside the step rule's 0.424 m/s, which bounds one
+    # step, not a run; -32.7 mm at 0.8 m/s); the guard keeps it.
     assert all(r["unguarded_margin_mm"] < 0 for r in long_steps)
     for r in rows:
-        assert claims.barrier_margin_mm(r["confined_min"], r["confined_max"]) > 0
+        assert measures.barrier_margin_mm(r["confined_min"], r["confined_max"]) > 0
         assert r["links_lost"] == 0 and r["in_G"]
     assert all(r["guarded_steps"] > 0 for r in long_steps)
 
 
 # ---------------------------------------------------------------------------------------------
-# The measurement helpers of baselines.claims, on hand-computed configurations.
+# The measurement helpers of baselines.reproduction.measures, on hand-computed configurations.
 
 EQUILATERAL = np.array([[0.0, 0.0], [1.0, 0.0], [0.5, np.sqrt(3) / 2]])
 UNIT_SQUARE = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
@@ -324,46 +333,46 @@ STAR = np.array([[0.0, 0.0], [1.0, 0.0], [-0.5, np.sqrt(3) / 2], [-0.5, -np.sqrt
 
 
 def test_robot_links_and_band_triangles_by_hand() -> None:
-    pairs, lengths = claims.robot_links(UNIT_SQUARE)
+    pairs, lengths = measures.robot_links(UNIT_SQUARE)
     assert pairs.tolist() == [[0, 1], [0, 3], [1, 2], [2, 3]]
     np.testing.assert_allclose(lengths, 1.0)
-    assert claims.adjacency(UNIT_SQUARE).sum() == 8
-    assert not claims.in_band_triangle(UNIT_SQUARE).any()
-    assert claims.in_band_triangle(EQUILATERAL).all()
+    assert measures.adjacency(UNIT_SQUARE).sum() == 8
+    assert not measures.in_band_triangle(UNIT_SQUARE).any()
+    assert measures.in_band_triangle(EQUILATERAL).all()
     # A squeezed triangle is a Complete Triplet, but its sides are outside the band: not in G.
-    assert not claims.in_band_triangle(EQUILATERAL / 2).any()
+    assert not measures.in_band_triangle(EQUILATERAL / 2).any()
     # A triangle plus a pendant robot 1 m beyond vertex 1: only the pendant is outside.
     pendant = np.vstack([EQUILATERAL, [[2.0, 0.0]]])
-    assert claims.in_band_triangle(pendant).tolist() == [True, True, True, False]
+    assert measures.in_band_triangle(pendant).tolist() == [True, True, True, False]
 
 
 def test_lengths_in_band_is_open_at_both_ends() -> None:
-    inside = claims.lengths_in_band([D1, D1 - ETA, D1 + ETA, D1 - ETA / 2, D1 + 0.99 * ETA])
+    inside = measures.lengths_in_band([D1, D1 - ETA, D1 + ETA, D1 - ETA / 2, D1 + 0.99 * ETA])
     assert inside.tolist() == [True, False, False, True, True]
 
 
 def test_angular_gaps_by_hand() -> None:
-    np.testing.assert_allclose(claims.angular_gaps_deg(STAR, 0), [120.0, 120.0, 120.0])
-    np.testing.assert_allclose(claims.angular_gaps_deg(EQUILATERAL, 0), [60.0, 300.0])
+    np.testing.assert_allclose(measures.angular_gaps_deg(STAR, 0), [120.0, 120.0, 120.0])
+    np.testing.assert_allclose(measures.angular_gaps_deg(EQUILATERAL, 0), [60.0, 300.0])
 
 
 def test_has_k4_by_hand() -> None:
-    assert not claims.has_k4(UNIT_SQUARE)
-    assert claims.has_k4(UNIT_SQUARE / 2)  # diagonal 0.707 m < d2: all six pairs linked
-    assert not claims.has_k4(EQUILATERAL)  # fewer than four robots
+    assert not measures.has_k4(UNIT_SQUARE)
+    assert measures.has_k4(UNIT_SQUARE / 2)  # diagonal 0.707 m < d2: all six pairs linked
+    assert not measures.has_k4(EQUILATERAL)  # fewer than four robots
 
 
 def test_claim_result_rejects_bad_verdicts_and_missing_why() -> None:
     fields = {"claim_id": "x", "claim": "c", "paper_statement": "p", "measured": {}, "summary": ""}
     with pytest.raises(ValueError, match="verdict must be one of"):
-        claims.ClaimResult(**fields, verdict="maybe")  # type: ignore[arg-type]
+        ClaimResult(**fields, verdict="maybe")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="why note is required"):
-        claims.ClaimResult(**fields, verdict="partial")
-    assert claims.ClaimResult(**fields, verdict="partial", why="because").why == "because"
+        ClaimResult(**fields, verdict="partial")
+    assert ClaimResult(**fields, verdict="partial", why="because").why == "because"
 
 
 def test_runs_memo_runs_each_key_once() -> None:
-    runs = claims.Runs()
+    runs = Runs()
     first = runs.get("paper_case_5", "zero", max_steps=3)
     assert runs.get("paper_case_5", "zero", max_steps=3) is first
     assert runs.get("paper_case_5", "zero", max_steps=4) is not first
@@ -372,6 +381,6 @@ def test_runs_memo_runs_each_key_once() -> None:
 
 def test_claims_reject_empty_seed_lists() -> None:
     with pytest.raises(ValueError, match="seeds must hold at least one seed"):
-        claims.thm_4_1_chain_of_four(seeds=())
+        section_4.thm_4_1_chain_of_four(seeds=())
     with pytest.raises(ValueError, match="scenarios must be among"):
-        claims.table_1(scenarios=("paper_case_3",))
+        section_6.table_1(scenarios=("paper_case_3",))

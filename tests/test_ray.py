@@ -92,7 +92,7 @@ def test_ray_address_without_ray_names_the_extra(tmp_path: Path) -> None:
 # -- the import rule ----------------------------------------------------------------------------
 NO_RAY_SCRIPT = """
 import sys
-import swarm_env, baselines, baselines.cli, baselines.reproduce, baselines.tasks
+import swarm_env, baselines, baselines.cli, baselines.reproduction.reproduce, baselines.tasks
 import training.cli, training.train, training.evaluate, training.vec_env, training.policy
 from training.evaluate import evaluate
 from training.args import TrainArgs
@@ -271,7 +271,7 @@ def test_rllib_checkpoint_scores_the_same_here_and_on_ray(local_ray: Any, tmp_pa
 @pytest.mark.ray
 @pytest.mark.slow
 def test_quick_reproduce_on_ray_equals_the_local_one(local_ray: Any, tmp_path: Path) -> None:
-    from baselines.reproduce import JSON_NAME, reproduce
+    from baselines.reproduction.reproduce import JSON_NAME, reproduce
 
     reproduce(tmp_path / "local", quick=True, progress=False)
     reproduce(tmp_path / "ray", quick=True, progress=False, ray_address="local")

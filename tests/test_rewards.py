@@ -32,6 +32,7 @@ from swarm_env.rewards import (
     band_links_potential,
     blend,
     compute_rewards,
+    connectivity_lost_term,
     effort_term,
     formation_value,
     links_lost_term,
@@ -214,6 +215,32 @@ def test_effort_and_links_lost_terms() -> None:
     actions = np.array([[[0.6, 0.8], [0.0, 0.0], [-1.0, 1.0]]])
     np.testing.assert_allclose(effort_term(actions), [[-1.0, 0.0, -2.0]])
     np.testing.assert_array_equal(links_lost_term(np.array([[0, 2, 1]])), [[0.0, -1.0, -0.5]])
+
+
+def test_connectivity_lost_term_splits_each_event_over_the_team() -> None:
+    np.testing.assert_allclose(
+        connectivity_lost_term(np.array([0, 2]), 4), [[0.0] * 4, [-0.5] * 4]
+    )
+
+
+def test_compute_rewards_charges_events_instead_of_links_when_given() -> None:
+    # Two copies of three robots at rest: copy 0 lost a protected link (robots 0 and 1), copy 1
+    # nothing. Under protect="connectivity" copy 1 had one cut-off event instead.
+    config = RewardConfig()
+    zeros = np.zeros((2, len(POTENTIAL_TERMS), 3))
+    lost = np.array([[1, 1, 0], [0, 0, 0]])
+    actions = np.zeros((2, 3, 2))
+    _, by_links = compute_rewards(
+        config, potential_before=zeros, potential_after=zeros,
+        protected_lost_per_robot=lost, actions=actions,
+    )
+    _, by_cuts = compute_rewards(
+        config, potential_before=zeros, potential_after=zeros,
+        protected_lost_per_robot=lost, actions=actions, connectivity_lost=np.array([0, 1]),
+    )
+    np.testing.assert_allclose(by_links["links_lost"].sum(axis=-1), [-config.links_lost, 0.0])
+    np.testing.assert_allclose(by_cuts["links_lost"].sum(axis=-1), [0.0, -config.links_lost])
+    np.testing.assert_allclose(by_cuts["links_lost"][1], [-config.links_lost / 3] * 3)
 
 
 def test_term_names_and_weights_follow_the_config() -> None:
@@ -534,6 +561,20 @@ def test_shaped_return_telescopes(start: str, team_ratio: float, seed: int) -> N
     # Step by step too: each step pays the change of the value, plus its effort.
     np.testing.assert_allclose(rewards, np.diff(values) + terms["effort"], atol=ROLLOUT_ATOL)
     np.testing.assert_allclose(rewards, sum(terms.values()), atol=ROLLOUT_ATOL)
+
+
+def test_shaped_return_telescopes_under_the_connectivity_task() -> None:
+    # Under protect="connectivity" the loss charged (in the rewards and in Phi) is the cuts.
+    positions = np.random.default_rng(4).uniform(0.0, 2.5, size=(8, 2))
+    env, rewards, terms, values, phi = rollout(positions, 120, 4, **FAST, protect="connectivity")
+    metrics = env.metrics()
+    assert metrics["connectivity_lost"] > 0, "the rollout should cut the network"
+    assert metrics["links_lost"] != metrics["connectivity_lost"]
+    effort, lost = terms["effort"].sum(), terms["links_lost"].sum()
+    assert rewards.sum() == pytest.approx(values[-1] - values[0] + effort, abs=ROLLOUT_ATOL)
+    weight = env.config.reward.links_lost
+    assert lost == pytest.approx(-weight * metrics["connectivity_lost"], abs=ROLLOUT_ATOL)
+    np.testing.assert_allclose(rewards, np.diff(values) + terms["effort"], atol=ROLLOUT_ATOL)
 
 
 def test_state_reward_pays_the_value_every_step() -> None:

@@ -11,7 +11,7 @@ import swarm_env
 from baselines import Rollout, make_controller, rollout
 from baselines.rollout import link_matrix
 from swarm_env.links import CONFINED, NEW, NONE
-from swarm_env.metrics import STEP_METRICS
+from swarm_env.metrics import TEAM_METRICS
 
 PAPER_CASES = ("paper_case_1", "paper_case_2", "paper_case_3", "paper_case_4", "paper_case_5")
 WINDOW = 5
@@ -28,7 +28,7 @@ def test_zero_controller_converges_at_once_and_records_everything() -> None:
     np.testing.assert_array_equal(
         run.positions, np.broadcast_to(run.positions[0], run.positions.shape)
     )
-    assert set(run.metrics) == set(STEP_METRICS)
+    assert set(run.metrics) == set(TEAM_METRICS)
     assert all(v.shape == (WINDOW + 1,) for v in run.metrics.values())
     assert run.degrees.shape == (WINDOW + 1, 3) and run.rewards.shape == (WINDOW + 1, 3)
     assert run.speeds.shape == (WINDOW, 3) and not run.speeds.any()
@@ -161,7 +161,7 @@ def test_rollout_runs_on_the_local_layout() -> None:
     env = swarm_env.parallel_env(scenario="paper_case_3", observation="local")
     run = rollout(env, make_controller("dispersion", env), seed=0)
     assert run.dispersion_step is not None and run.converged
-    assert set(run.metrics) == set(STEP_METRICS)
+    assert set(run.metrics) == set(TEAM_METRICS)
 
 
 @pytest.mark.parametrize(

@@ -57,7 +57,8 @@ EQUALITY_CASES: dict[str, dict[str, Any]] = {
         "d2_spread": 0.1,
         "message_loss": 0.3,
     },
-    # The barrier guard (numpy path) at twice the step rule's speed, so that it acts.
+    # The barrier guard (numpy path) at three times the default speed, beyond the step rule's
+    # 0.424 m/s, so that it acts.
     "barrier_guard": {
         "scenario": "random_cluster",
         "n_agents": 6,
@@ -306,3 +307,27 @@ def test_a_refused_batch_reset_leaves_every_generator_and_names_seed() -> None:
         with pytest.raises(ValueError, match=match):
             batch.reset(**kwargs)
     assert np.array_equal(batch.reset()[0], twin.reset()[0])
+
+
+CONNECTIVITY_KEYS = ("metric/components", "metric/relays_reachable", "metric/connectivity_lost")
+
+
+@pytest.mark.parametrize("infos", ["full", "team"])
+def test_connectivity_metrics_are_info_arrays_and_restart_with_the_episode(infos: str) -> None:
+    # Copy 0's robot 2 starts 1.05 m from robot 1 and is pushed away: one cut, then a reset.
+    env = BatchEnv(
+        2, positions=((0.0, 0.0), (1.0, 0.0), (2.05, 0.0)), max_steps=10, infos=infos
+    )
+    env.reset(seed=0)
+    actions = np.zeros((2, 3, 2))
+    actions[0, 2] = [1.0, 0.0]
+    for _ in range(9):
+        _, _, _, _, step_infos = env.step(actions)
+    assert all(step_infos[key].shape == (2,) for key in CONNECTIVITY_KEYS)
+    np.testing.assert_array_equal(step_infos["metric/components"], [2, 1])
+    np.testing.assert_array_equal(step_infos["metric/connectivity_lost"], [1, 0])
+    _, _, _, truncated, step_infos = env.step(actions)
+    assert truncated.all()
+    np.testing.assert_array_equal(step_infos["final_info"]["metric/connectivity_lost"], [1, 0])
+    np.testing.assert_array_equal(step_infos["metric/connectivity_lost"], [0, 0])
+    np.testing.assert_array_equal(env.swarm_state.connectivity_lost, [0, 0])

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from baselines import controller_names
+from swarm_env.cli import KEY_VALUE_SEPARATOR, parse_key_values  # noqa: F401 (re-exported)
 from swarm_env.config import EnvConfig, make_config, make_reward_config
 from swarm_env.scenarios import SCENARIO_NAMES, make_scenario
 
@@ -42,7 +43,6 @@ BACKENDS: tuple[str, ...] = ("sb3", "rllib")
 ACTIVATIONS: tuple[str, ...] = ("relu", "tanh")
 POLICIES: tuple[str, ...] = ("slots", "mlp")
 CRITICS: tuple[str, ...] = ("local", "team")
-KEY_VALUE_SEPARATOR = "="
 SEED_STRIDE: int = 1_000_003
 """Offset (a prime) between the environment seeds of runs with successive ``seed`` values, of
 curriculum stages and of resumed runs, so their start streams never overlap."""
@@ -484,6 +484,7 @@ class SeedsAction(argparse.Action):
         values: Any,
         option_string: str | None = None,
     ) -> None:
+        """Store the parsed seeds; a bad token is an argparse error naming it."""
         try:
             seeds = parse_seeds(values if isinstance(values, list) else [values])
         except ValueError as err:
@@ -518,20 +519,6 @@ def field_docs(cls: type) -> dict[str, str]:
         ):
             docs[stmt.target.id] = " ".join(nxt.value.value.split())
     return docs
-
-
-def parse_key_values(items: list[str], arg: str) -> dict[str, Any]:
-    """``["a=1", "b=x"]`` -> ``{"a": 1, "b": "x"}`` (values read as Python literals if they can)."""
-    out = {}
-    for item in items:
-        key, sep, raw = item.partition(KEY_VALUE_SEPARATOR)
-        if not sep or not key:
-            raise argparse.ArgumentTypeError(f"{arg} expects KEY=VALUE items, got {item!r}")
-        try:
-            out[key.replace("-", "_")] = ast.literal_eval(raw)
-        except (ValueError, SyntaxError):
-            out[key.replace("-", "_")] = raw
-    return out
 
 
 def _strip_optional(hint: Any) -> tuple[Any, bool]:

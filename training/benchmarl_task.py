@@ -39,43 +39,55 @@ class SwarmTaskClass(_common.TaskClass):
     def get_env_fun(
         self, num_envs: int, continuous_actions: bool, seed: int | None, device: Any
     ) -> Callable[[], Any]:
+        """A factory of one TorchRL env of the task (BenchMARL makes the ``num_envs`` copies)."""
         # Not vectorised: BenchMARL wraps the env in a SerialEnv of num_envs copies itself.
         config = {"scenario": self.name.lower(), **self.config}
         return lambda: make_torchrl_env(seed=seed, device=device, extra=BENCHMARL_EXTRA, **config)
 
     def supports_continuous_actions(self) -> bool:
+        """Actions are continuous velocities."""
         return True
 
     def supports_discrete_actions(self) -> bool:
+        """No discrete actions."""
         return False
 
     def max_steps(self, env: Any) -> int:
+        """The episode horizon of the task's config."""
         return int(self.config.get("max_steps", EnvConfig.max_steps))
 
     def has_render(self, env: Any) -> bool:
+        """No frames: BenchMARL asks for them only for its video logs."""
         # Frames come from matplotlib (the render extra); BenchMARL asks only for video logs.
         return False
 
     def group_map(self, env: Any) -> dict[str, list[str]]:
+        """One group of every robot (parameter sharing)."""
         return env.group_map
 
     def observation_spec(self, env: Any) -> Any:
+        """The robots' observation entries."""
         return self._group_entries(env, OBSERVATION_KEY)
 
     def info_spec(self, env: Any) -> Any:
+        """The robots' info entries."""
         return self._group_entries(env, INFO_KEY)
 
     def action_mask_spec(self, env: Any) -> Any:
+        """No action mask."""
         return None
 
     def state_spec(self, env: Any) -> Any:
+        """The team state (for a centralised critic)."""
         return _data.Composite({STATE_KEY: env.observation_spec[STATE_KEY].clone()})
 
     def action_spec(self, env: Any) -> Any:
+        """The env's full action spec."""
         return env.full_action_spec
 
     @staticmethod
     def env_name() -> str:
+        """The task's name in BenchMARL."""
         return ENV_NAME
 
     def _group_entries(self, env: Any, key: str) -> Any:
@@ -106,6 +118,7 @@ class SwarmTask(_common.Task):
 
     @staticmethod
     def associated_class() -> type:
+        """The task class BenchMARL builds."""
         return SwarmTaskClass
 
     def get_task(self, config: dict[str, Any] | None = None) -> Any:

@@ -221,7 +221,7 @@ def _merge(ns: argparse.Namespace) -> int:
 
 def add_evaluate_command(subparsers: Any) -> argparse.ArgumentParser:
     """Register ``evaluate``."""
-    from training.evaluate import DEFAULT_MAX_STEPS, DEFAULT_SCENARIO
+    from baselines.scoring import DEFAULT_MAX_STEPS, DEFAULT_SCENARIO
 
     held_out = report_seeds()
     parser = subparsers.add_parser(

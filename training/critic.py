@@ -149,6 +149,7 @@ class ActorCriticExtractor(BaseFeaturesExtractor):
         self.critic_dim = total - obs_size
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """The actor's features of the observation part, then the critic block."""
         return torch.cat([self.actor(obs[:, : self.obs_size]), obs[:, self.obs_size :]], dim=-1)
 
 
@@ -177,12 +178,15 @@ class SplitMlpExtractor(torch.nn.Module):
         self.latent_dim_vf = width
 
     def forward(self, features: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """The policy and the value latents."""
         return self.forward_actor(features), self.forward_critic(features)
 
     def forward_actor(self, features: torch.Tensor) -> torch.Tensor:
+        """The policy latent: the actor's features."""
         return features[:, : self.actor_dim]
 
     def forward_critic(self, features: torch.Tensor) -> torch.Tensor:
+        """The value latent: the MLP of the critic block."""
         return self.value_net(features[:, self.actor_dim :])
 
 

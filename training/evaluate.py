@@ -6,20 +6,9 @@ same convergence rule, so the numbers are comparable row by row. A spec is a bas
 (``sequential``, ``extended``, ``dispersion``, ``zero``, ``random``, ...) or ``ALGO:PATH`` for a
 checkpoint (``ppo:training/checkpoints/ppo_bc_n4.zip``).
 
-Per episode (:data:`EPISODE_METRICS`), at the last step of the run: ``compactness`` (in-band links
-over the most an N-robot formation can have), ``in_G`` (1 when every robot is a vertex of an
-in-band triangle, the paper's G(d1, d2)), ``fraction_in_band_triangle``, ``band_links`` and
-``triangle_angle_error_deg`` (the largest | |theta| - 60° | inside in-band triangles; NaN, so left
-out of the mean, when the run ends with none); over the run: ``links_lost`` (protected links,
-those held since reset or CONFINED, that broke: Theorem 3.2's claim), ``new_links_dropped`` (NEW
-links that appeared and broke, each pair once); ``converged`` (the swarm settled: every commanded
-speed below ``convergence_speed`` for a window, the rule of :mod:`baselines.rollout`);
-``time_to_converge_s`` (only for the episodes that converged); ``min_distance`` (final) and
-``closest_approach`` (the smallest robot distance over the run); ``connected`` (1 when the
-robots that have not failed form one connected d2-graph at the end) and ``failed_agents`` (robots
-failed by the end, under ``failure_rate``). Summaries are the mean and the
-half-width of a two-sided 95 % Student-t confidence interval over the episodes where the value is
-finite (``n`` counts them).
+The per-episode metrics, their summaries (mean and 95 % Student-t interval) and the validation
+score are those of :mod:`baselines.scoring`, which needs no torch; this module adds what a report
+needs: checkpoints as controllers, the grid of (controller, N) cells, tables, JSON and plots.
 
 Seeds: by default the held-out report seeds :func:`training.args.report_seeds` (20000 .. 20019),
 disjoint from the training seeds (10^9 and up) and the validation seeds that pick a checkpoint
@@ -37,70 +26,25 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import stats
 
 import swarm_env
-from baselines import controller_names, make_controller, rollout
-from baselines.rollout import Rollout
+from baselines import controller_names, make_controller
+from baselines.protocol import ArrayController
+from baselines.scoring import (
+    CONFIDENCE,
+    DEFAULT_MAX_STEPS,
+    DEFAULT_SCENARIO,
+    EPISODE_METRICS,
+    HIGHER_IS_BETTER,
+    METRIC_RANGE,
+    UNITS,
+    ControllerFactory,
+    score,
+    summarise,
+)
 from baselines.tasks import Progress, run_tasks
 from training.args import TRAIN_SEED_BASE, parse_seeds, report_seeds
 
-DEFAULT_SCENARIO = "random_cluster"
-DEFAULT_MAX_STEPS: int = 1_500
-"""Evaluation budget (env steps, 75 s at dt = 0.05 s). Fixed before any learned policy was scored:
-the sequential controller's metrics stop changing by about 1000 steps on random clusters of
-N = 4 to 10, and 3000 (the env's horizon) would triple the cost for the same numbers."""
-CONFIDENCE: float = 0.95
-EPISODE_METRICS: tuple[str, ...] = (
-    "compactness",
-    "in_G",
-    "fraction_in_band_triangle",
-    "band_links",
-    "triangle_angle_error_deg",
-    "links_lost",
-    "new_links_dropped",
-    "converged",
-    "time_to_converge_s",
-    "min_distance",
-    "closest_approach",
-    "connected",
-    "failed_agents",
-)
-"""Per-episode metrics, in table order."""
-HIGHER_IS_BETTER: dict[str, bool] = {
-    "compactness": True,
-    "in_G": True,
-    "fraction_in_band_triangle": True,
-    "band_links": True,
-    "triangle_angle_error_deg": False,
-    "links_lost": False,
-    "new_links_dropped": False,
-    "converged": True,
-    "time_to_converge_s": False,
-    "min_distance": True,
-    "closest_approach": True,
-    "connected": True,
-    "failed_agents": False,
-}
-"""Direction of improvement of each metric (for the report's reading, not for any tuning)."""
-UNITS: dict[str, str] = {
-    "triangle_angle_error_deg": "deg",
-    "time_to_converge_s": "s",
-    "min_distance": "m",
-    "closest_approach": "m",
-}
-METRIC_RANGE: dict[str, tuple[float, float]] = {
-    **dict.fromkeys(("compactness", "in_G", "fraction_in_band_triangle", "converged",
-                     "connected"), (0.0, 1.0)),
-    **dict.fromkeys(("band_links", "triangle_angle_error_deg", "links_lost", "new_links_dropped",
-                     "time_to_converge_s", "min_distance", "closest_approach", "failed_agents"),
-                    (0.0, math.inf)),
-}
-"""Values each metric can take; the plot clips its error bars to them (the table does not)."""
-VALIDATION_WEIGHTS: dict[str, float] = {"compactness": 1.0, "in_G": 1.0, "links_lost": -3.0}
-"""Weights of the episode means in :func:`validation_score`. Compactness and the in-G rate each
-lie in [0, 1], so one protected link lost per episode (weight 3) outweighs their whole range (2):
-the selected model first keeps its links (Theorem 3.2), then is the most compact."""
 SPEC_SEPARATOR = ":"
 RLLIB_ALGO = "rllib"
 """``rllib:PATH``: a checkpoint of ``swarm-env train --backend rllib`` (:mod:`training.rllib`)."""
@@ -110,6 +54,10 @@ PLOT_PANEL_SIZE: tuple[float, float] = (3.6, 2.8)
 PLOT_DPI: int = 120
 LEGEND_ROW_FRACTION: float = 0.035
 """Figure height reserved per row of the legend under the panels (fraction of the figure)."""
+
+
+NOT_MEASURED: Mapping[str, float] = {"mean": math.nan, "ci": math.nan, "n": 0}
+"""The summary cell of a metric a stored report does not have (the table shows it as –)."""
 
 
 @dataclass
@@ -132,6 +80,11 @@ class EvalReport:
         def cells(d: Mapping[str, Any]) -> dict[int, Any]:
             return {int(n): v for n, v in d.items()}
 
+        def filled(d: Mapping[str, Any]) -> dict[int, Any]:
+            # A report written before a metric existed reads as "not measured" (NaN, n = 0).
+            return {n: {m: v.get(m, NOT_MEASURED) for m in EPISODE_METRICS}
+                    for n, v in cells(d).items()}
+
         return cls(
             controllers=list(data["controllers"]),
             n_agents=[int(n) for n in data["n_agents"]],
@@ -139,7 +92,7 @@ class EvalReport:
             max_steps=int(data["max_steps"]),
             scenario=data["scenario"],
             episodes={c: cells(e) for c, e in _none_to_nan(data["episodes"]).items()},
-            summary={c: cells(s) for c, s in _none_to_nan(data["summary"]).items()},
+            summary={c: filled(s) for c, s in _none_to_nan(data["summary"]).items()},
         )
 
     def to_json(self) -> dict[str, Any]:
@@ -161,59 +114,6 @@ class EvalReport:
                 },
             }
         )
-
-
-def mean_ci(values: Sequence[float], confidence: float = CONFIDENCE) -> dict[str, float]:
-    """Mean and half-width of the two-sided Student-t interval of the finite ``values``.
-
-    The half-width is NaN with fewer than two values, the mean NaN with none.
-    """
-    x = np.asarray([v for v in values if v is not None and math.isfinite(v)], dtype=float)
-    if x.size == 0:
-        return {"mean": math.nan, "ci": math.nan, "n": 0}
-    if x.size == 1:
-        return {"mean": float(x[0]), "ci": math.nan, "n": 1}
-    t = stats.t.ppf(0.5 + confidence / 2.0, df=x.size - 1)
-    half = float(t * x.std(ddof=1) / math.sqrt(x.size))
-    return {"mean": float(x.mean()), "ci": half, "n": int(x.size)}
-
-
-def episode_metrics(run: Rollout, dt: float) -> dict[str, float]:
-    """The :data:`EPISODE_METRICS` of one rollout (``dt`` in s converts steps to seconds)."""
-    m = run.metrics
-    converged = run.converged_step is not None
-    final = {name: float(m[name][-1]) for name in (
-        "compactness", "in_G", "fraction_in_band_triangle", "band_links", "links_lost",
-        "new_links_dropped", "min_distance",
-    )}
-    # With no in-band triangle the metric's 0 would read as a perfect angle: leave it out.
-    angle = float(m["triangle_angle_error_deg"][-1]) if m["band_triangles"][-1] > 0 else math.nan
-    return {
-        **final,
-        "triangle_angle_error_deg": angle,
-        "converged": float(converged),
-        "time_to_converge_s": float(run.converged_step * dt) if converged else math.nan,
-        "closest_approach": float(np.min(m["min_distance"])),
-        "connected": float(run.final_metrics["working_robots_connected"]),
-        "failed_agents": float(m["failed_agents"][-1]),
-    }
-
-
-def validation_score(summary: Mapping[int, Mapping[str, Mapping[str, float]]]) -> float:
-    """Mean over the validation N of ``compactness + in_G - 3 links_lost`` (episode means).
-
-    The score that picks ``best_model.zip`` during training (:data:`VALIDATION_WEIGHTS`).
-
-    Args:
-        summary: N -> :func:`summarise` of that N's episodes.
-    """
-    if not summary:
-        raise ValueError("validation_score needs the summary of at least one N, got none")
-    values = [
-        sum(w * cell[metric]["mean"] for metric, w in VALIDATION_WEIGHTS.items())
-        for cell in summary.values()
-    ]
-    return float(sum(values) / len(values))
 
 
 def resolve_seeds(seeds: int | str | Sequence[int] | None) -> list[int]:
@@ -248,9 +148,6 @@ def resolve_seeds(seeds: int | str | Sequence[int] | None) -> list[int]:
     return out
 
 
-ControllerFactory = Callable[[swarm_env.CompactFormationEnv], Any]
-
-
 def controller_factory(spec: str, *, trust: bool = False) -> ControllerFactory:
     """``env -> controller`` for a baseline name or ``ALGO:PATH`` (a checkpoint, loaded once).
 
@@ -273,20 +170,7 @@ def controller_factory(spec: str, *, trust: bool = False) -> ControllerFactory:
                 f"controller {spec!r}: a checkpoint spec is ALGO:PATH with ALGO in "
                 f"{sorted(ALGORITHMS)}, got ALGO={algo!r}"
             )
-        policy = PolicyController.load(path, algo=algo, name=spec, trust=trust)
-
-        def checked(env: swarm_env.CompactFormationEnv) -> Any:
-            size = env.layout.size
-            if policy.obs_dim != size:
-                raise ValueError(
-                    f"checkpoint {spec!r} reads observations of {policy.obs_dim} floats, but the "
-                    f"env gives {size} (observation={env.config.observation!r}, max_neighbors="
-                    f"{env.config.max_neighbors}); pass the env fields it was trained with"
-                    f"{_trained_layout(policy.obs_dim)}"
-                )
-            return policy
-
-        return checked
+        return _checked(PolicyController.load(path, algo=algo, name=spec, trust=trust))
     if spec not in controller_names():
         raise ValueError(
             f"unknown controller {spec!r}; use one of {', '.join(controller_names())} or "
@@ -297,11 +181,11 @@ def controller_factory(spec: str, *, trust: bool = False) -> ControllerFactory:
 
 def _trained_layout(size: int) -> str:
     """``", e.g. --env ..."``: the observation fields whose vector has ``size`` floats."""
-    from training.policy import _layout_for, observation_kind
+    from training.policy import layout_for, observation_kind
 
     try:
         kind = observation_kind(size)
-        layout = _layout_for(size, kind)
+        layout = layout_for(size, kind)
     except ValueError:
         return ""
     return f", e.g. --env observation={kind} max_neighbors={layout.max_neighbors}"
@@ -327,41 +211,18 @@ def _rllib_factory(spec: str, path: str) -> ControllerFactory:
             f"{first})"
         ) from exc
 
-    def checked(env: swarm_env.CompactFormationEnv) -> Any:
-        if policy.obs_dim != env.layout.size:
-            raise ValueError(
-                f"checkpoint {spec!r} reads observations of {policy.obs_dim} floats, but the "
-                f"env gives {env.layout.size} (observation={env.config.observation!r}); pass "
-                "the env fields it was trained with, e.g. --env observation=local"
-            )
+    return _checked(policy)
+
+
+def _checked(policy: ArrayController) -> ControllerFactory:
+    """``env -> policy`` that first checks the env's observation size against the policy's."""
+
+    def checked(env: swarm_env.CompactFormationEnv) -> ArrayController:
+        policy.check_layout(env.layout, who=f"checkpoint {policy.name!r}",
+                            hint=_trained_layout(policy.obs_dim))
         return policy
 
     return checked
-
-
-def score(
-    factory: ControllerFactory,
-    n_agents: int,
-    seeds: Sequence[int],
-    *,
-    scenario: str = DEFAULT_SCENARIO,
-    max_steps: int = DEFAULT_MAX_STEPS,
-    env_overrides: Mapping[str, Any] | None = None,
-) -> list[dict[str, float]]:
-    """Per-seed :data:`EPISODE_METRICS` of one controller at one N, through the shared loop."""
-    config = {"max_steps": max_steps, **(env_overrides or {})}
-    env = swarm_env.parallel_env(scenario=scenario, n_agents=n_agents, **config)
-    controller = factory(env)
-    out = []
-    for seed in seeds:
-        run = rollout(env, controller, seed=int(seed), max_steps=max_steps)
-        out.append(episode_metrics(run, env.config.dt))
-    return out
-
-
-def summarise(episodes: Sequence[Mapping[str, float]]) -> dict[str, dict[str, float]]:
-    """Mean and CI of each metric over episodes."""
-    return {k: mean_ci([e[k] for e in episodes]) for k in EPISODE_METRICS}
 
 
 def evaluate(

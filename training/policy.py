@@ -8,7 +8,6 @@ controllers with the same code. Every robot runs the same network on its own obs
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -20,6 +19,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.policies import ActorCriticPolicy, BasePolicy
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
+from baselines.protocol import ArrayController
 from swarm_env.config import OBSERVATION_KINDS
 from swarm_env.observations import ObservationLayout
 
@@ -28,14 +28,19 @@ ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
 ACTION_DIM: int = 2
 
 
-class PolicyController:
+class PolicyController(ArrayController):
     """Deterministic actions of an SB3 policy, one robot at a time in one batch.
+
+    Callable on the observation dict through :class:`baselines.protocol.ArrayController`, which
+    stacks the robots' observations, checks their size and unstacks the actions.
 
     Args:
         policy: a trained algorithm (its ``.policy`` is used) or an SB3 policy.
         deterministic: use the mean action (the default) rather than a sample.
         name: label for reports.
     """
+
+    size_hint = "; was it trained with another max_neighbors?"
 
     def __init__(
         self,
@@ -102,33 +107,13 @@ class PolicyController:
     def act(self, obs: np.ndarray) -> np.ndarray:
         """(M, 2) float32 actions in [-1, 1] for stacked observations (M, D)."""
         obs = np.asarray(obs, dtype=np.float32)
-        if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
-            raise ValueError(
-                f"observations must have shape (M, {self.obs_dim}) for this policy, got "
-                f"{obs.shape}; was it trained with another max_neighbors?"
-            )
+        self.check_obs(obs)
         if obs.shape[0] == 0:
             return np.zeros((0, ACTION_DIM), np.float32)
         if self._padding:
             obs = np.concatenate([obs, np.zeros((obs.shape[0], self._padding), np.float32)], 1)
         actions, _ = self.policy.predict(obs, deterministic=self.deterministic)
         return np.clip(np.asarray(actions, dtype=np.float32), -1.0, 1.0)
-
-    def __call__(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """One action per agent of the observation dict."""
-        if not isinstance(observations, Mapping):
-            raise TypeError(
-                f"observations must be a mapping agent -> observation, got "
-                f"{type(observations).__name__}"
-            )
-        agents = list(observations)
-        if not agents:
-            return {}
-        actions = self.act(np.stack([np.asarray(observations[a]) for a in agents]))
-        return dict(zip(agents, actions, strict=True))
-
-    def reset(self, seed: int | None = None) -> None:
-        """The policy is memoryless and deterministic: nothing to reset."""
 
     def __repr__(self) -> str:
         return f"PolicyController({self.name!r}, deterministic={self.deterministic})"
@@ -203,7 +188,7 @@ class NeighbourhoodExtractor(BaseFeaturesExtractor):
         channels: int = 8,
         pooled: int = 32,
     ) -> None:
-        self.layout = _layout_for(int(observation_space.shape[0]))
+        self.layout = layout_for(int(observation_space.shape[0]))
         super().__init__(observation_space, features_dim=4 * channels + pooled)
         self.channels, self.pooled = channels, pooled
         self.pair_net = _mlp(PAIR_INPUTS, hidden, channels + pooled)
@@ -214,6 +199,7 @@ class NeighbourhoodExtractor(BaseFeaturesExtractor):
         return obs[:, sl].reshape(obs.shape[0], *self.layout.shapes[name])[:, :slots]
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """(M, features_dim) features of stacked two-hop observations (M, D)."""
         c, m = self.channels, obs.shape[0]
         # Empty slots add nothing, so trailing slots empty in the whole batch are cut, and the
         # pair MLP runs on the filled hop entries only: at N = 4 to 10 a robot fills about 9 of
@@ -345,7 +331,7 @@ def _mlp(inputs: int, hidden: int, outputs: int) -> torch.nn.Sequential:
     )
 
 
-def _layout_for(size: int, kind: str = "two_hop") -> ObservationLayout:
+def layout_for(size: int, kind: str = "two_hop") -> ObservationLayout:
     """The ``kind`` layout whose vector has ``size`` entries (the position bound moves no slice)."""
     for k in range(1, MAX_SLOTS_SEARCHED + 1):
         layout = ObservationLayout(max_neighbors=k, position_bound=1.0, kind=kind)
@@ -364,7 +350,7 @@ def observation_kind(size: int) -> str:
     kinds = []
     for kind in OBSERVATION_KINDS:
         try:
-            _layout_for(size, kind)
+            layout_for(size, kind)
         except ValueError:
             continue
         kinds.append(kind)
@@ -398,7 +384,7 @@ class LocalNeighbourhoodExtractor(BaseFeaturesExtractor):
         channels: int = 8,
         pooled: int = 32,
     ) -> None:
-        self.layout = _layout_for(int(observation_space.shape[0]), "local")
+        self.layout = layout_for(int(observation_space.shape[0]), "local")
         super().__init__(observation_space, features_dim=4 * channels + pooled)
         self.channels, self.pooled = channels, pooled
         self.pair_net = _mlp(2 * LOCAL_SLOT_INPUTS + LOCAL_PAIR_EXTRA, hidden, channels + pooled)
@@ -409,6 +395,7 @@ class LocalNeighbourhoodExtractor(BaseFeaturesExtractor):
         return x if slots is None else x[:, :slots]
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """(M, features_dim) features of stacked local observations (M, D)."""
         c, m = self.channels, obs.shape[0]
         slots = _used_prefix(obs[:, self.layout.slices["nbr_valid"]])
         rel = self._get(obs, "nbr_rel_pos", slots)  # (M, S, 2)
@@ -471,4 +458,4 @@ EPS: float = 1e-9
 
 
 MAX_SLOTS_SEARCHED: int = 64
-"""Largest max_neighbors :func:`_layout_for` tries."""
+"""Largest max_neighbors :func:`layout_for` tries."""

@@ -48,11 +48,12 @@ from ray.rllib.core.rl_module.rl_module import RLModule
 from ray.rllib.env.multi_agent_env import MultiAgentEnv
 
 import swarm_env
+from baselines.protocol import ArrayController
+from baselines.scoring import score, summarise, validation_score
 from swarm_env.config import EnvConfig
 from swarm_env.env import AGENT_PREFIX
 from training.args import TRAIN_SEED_BASE, TrainArgs
 from training.checkpoint import refuse_rllib_checkpoint
-from training.evaluate import score, summarise, validation_score
 
 POLICY_ID = "shared"
 """The one RLModule every robot maps to (parameter sharing)."""
@@ -345,14 +346,17 @@ def final_evaluation(args: TrainArgs, checkpoint: Path) -> dict[int, dict[str, d
     }
 
 
-class RLlibController:
+class RLlibController(ArrayController):
     """Deterministic actions of a trained RLlib policy (the mean of its Gaussian), every robot in
-    one batch; callable on the ParallelEnv's observation dict like the scripted controllers.
+    one batch; callable on the ParallelEnv's observation dict like the scripted controllers
+    (:class:`baselines.protocol.ArrayController` stacks, checks the size and unstacks).
 
     Args:
         module: the shared policy's ``RLModule``.
         name: label for reports.
     """
+
+    size_hint = "; was it trained with another observation kind or max_neighbors?"
 
     def __init__(self, module: RLModule, *, name: str = "rllib") -> None:
         self.module = module
@@ -383,11 +387,7 @@ class RLlibController:
     def act(self, obs: np.ndarray) -> np.ndarray:
         """(M, 2) float32 actions in [-1, 1] for stacked observations (M, D)."""
         obs = np.asarray(obs, dtype=np.float32)
-        if obs.ndim != 2 or obs.shape[1] != self.obs_dim:
-            raise ValueError(
-                f"observations must have shape (M, {self.obs_dim}) for this policy, got "
-                f"{obs.shape}; was it trained with another observation kind or max_neighbors?"
-            )
+        self.check_obs(obs)
         if obs.shape[0] == 0:
             return np.zeros((0, ACTION_DIM), np.float32)
         with torch.no_grad():
@@ -395,17 +395,6 @@ class RLlibController:
             actions = self._dist.from_logits(out["action_dist_inputs"]).to_deterministic()
             actions = actions.sample().numpy()
         return np.clip(actions.astype(np.float32), -1.0, 1.0)
-
-    def __call__(self, observations: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
-        """One action per agent of the observation dict."""
-        agents = list(observations)
-        if not agents:
-            return {}
-        actions = self.act(np.stack([np.asarray(observations[a]) for a in agents]))
-        return dict(zip(agents, actions, strict=True))
-
-    def reset(self, seed: int | None = None) -> None:
-        """The policy is memoryless and deterministic: nothing to reset."""
 
     def __repr__(self) -> str:
         return f"RLlibController({self.name!r})"

@@ -3,7 +3,7 @@
 One policy drives every robot (parameter sharing through :class:`training.vec_env.SwarmVecEnv`).
 The run folder gets ``logs/progress.csv`` and TensorBoard events with SB3's own keys plus every
 ``reward/*``, ``metric/*`` and ``episode_end/metric/*`` term of the adapter, ``eval/N<n>/*``
-from periodic evaluations with the shared rollout loop (:mod:`training.evaluate`),
+from periodic evaluations with the shared rollout loop (:func:`baselines.scoring.score`),
 ``checkpoints/``, the final ``model.zip``, ``best_model.zip`` (the best periodic evaluation on
 the validation seeds, by :func:`validation_score`), ``bc_model.zip`` (the clone before RL, with
 ``bc``), ``args.json``, ``summary.json`` (wall time, timesteps)
@@ -33,17 +33,12 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
+from baselines.scoring import EPISODE_METRICS, score, summarise, validation_score
 from swarm_env.vector import BatchEnv
 from training.args import SEED_STRIDE, TRAIN_SEED_BASE, TrainArgs
 from training.checkpoint import load_training_state
 from training.critic import ActorCriticExtractor, CentralCriticPolicy
-from training.evaluate import (
-    EPISODE_METRICS,
-    plot_learning_curves,
-    score,
-    summarise,
-    validation_score,
-)
+from training.evaluate import plot_learning_curves
 from training.policy import (
     ALGORITHMS,
     LocalNeighbourhoodExtractor,

@@ -21,8 +21,9 @@ by an ulp, so ``theta`` fields differ by at most :data:`THETA_BOUND`, the angle 
 :data:`DEGREE_BOUND`, ``hop_theta`` by :data:`THETA32_BOUND`, and the angle potential and the
 rewards by :data:`ANGLE_SUM_BOUND`.
 
-Faults take the numpy path, which models them: :func:`supports` is the one test
-(``EnvConfig.faults_on``; per-robot radii, failures, noise and message loss are not in the
+Faults, the barrier guard and the connectivity task take the numpy path, which models them:
+:func:`supports` is the one test (``EnvConfig.faults_on``, ``barrier_guard``, ``protect``;
+per-robot radii, failures, noise, message loss and the guard's step rejection are not in the
 kernel). Its signature leaves room for them: the tables read one squared radius per robot pair
 test, so per-robot radii (the min rule) and an ``alive`` mask would be extra arrays.
 """
@@ -35,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from swarm_env.config import EnvConfig
+from swarm_env.config import PROTECT_LINKS, EnvConfig
 from swarm_env.geometry import HopTable, NeighborTable, Triplets
 from swarm_env.metrics import STEP_METRICS, Band, LostLinks, max_unit_pairs
 from swarm_env.observations import ObservationLayout
@@ -102,16 +103,16 @@ def set_enabled(value: bool | None) -> None:
 
 
 def supports(config: EnvConfig) -> bool:
-    """Whether the compiled step models ``config``: no fault and no barrier guard switched on
-    (the numpy stages model both)."""
-    return not config.faults_on and not config.barrier_guard
+    """Whether the compiled step models ``config``: no fault, no barrier guard, and the task
+    ``protect="links"`` (its reward charges protected links); the numpy stages model the rest."""
+    return not config.faults_on and not config.barrier_guard and config.protect == PROTECT_LINKS
 
 
 @dataclass(frozen=True)
 class Constants:
     """What the kernel reads of a configuration, built once per spec."""
 
-    params: np.ndarray  # (11 + T,) float64, see swarm_env.kernels._step P_*
+    params: np.ndarray  # (11 + T,) float64, in the order of swarm_env.kernels._step's P_*
     relay_r2: np.ndarray  # (R,) squared relay ranges (m^2)
     offsets: np.ndarray  # (F,) int64 start of each observation field
     two_hop: bool

@@ -54,7 +54,7 @@ ROW_CHUNK = 64
 W_BETA, W_X, W_Y, W_SPACING, W_BEARING, W_GAPS, W_TERMS, W_ROWS = 0, 1, 2, 3, 4, 5, 6, 7
 """Rows of a work item's (W_ROWS, K) float64 scratch."""
 
-# Parameter vector (see swarm_env.kernels.step_params).
+# Parameter vector, filled by swarm_env.kernels.constants in this order.
 P_D2SQ, P_PHASE_LO, P_PHASE_HI, P_BAND_LO, P_BAND_HI, P_D1, P_ETA = 0, 1, 2, 3, 4, 5, 6
 P_TEAM_RATIO, P_SHAPED, P_MAX_SPEED, P_DT, P_W0 = 7, 8, 9, 10, 11
 # Metric rows.

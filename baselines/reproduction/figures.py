@@ -1,10 +1,11 @@
 """The paper-style figures (Figs. 9-12) and the panels of ``swarm-env run``: layout and drawing.
 
-:mod:`baselines.claims` measures and returns data; this module draws. Each figure function takes
-the :class:`baselines.claims.Runs` memo that the claims filled (a run missing from it is run
-here, and runs are deterministic, so it is the same run) and a PNG path, and returns the path.
-:data:`DRAWERS` maps a claim id to the figure that illustrates it; :mod:`baselines.reproduce`
-names the files and writes the captions.
+:mod:`baselines.reproduction`'s claims measure and return data; this module draws. Each figure
+function takes the :class:`~baselines.reproduction.runs.Runs` memo that the claims filled (a run
+missing from it is run here, and runs are deterministic, so it is the same run) and a PNG path,
+and returns the path. :data:`DRAWERS` maps a claim id to the figure that illustrates it;
+:mod:`baselines.reproduction.reproduce` names the files and the report's template holds the
+captions.
 
 matplotlib is imported lazily (here and by :mod:`swarm_env.render`), so importing this module
 costs nothing to ``swarm-env run --figure none``.
@@ -19,7 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from baselines.claims import TABLE_1_SCENARIOS, Run, Runs, case_number
+from baselines.reproduction.measures import case_number
+from baselines.reproduction.runs import Run, Runs
+from baselines.reproduction.tolerances import TABLE_1_SCENARIOS
 from baselines.rollout import Rollout
 
 FIGURE_MAX_COLUMNS = 3
@@ -185,9 +188,10 @@ def fig_final_formations(
     """Final random-cluster formations per controller at each N in ``agents``, and the lattice.
 
     One row per N: the first recorded seed of each controller (outcomes of
-    :func:`baselines.claims.formation_outcome`, which keep ``final_positions``), then the densest
-    patch of the triangular lattice at spacing d1 (:func:`swarm_env.formations.lattice`). Links
-    within d2 are drawn, in psi's band (d1 - eta, d1 + eta) dark, others light.
+    :func:`baselines.reproduction.beyond.formation_outcome`, which keep ``final_positions``),
+    then the densest patch of the triangular lattice at spacing d1
+    (:func:`swarm_env.formations.lattice`). Links within d2 are drawn, in psi's band
+    (d1 - eta, d1 + eta) dark, others light.
 
     Returns:
         ``path``, or ``None`` when no outcome of those sizes holds final positions.
