@@ -47,8 +47,20 @@ ISSUE_PEER_REFERENCE = {
 """The peers' numbers quoted in the issue (its machine, 2 cores), shown next to ours."""
 
 
+QUIET_LOAD: float = 1.0
+"""Largest 1-minute load average (at the start and at the end of a run) of a quiet machine. Above
+it the peers gain more from the idle cores they lack than we do, so ratios are not comparable."""
+
+
 def _load(values: Any) -> str:
     return "n/a" if not values else ", ".join(f"{x:.1f}" for x in values)
+
+
+def is_quiet(results: dict[str, Any]) -> bool:
+    """Whether the run's 1-minute load stayed below :data:`QUIET_LOAD` at its start and end
+    (a run without a recorded load is not known to be quiet)."""
+    loads = [results["machine"].get("load_average"), results.get("load_average_end")]
+    return all(load and load[0] < QUIET_LOAD for load in loads)
 
 
 def _find(rows: list[dict[str, Any]], **keys: Any) -> dict[str, Any] | None:
@@ -68,6 +80,15 @@ def markdown(results: dict[str, Any]) -> str:
     lines = [
         "# swarm_env benchmarks",
         "",
+        *(
+            [] if is_quiet(results) else [
+                f"**Not a quiet run** (1-minute load {_load(m.get('load_average'))} at the start, "
+                f"{_load(results.get('load_average_end'))} at the end, limit {QUIET_LOAD:g}): "
+                "every ratio below is marked and must not be published or compared with a "
+                "quiet run's.",
+                "",
+            ]
+        ),
         f"Machine: {m['cpu']}, {m['cpus']} CPUs; Python {m['python']}; numpy {v['numpy']}, "
         f"numba {v.get('numba')} (threading layer {results.get('numba_threading_layer')}), "
         f"scipy {v['scipy']}, torch {v['torch']}, mpe2 {v['mpe2']}, vmas {v['vmas']}. "

@@ -59,3 +59,25 @@ def test_robustness_table_runs_and_names_the_first_loss(tmp_path: Path) -> None:
     summary = table.split("First level at which a protected link is lost")[1]
     (zero_row,) = [line for line in summary.splitlines() if line.startswith("| `zero` |")]
     assert zero_row.count("none up to") == 4
+
+
+def _report_module():
+    sys.path.insert(0, str(SCRIPT.parent))
+    try:
+        import report
+    finally:
+        sys.path.remove(str(SCRIPT.parent))
+    return report
+
+
+@pytest.mark.parametrize(
+    ("start", "end", "quiet"),
+    [(0.3, 0.9, True), (1.0, 0.2, False), (0.2, 1.4, False), (None, 0.2, False)],
+)
+def test_a_loaded_run_is_marked_not_quiet(start: float | None, end: float, quiet: bool) -> None:
+    report = _report_module()
+    results = json.loads((SCRIPT.parent / "results" / "results.json").read_text())
+    results["machine"]["load_average"] = None if start is None else [start, start, start]
+    results["load_average_end"] = [end, end, end]
+    assert report.is_quiet(results) is quiet
+    assert ("**Not a quiet run**" in report.markdown(results)) is (not quiet)
