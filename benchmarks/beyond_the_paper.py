@@ -23,14 +23,13 @@ import numpy as np
 import swarm_env
 from baselines.reproduction.beyond import formation_outcome
 from baselines.reproduction.measures import has_k4, in_band_triangle
+from baselines.reproduction.plan import HELD_OUT_SEEDS  # the seeds the table reports
 
 RESULTS = Path(__file__).parent / "results" / "beyond_the_paper.jsonl"
 TUNING_SEEDS: tuple[int, ...] = tuple(range(1000, 1040))
 """Seeds the ``lattice`` defaults were tuned on, never scored: 1000-1009 for random clusters of
 N = 7, 10, 20, 1000-1002 for N = 50, 1000-1004 for chains and stars of N = 10; the one-sided
 angle term (``one_side``) was checked on 1000-1039 at N = 7 and 10, 1000-1019 at N = 20."""
-HELD_OUT_SEEDS: tuple[int, ...] = tuple(range(5000, 5020))
-"""Seeds the table reports."""
 BUDGET = 3000
 """Steps per run (150 s at the default dt), unless the cell names a longer one."""
 LONG_BUDGET = 12000

@@ -1,11 +1,11 @@
 """Robustness table: controllers under each fault at three levels, on held-out seeds.
 
-For each controller, fault and level (plus the fault-free row), every episode runs through
-``training.evaluate.evaluate`` (which loads the PPO checkpoint of the default rows; every
-controller is scored by :func:`baselines.scoring.score`, the one rollout loop) with that fault as
-an env override, and the table gives the mean ± 95 % CI of the final compactness, the in_G rate,
-the protected links lost and whether the working robots' graph is connected at the end, plus the
-first level at which each controller loses a protected link.
+For each controller, fault and level (plus the fault-free row), every episode is scored by
+:func:`baselines.scoring.score` (the one rollout loop) with that fault as an env override; only a
+checkpoint row (``ppo:PATH``, the default's third) imports ``training`` (and torch) to load it, so
+a table of scripted controllers never does. The table gives the mean ± 95 % CI of the final
+compactness, the in_G rate, the protected links lost and whether the working robots' graph is
+connected at the end, plus the first level at which each controller loses a protected link.
 
     python benchmarks/robustness.py                      # the README's table (~30 min, 2 cores)
     python benchmarks/robustness.py --seeds 2 --levels 1 --max-steps 200 --out /tmp/r  # smoke
@@ -25,8 +25,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from training.args import report_seeds
-from training.evaluate import evaluate
+from baselines import controller_names, make_controller
+from baselines.scoring import ControllerFactory, score, summarise
+from baselines.seeds import report_seeds
+from baselines.tasks import run_tasks
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -45,7 +47,10 @@ FAULT_LEVELS: dict[str, tuple[float, ...]] = {
 COLUMNS = ("compactness", "in_G", "links_lost", "connected", "failed_agents")
 N_AGENTS = 7
 SEED_COUNT = 10
-"""Episodes per row: the first SEED_COUNT held-out report seeds (``training.args.report_seeds``)."""
+"""Episodes per row: the first SEED_COUNT held-out report seeds
+(:func:`baselines.seeds.report_seeds`, which ``swarm-env evaluate`` reports)."""
+CHECKPOINT_SEPARATOR = ":"
+"""A controller spec with it is a checkpoint, ``ALGO:PATH``; without, a scripted controller."""
 
 
 def _label(spec: str) -> str:
@@ -59,27 +64,56 @@ def _cell(summary: dict[str, Any]) -> str:
     return f"{mean:.2f}" if not math.isfinite(ci) else f"{mean:.2f} ± {ci:.2f}"
 
 
+def _factory(spec: str) -> ControllerFactory:
+    """``env -> controller``: a scripted controller by name, or a checkpoint through
+    ``training.evaluate``, imported here and only for one (it loads torch)."""
+    if CHECKPOINT_SEPARATOR in spec:
+        from training.evaluate import controller_factory
+
+        return controller_factory(spec)
+    if spec not in controller_names():
+        raise ValueError(
+            f"unknown controller {spec!r}; use one of {', '.join(controller_names())} or "
+            "ALGO:PATH for a checkpoint"
+        )
+    return lambda env: make_controller(spec, env)
+
+
+def _score_row(
+    spec: str, seeds: list[int], max_steps: int, overrides: dict[str, float], one_thread: bool
+) -> list[dict[str, float]]:
+    """Per-episode metrics of one controller under one fault setting; with ``one_thread`` (a
+    pool of workers) a checkpoint runs a one-thread torch, as ``training.evaluate``'s workers do."""
+    if one_thread and CHECKPOINT_SEPARATOR in spec:
+        import torch
+
+        torch.set_num_threads(1)
+    return score(_factory(spec), N_AGENTS, seeds, max_steps=max_steps, env_overrides=overrides)
+
+
 def run(
     controllers: list[str], seeds: list[int], levels: int, max_steps: int, workers: int
 ) -> dict[str, Any]:
     rows = []
+    specs = list(dict.fromkeys(controllers))
+    for spec in specs:  # named errors (an unknown name, a missing checkpoint) before any episode
+        _factory(spec)
     settings: list[tuple[str, float]] = [("none", 0.0)]
     for fault, values in FAULT_LEVELS.items():
         settings += [(fault, v) for v in values[:levels]]
     for fault, level in settings:
         start = time.perf_counter()
         overrides = {} if fault == "none" else {fault: level}
-        report = evaluate(
-            controllers, n_agents=[N_AGENTS], seeds=seeds, max_steps=max_steps,
-            env_overrides=overrides, plot=False, workers=workers,
-        )
+        jobs = [(spec, seeds, max_steps, overrides, workers > 1) for spec in specs]
+        episodes = dict(zip(specs, run_tasks(_score_row, jobs, workers=workers), strict=True))
         for spec in controllers:
+            summary = summarise(episodes[spec])
             rows.append({
                 "controller": _label(spec),
                 "fault": fault,
                 "level": level,
-                "summary": {m: report.summary[spec][N_AGENTS][m] for m in COLUMNS},
-                "episodes": report.episodes[spec][N_AGENTS],
+                "summary": {m: summary[m] for m in COLUMNS},
+                "episodes": episodes[spec],
             })
         print(f"{fault}={level}: {time.perf_counter() - start:.0f} s", file=sys.stderr)
     return {"n_agents": N_AGENTS, "seeds": seeds, "max_steps": max_steps, "rows": rows}

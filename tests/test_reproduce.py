@@ -11,7 +11,6 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pytest
 
 from baselines.reproduction import plan, report, reproduce, tables
@@ -321,9 +320,13 @@ def test_intervals_by_hand() -> None:
     assert hi == 1.0 and lo == pytest.approx(0.8389, abs=1e-4)
     lo, hi = tables.wilson(0, 10)
     assert lo == 0.0 and hi == pytest.approx(0.2775, abs=1e-4)
-    assert tables.mean_ci(np.array([1.0])) == 0.0
+    # The compactness interval is baselines.scoring.mean_ci's, shown as 0 for a single run.
+    (one,) = tables.aggregate([outcome("lattice", 0, 5.0)])
+    assert one["compactness_ci"] == 0.0
     # t(0.975, 3) = 3.182; sd of 1, 2, 3, 4 = 1.291; sqrt(4) = 2.
-    assert tables.mean_ci(np.array([1.0, 2.0, 3.0, 4.0])) == pytest.approx(2.054, abs=1e-3)
+    four = [outcome("lattice", s, 5.0, compactness=float(s + 1)) for s in range(4)]
+    (row,) = tables.aggregate(four)
+    assert row["compactness_ci"] == pytest.approx(2.054, abs=1e-3)
 
 
 def test_beyond_table_from_recorded_outcomes(tmp_path: Path) -> None:

@@ -9,7 +9,8 @@ Seed plan (every start is drawn from its seed, so disjoint seeds are disjoint ep
   ``eval_seed_offset .. eval_seed_offset + eval_seeds - 1``, by default 10000 .. 10007;
 * the held-out report, the default of ``swarm-env evaluate``: :data:`REPORT_SEED_BASE` ..
   ``REPORT_SEED_BASE + REPORT_SEED_COUNT - 1`` = 20000 .. 20019, never used to train, validate or
-  select a model (:class:`TrainArgs` rejects validation seeds that meet it);
+  select a model (:class:`TrainArgs` rejects validation seeds that meet it); defined in
+  :mod:`baselines.seeds` (no torch, no ``training``) and re-exported here;
 * a count ``--seeds M`` means 0 .. M-1, the seeds of the scripted controllers' reproduction runs:
   disjoint from training and validation, but not held out from the scripted controllers' design.
 """
@@ -33,6 +34,11 @@ from typing import Any
 import numpy as np
 
 from baselines import controller_names
+from baselines.seeds import (  # noqa: F401 (re-exported)
+    REPORT_SEED_BASE,
+    REPORT_SEED_COUNT,
+    report_seeds,
+)
 from swarm_env.cli import KEY_VALUE_SEPARATOR, parse_key_values  # noqa: F401 (re-exported)
 from swarm_env.config import EnvConfig, make_config, make_reward_config
 from swarm_env.scenarios import SCENARIO_NAMES, make_scenario
@@ -50,10 +56,6 @@ TRAIN_SEED_BASE: int = 1_000_000_000
 """Training environments (and behaviour cloning) are seeded from here up, far from every
 evaluation seed (the seed plan is in the module docstring): no training episode starts where an
 evaluation episode does."""
-REPORT_SEED_BASE: int = 20_000
-"""First seed of the held-out evaluation report (the default of ``swarm-env evaluate``)."""
-REPORT_SEED_COUNT: int = 20
-"""Seeds of the held-out report: the learning targets (issue 8) are means over >= 20 seeds."""
 SEED_LIST_SEPARATOR = ","
 _COUNT = re.compile(r"\d+", re.ASCII)
 _SEED_ITEM = re.compile(r"(\d+)(?:-(\d+))?", re.ASCII)
@@ -401,11 +403,6 @@ def _check_rllib_fields(args: TrainArgs) -> None:
             f"backend=rllib does not take {', '.join(bad)}; leave them at their defaults or "
             "train with backend=sb3"
         )
-
-
-def report_seeds() -> list[int]:
-    """The held-out seeds of the evaluation report (:data:`REPORT_SEED_BASE` up)."""
-    return list(range(REPORT_SEED_BASE, REPORT_SEED_BASE + REPORT_SEED_COUNT))
 
 
 def _check_validation_seeds(offset: int, count: int) -> None:

@@ -18,6 +18,7 @@ import numpy as np
 
 from baselines.reproduction.measures import barrier_margin_mm
 from baselines.reproduction.verdict import ClaimResult
+from baselines.scoring import mean_ci
 
 Z_95 = 1.959963984540054
 """Two-sided 95 % normal quantile (Wilson interval of a share)."""
@@ -51,7 +52,7 @@ def aggregate(outcomes: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     rows = []
     for (scenario, n, name, budget, guard, start_filter), runs in groups.items():
         times = [o["converge_time_s"] for o in runs if o["converge_time_s"] is not None]
-        compact = np.array([o["compactness"] for o in runs], dtype=np.float64)
+        compact = mean_ci([o["compactness"] for o in runs])
         margins = [m for m in (_margin_mm(o) for o in runs) if m is not None]
         rows.append(
             {
@@ -67,7 +68,8 @@ def aggregate(outcomes: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
                 "converged": len(times),
                 "converge_time_s": float(np.mean(times)) if times else None,
                 "in_G_ci": wilson(int(sum(o["in_G"] > 0.5 for o in runs)), len(runs)),
-                "compactness_ci": mean_ci(compact),
+                # scoring's half-width is NaN below two runs; this table has always shown 0 there.
+                "compactness_ci": compact["ci"] if compact["n"] >= 2 else 0.0,
                 "links_lost_total": int(sum(o["links_lost"] for o in runs)),
                 "k4_starts": int(sum(bool(o.get("start_clique_of_four")) for o in runs)),
                 "barrier_margin_mm": min(margins) if margins else None,
@@ -83,16 +85,6 @@ def wilson(successes: int, n: int) -> tuple[float, float]:
     centre = (p + z2 / (2 * n)) / (1 + z2 / n)
     half = Z_95 * math.sqrt(p * (1 - p) / n + z2 / (4 * n * n)) / (1 + z2 / n)
     return max(0.0, centre - half), min(1.0, centre + half)
-
-
-def mean_ci(values: np.ndarray) -> float:
-    """Half-width of the 95 % Student-t interval of the mean of ``values`` (0 for one value)."""
-    n = len(values)
-    if n < 2:
-        return 0.0
-    from scipy.stats import t
-
-    return float(t.ppf(0.975, n - 1) * np.std(values, ddof=1) / math.sqrt(n))
 
 
 def _margin_mm(o: dict[str, Any]) -> float | None:
