@@ -13,7 +13,7 @@ from functools import cached_property
 
 import numpy as np
 
-from swarm_env import graph
+from swarm_env import components, graph
 from swarm_env.geometry import (
     NeighborTable,
     Radius,
@@ -350,7 +350,7 @@ def connectivity(
             ``previous`` is the answer and nothing is solved (most steps).
 
     Returns:
-        The :class:`Connectivity`; ``cut`` counts :func:`swarm_env.graph.cut_events`.
+        The :class:`Connectivity`; ``cut`` counts :func:`swarm_env.components.cut_events`.
     """
     n = positions.shape[1]
     unchanged = (
@@ -369,8 +369,8 @@ def connectivity(
         # Relays never move, so the network is the previous step's.
         return Connectivity(
             labels=previous,
-            components=graph.component_count(previous),
-            relays_reachable=graph.relays_reachable(previous, n),
+            components=components.component_count(previous),
+            relays_reachable=components.relays_reachable(previous, n),
             cut=np.zeros(positions.shape[0], np.int64),
         )
     extra = None
@@ -383,18 +383,18 @@ def connectivity(
             edges = graph.node_edges(positions[b], relay_positions[b], relay_ranges, radius)
             rows.append(np.column_stack([np.full(edges.shape[0], b, np.int64), edges]))
         extra = np.concatenate(rows)
-    labels = graph.batch_component_labels(
-        table.ids, table.valid, alive, graph.relay_links(relay_positions, relay_ranges), extra
+    labels = components.batch_component_labels(
+        table.ids, table.valid, alive, components.relay_links(relay_positions, relay_ranges), extra
     )
     cut = (
         np.zeros(positions.shape[0], np.int64)
         if previous is None
-        else graph.cut_events(previous, labels, n)
+        else components.cut_events(previous, labels, n)
     )
     return Connectivity(
         labels=labels,
-        components=graph.component_count(labels),
-        relays_reachable=graph.relays_reachable(labels, n),
+        components=components.component_count(labels),
+        relays_reachable=components.relays_reachable(labels, n),
         cut=cut,
     )
 
@@ -409,7 +409,7 @@ def connectivity_metrics(
         swarm is one network that reaches every relay); ``relays_reachable`` the share of relays
         connected to a working robot (1.0 without relays); ``connectivity_lost`` events since
         reset in which a robot, a group of robots or a reachable relay was cut off from the rest
-        (:func:`swarm_env.graph.cut_events`; a failure that splits the working robots counts).
+        (:func:`swarm_env.components.cut_events`; a failure that splits the working robots counts).
     """
     return {
         "components": network.components,

@@ -137,7 +137,7 @@ def links_lost_term(protected_lost_per_robot: np.ndarray) -> np.ndarray:
 
 
 def connectivity_lost_term(events: np.ndarray, n_agents: int) -> np.ndarray:
-    """(B, N) minus each step's connectivity-loss events (:func:`swarm_env.graph.cut_events`),
+    """(B, N) minus each step's connectivity-loss events (:func:`swarm_env.components.cut_events`),
     split evenly over the N robots (``EnvConfig.protect="connectivity"``).
 
     A cut is the network's, not one link's: which robot could have kept it is not known to any of

@@ -12,6 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
+from swarm_env import components as net
 from swarm_env import graph
 
 FLOAT_EPS = float(np.finfo(np.float64).eps)
@@ -551,13 +552,13 @@ def labels_of(
     linked = np.zeros((1, n_relays, n_relays), bool)
     for a, b in relay_pairs:
         linked[0, a, b] = linked[0, b, a] = True
-    return graph.batch_component_labels(ids, valid, alive, linked)[0]
+    return net.batch_component_labels(ids, valid, alive, linked)[0]
 
 
 def labels_of_k(rows: list[list[int]], k: int) -> np.ndarray:
     """Labels of one copy without relays, every robot working, ``k`` slots per robot."""
     ids, valid = slot_table(rows, k)
-    return graph.batch_component_labels(
+    return net.batch_component_labels(
         ids, valid, np.ones((1, len(rows)), bool), np.zeros((1, 0, 0), bool)
     )[0]
 
@@ -565,11 +566,11 @@ def labels_of_k(rows: list[list[int]], k: int) -> np.ndarray:
 def test_relay_links_follow_the_stronger_radio() -> None:
     # Case 1: base (5 m) and operator (1.75 m) 6.68 m apart are not linked; 4.9 m apart they are.
     np.testing.assert_array_equal(
-        graph.relay_links(CASE1_RELAYS[None], CASE1_RANGES)[0], np.zeros((2, 2), bool)
+        net.relay_links(CASE1_RELAYS[None], CASE1_RANGES)[0], np.zeros((2, 2), bool)
     )
     near = np.array([[[0.0, 0.0], [4.9, 0.0]]])
     np.testing.assert_array_equal(
-        graph.relay_links(near, CASE1_RANGES)[0], [[False, True], [True, False]]
+        net.relay_links(near, CASE1_RANGES)[0], [[False, True], [True, False]]
     )
 
 
@@ -577,15 +578,15 @@ def test_labels_are_the_smallest_node_of_each_component() -> None:
     # Path 0-1-2, robot 3 alone, relay 4 heard by robot 2: two components {0, 1, 2, 4}, {3}.
     labels = labels_of([[1], [0, 2], [1, 4], []], n_relays=1)
     np.testing.assert_array_equal(labels, [0, 0, 0, 3, 0])
-    assert graph.component_count(labels[None])[0] == 2
-    assert graph.relays_reachable(labels[None], 4)[0] == 1.0
+    assert net.component_count(labels[None])[0] == 2
+    assert net.relays_reachable(labels[None], 4)[0] == 1.0
 
 
 def test_a_failed_robot_relays_nothing() -> None:
     # The same path with robot 1 failed: {0}, {2, relay 4}, {3}; robot 1 is in no component.
     labels = labels_of([[1], [0, 2], [1, 4], []], n_relays=1, working=[True, False, True, True])
-    np.testing.assert_array_equal(labels, [0, graph.NOT_IN_NETWORK, 2, 3, 2])
-    assert graph.component_count(labels[None])[0] == 3
+    np.testing.assert_array_equal(labels, [0, net.NOT_IN_NETWORK, 2, 3, 2])
+    assert net.component_count(labels[None])[0] == 3
 
 
 def test_a_link_listed_by_one_end_only_still_joins() -> None:
@@ -596,17 +597,17 @@ def test_relays_linked_only_to_each_other_are_not_reachable() -> None:
     # Robots 0-1; relays 2 and 3 hear each other but no robot: 2 components, no relay reached.
     labels = labels_of([[1], [0]], n_relays=2, relay_pairs=((0, 1),))
     np.testing.assert_array_equal(labels, [0, 0, 2, 2])
-    assert graph.component_count(labels[None])[0] == 2
-    assert graph.relays_reachable(labels[None], 2)[0] == 0.0
+    assert net.component_count(labels[None])[0] == 2
+    assert net.relays_reachable(labels[None], 2)[0] == 0.0
     # One of the two relays heard by robot 1: both are reached (through each other).
     labels = labels_of([[1], [0, 2]], n_relays=2, relay_pairs=((0, 1),))
-    assert graph.relays_reachable(labels[None], 2)[0] == 1.0
+    assert net.relays_reachable(labels[None], 2)[0] == 1.0
 
 
 def test_relays_reachable_is_a_share_and_vacuous_without_relays() -> None:
     labels = labels_of([[1, 2], [0]], n_relays=2)  # relay 2 heard, relay 3 not
-    assert graph.relays_reachable(labels[None], 2)[0] == 0.5
-    assert graph.relays_reachable(labels_of([[1], [0]])[None], 2)[0] == 1.0
+    assert net.relays_reachable(labels[None], 2)[0] == 0.5
+    assert net.relays_reachable(labels_of([[1], [0]])[None], 2)[0] == 1.0
 
 
 def test_labels_of_a_long_chain_in_any_numbering() -> None:
@@ -625,9 +626,9 @@ def test_copies_are_solved_independently_and_extra_edges_join() -> None:
     ids[1, 1, 0], ids[1, 2, 0] = 2, 1  # copy 1: 1-2, 0 alone
     alive = np.ones((2, 3), bool)
     no_relays = np.zeros((2, 0, 0), bool)
-    labels = graph.batch_component_labels(ids, ids >= 0, alive, no_relays)
+    labels = net.batch_component_labels(ids, ids >= 0, alive, no_relays)
     np.testing.assert_array_equal(labels, [[0, 0, 2], [0, 1, 1]])
-    joined = graph.batch_component_labels(
+    joined = net.batch_component_labels(
         ids, ids >= 0, alive, no_relays, extra_edges=np.array([[1, 0, 2]])
     )
     np.testing.assert_array_equal(joined, [[0, 0, 2], [0, 0, 0]])
@@ -656,8 +657,8 @@ def test_labels_match_the_components_of_node_edges(
         if b < n:
             rows[b].append(a)
     ids, valid = slot_table(rows, k=max(1, n + r))
-    labels = graph.batch_component_labels(
-        ids, valid, working[None], graph.relay_links(relays[None], ranges)
+    labels = net.batch_component_labels(
+        ids, valid, working[None], net.relay_links(relays[None], ranges)
     )[0]
     keep = np.concatenate([working, np.ones(r, bool)])
     kept = edges[keep[edges[:, 0]] & keep[edges[:, 1]]]
@@ -665,42 +666,42 @@ def test_labels_match_the_components_of_node_edges(
     smallest = {}
     for node, label in enumerate(oracle.tolist()):
         smallest.setdefault(label, node)
-    want = [smallest[label] if keep[i] else graph.NOT_IN_NETWORK for i, label in enumerate(oracle)]
+    want = [smallest[label] if keep[i] else net.NOT_IN_NETWORK for i, label in enumerate(oracle)]
     np.testing.assert_array_equal(labels, want)
 
 
 def test_cut_events_count_the_pieces_cut_off() -> None:
     one = np.array([[0, 0, 0, 0]])
     # Nothing changes, or two components merge: no event.
-    assert graph.cut_events(one, one, 4)[0] == 0
-    assert graph.cut_events(np.array([[0, 0, 2, 2]]), one, 4)[0] == 0
+    assert net.cut_events(one, one, 4)[0] == 0
+    assert net.cut_events(np.array([[0, 0, 2, 2]]), one, 4)[0] == 0
     # Robot 3 cut off: one event; split in three: two events.
-    assert graph.cut_events(one, np.array([[0, 0, 0, 3]]), 4)[0] == 1
-    assert graph.cut_events(one, np.array([[0, 0, 2, 3]]), 4)[0] == 2
+    assert net.cut_events(one, np.array([[0, 0, 0, 3]]), 4)[0] == 1
+    assert net.cut_events(one, np.array([[0, 0, 2, 3]]), 4)[0] == 2
     # Two components each split once in the same step: two events.
-    assert graph.cut_events(np.array([[0, 0, 2, 2]]), np.array([[0, 1, 2, 3]]), 4)[0] == 2
+    assert net.cut_events(np.array([[0, 0, 2, 2]]), np.array([[0, 1, 2, 3]]), 4)[0] == 2
 
 
 def test_cut_events_follow_reachable_relays_only() -> None:
     # Robots 0-2, relays 3 and 4 (nodes >= 3). Relay 4 reached, then lost: one event.
-    assert graph.cut_events(np.array([[0, 0, 0, 3, 0]]), np.array([[0, 0, 0, 3, 4]]), 3)[0] == 1
+    assert net.cut_events(np.array([[0, 0, 0, 3, 0]]), np.array([[0, 0, 0, 3, 4]]), 3)[0] == 1
     # A relay that was never reached is not followed, whatever becomes of it.
-    assert graph.cut_events(np.array([[0, 0, 0, 3, 3]]), np.array([[0, 0, 0, 3, 4]]), 3)[0] == 0
+    assert net.cut_events(np.array([[0, 0, 0, 3, 3]]), np.array([[0, 0, 0, 3, 4]]), 3)[0] == 0
 
 
 def test_cut_events_leave_out_failed_robots_but_count_the_split_they_cause() -> None:
-    failed = graph.NOT_IN_NETWORK
+    failed = net.NOT_IN_NETWORK
     # Robot 1 of the path 0-1-2 fails: 0 and 2 are cut apart (one event), 1 itself counts none.
-    assert graph.cut_events(np.array([[0, 0, 0]]), np.array([[0, failed, 2]]), 3)[0] == 1
+    assert net.cut_events(np.array([[0, 0, 0]]), np.array([[0, failed, 2]]), 3)[0] == 1
     # A leaf fails: the rest stays together, no event.
-    assert graph.cut_events(np.array([[0, 0, 0]]), np.array([[0, 0, failed]]), 3)[0] == 0
+    assert net.cut_events(np.array([[0, 0, 0]]), np.array([[0, 0, failed]]), 3)[0] == 0
 
 
 def test_batched_connectivity_errors_name_the_argument() -> None:
     ids, valid = slot_table([[1], [0]], k=2)
     with pytest.raises(ValueError, match="working must have shape"):
-        graph.batch_component_labels(ids, valid, np.ones((1, 3), bool), np.zeros((1, 0, 0)))
+        net.batch_component_labels(ids, valid, np.ones((1, 3), bool), np.zeros((1, 0, 0)))
     with pytest.raises(ValueError, match="ids must index nodes"):
-        graph.batch_component_labels(ids + 5, valid, np.ones((1, 2), bool), np.zeros((1, 0, 0)))
+        net.batch_component_labels(ids + 5, valid, np.ones((1, 2), bool), np.zeros((1, 0, 0)))
     with pytest.raises(ValueError, match="previous and labels"):
-        graph.cut_events(np.zeros((1, 3)), np.zeros((1, 4)), 3)
+        net.cut_events(np.zeros((1, 3)), np.zeros((1, 4)), 3)
