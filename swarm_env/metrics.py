@@ -345,52 +345,60 @@ def connectivity(
         alive: (B, N) bool, the robots that have not failed (a failed robot relays nothing).
         previous: (B, N + R) labels of the previous step, or None at reset.
         previous_ids: (B, N, K) the previous step's neighbour ids, with ``previous_alive``
-            (B, N): when every robot's set of neighbours, the working robots and hence the
-            network are unchanged and no table is full (so none overflowed, now or then),
-            ``previous`` is the answer and nothing is solved (most steps).
+            (B, N): a copy whose robots keep their sets of neighbours, whose working robots
+            are unchanged and whose tables are not full (so none overflowed, now or then)
+            keeps its ``previous`` labels; only the other copies are solved (none, most steps).
 
     Returns:
         The :class:`Connectivity`; ``cut`` counts :func:`swarm_env.components.cut_events`.
     """
-    n = positions.shape[1]
-    unchanged = (
-        previous is not None and previous_ids is not None and previous_alive is not None
-        # Slots fill closest first: an empty last slot everywhere means no table is full.
-        and not table.valid[..., -1].any()
-        and np.array_equal(alive, previous_alive)
-        # Slots are sorted by distance, so compare each robot's set of neighbours, not the
-        # order; the same order (most steps) is the same set without sorting.
-        and (
-            np.array_equal(table.ids, previous_ids)
-            or np.array_equal(np.sort(table.ids, axis=-1), np.sort(previous_ids, axis=-1))
-        )
-    )
-    if unchanged:
-        # Relays never move, so the network is the previous step's.
+    n, batch = positions.shape[1], positions.shape[0]
+    if previous is None or previous_ids is None or previous_alive is None:
+        solve = np.arange(batch)
+    else:
+        # A copy's network is unchanged when its working robots are, no table is full (slots
+        # fill closest first, so an empty last slot means none overflowed, now or then) and
+        # every robot keeps its set of neighbours. Slots are sorted by distance: the same order
+        # (most copies) is the same set without sorting; the others compare sorted.
+        kept = (alive == previous_alive).all(axis=-1) & ~table.valid[..., -1].any(axis=-1)
+        same = (table.ids == previous_ids).all(axis=(1, 2))
+        check = np.flatnonzero(kept & ~same)
+        if check.size:
+            same[check] = (
+                np.sort(table.ids[check], axis=-1) == np.sort(previous_ids[check], axis=-1)
+            ).all(axis=(1, 2))
+        solve = np.flatnonzero(~(kept & same))
+    if previous is not None and solve.size == 0:
+        # Relays never move, so the network is the previous step's (most steps).
         return Connectivity(
             labels=previous,
             components=components.component_count(previous),
             relays_reachable=components.relays_reachable(previous, n),
-            cut=np.zeros(positions.shape[0], np.int64),
+            cut=np.zeros(batch, np.int64),
         )
+    # Copies are independent (one block each of a block-diagonal graph): solve the changed ones.
     extra = None
-    overflowing = np.flatnonzero(table.overflow.any(axis=-1))
+    overflowing = solve[table.overflow[solve].any(axis=-1)]
     if overflowing.size:
         # Rare (squeezed starts): the few copies whose tables are incomplete, one by one.
         rows = []
-        for b in overflowing.tolist():
+        for k, b in zip(np.searchsorted(solve, overflowing).tolist(), overflowing.tolist(),
+                        strict=True):
             radius = d2 if np.ndim(d2) == 0 else d2[b]
             edges = graph.node_edges(positions[b], relay_positions[b], relay_ranges, radius)
-            rows.append(np.column_stack([np.full(edges.shape[0], b, np.int64), edges]))
+            rows.append(np.column_stack([np.full(edges.shape[0], k, np.int64), edges]))
         extra = np.concatenate(rows)
-    labels = components.batch_component_labels(
-        table.ids, table.valid, alive, components.relay_links(relay_positions, relay_ranges), extra
+    solved = components.batch_component_labels(
+        table.ids[solve], table.valid[solve], alive[solve],
+        components.relay_links(relay_positions[solve], relay_ranges), extra,
     )
-    cut = (
-        np.zeros(positions.shape[0], np.int64)
-        if previous is None
-        else components.cut_events(previous, labels, n)
-    )
+    cut = np.zeros(batch, np.int64)
+    if previous is None:
+        labels = solved
+    else:
+        labels = previous.copy()
+        labels[solve] = solved
+        cut[solve] = components.cut_events(previous[solve], solved, n)
     return Connectivity(
         labels=labels,
         components=components.component_count(labels),

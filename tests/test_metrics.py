@@ -795,3 +795,30 @@ def test_a_reordered_table_is_the_same_network_and_a_new_link_is_not() -> None:
                          previous_ids=lonely, previous_alive=np.ones((1, 3), bool))
     np.testing.assert_array_equal(joined.labels, [[0, 0, 0]])
     assert (joined.components[0], joined.cut[0]) == (1, 0)
+
+
+def test_only_the_copies_that_changed_are_solved_and_the_rest_keep_their_labels() -> None:
+    from swarm_env.metrics import connectivity
+
+    # Copy 0 keeps its network; copy 1's robot 2 walks off (a cut); copy 2 reorders its slots
+    # only. The partial solve must give exactly what solving every copy does.
+    before = np.array([
+        [[0.0, 0.0], [1.0, 0.0], [0.5, 0.8]],
+        [[0.0, 0.0], [1.0, 0.0], [0.5, 0.8]],
+        [[0.0, 0.0], [1.0, 0.0], [0.5, 0.8]],
+    ])
+    after = before.copy()
+    after[0] += 0.01
+    after[1, 2] = [0.5, 3.0]
+    after[2, 2] = [0.45, 0.75]
+    relays, ranges = np.zeros((3, 0, 2)), np.zeros(0)
+    working = np.ones((3, 3), bool)
+    old_table = neighbor_table(before, relays, ranges, D2, 8)
+    old = connectivity(old_table, before, relays, ranges, D2, working)
+    table = neighbor_table(after, relays, ranges, D2, 8)
+    partial = connectivity(table, after, relays, ranges, D2, working, previous=old.labels,
+                           previous_ids=old_table.ids, previous_alive=working)
+    full = connectivity(table, after, relays, ranges, D2, working)
+    np.testing.assert_array_equal(partial.labels, full.labels)
+    np.testing.assert_array_equal(partial.components, [1, 2, 1])
+    np.testing.assert_array_equal(partial.cut, [0, 1, 0])
