@@ -119,19 +119,11 @@ class Constants:
     bound: int  # a(N), max_unit_pairs
 
 
-_CONSTANTS: dict[int, tuple[Any, Constants]] = {}
-_CONSTANTS_SIZE = 64
-
-
 def constants(
     config: EnvConfig, layout: ObservationLayout, relay_ranges: np.ndarray, n_agents: int
 ) -> Constants | None:
     """The kernel's :class:`Constants` of a spec, None when it does not :func:`support
-    <supports>` the configuration (cached by the layout object's identity)."""
-    key = id(layout)
-    hit = _CONSTANTS.get(key)
-    if hit is not None and hit[0][0] is layout and hit[0][1] is config:
-        return hit[1]
+    <supports>` the configuration. Built once per spec (``Spec.kernel_constants`` keeps it)."""
     if not supports(config):
         return None
     d1, d2, eta, tol = config.d1, config.d2, config.eta, config.switch_tol
@@ -145,17 +137,13 @@ def constants(
     names = TWO_HOP_FIELDS if layout.kind == "two_hop" else LOCAL_FIELDS
     if tuple(layout.slices) != names:
         raise RuntimeError(f"observation layout {tuple(layout.slices)} is not the kernel's {names}")
-    out: Constants | None = Constants(
+    return Constants(
         params=params,
         relay_r2=np.asarray(relay_ranges, float) ** 2,
         offsets=np.array([layout.slices[name].start for name in names], np.int64),
         two_hop=layout.kind == "two_hop",
         bound=max_unit_pairs(n_agents),
     )
-    if len(_CONSTANTS) >= _CONSTANTS_SIZE:
-        _CONSTANTS.clear()
-    _CONSTANTS[key] = ((layout, config), out)
-    return out
 
 
 @dataclass(frozen=True)
