@@ -43,7 +43,7 @@ import numpy as np
 
 from baselines.dispersion import MIN_BETA
 from baselines.lattice import LatticeController
-from baselines.protocol import ObsView, positive, read_view, register
+from baselines.protocol import ObsView, positive, read_view, register, slot_kinds
 from swarm_env.config import EnvConfig
 from swarm_env.links import CONFINED, DISPERSING, NEW
 from swarm_env.observations import ObservationLayout
@@ -202,9 +202,7 @@ class ConnectedLatticeController(LatticeController):
         v = self.view_velocities(self.held_view(view))
         if not self.hold_relay_links:
             return v
-        relay = (self.layout.get(obs, "nbr_valid") > 0.5) & (
-            self.layout.get(obs, "nbr_is_relay") > 0.5
-        )
+        _, relay = slot_kinds(self.layout, obs)
         return hold_relays(v, view.nbr_rel, relay, self.config.dt)
 
     def params(self) -> dict[str, object]:

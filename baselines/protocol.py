@@ -135,14 +135,16 @@ class ObsView(NeighbourView):
     hop_my_phase: np.ndarray  # (N, K, K) int8 phase of this robot's link i-k (NONE if none)
 
 
-def _robot_slots(layout: ObservationLayout, obs: np.ndarray) -> np.ndarray:
-    get = layout.get
-    return (get(obs, "nbr_valid") > 0.5) & ~(get(obs, "nbr_is_relay") > 0.5)
+def slot_kinds(layout: ObservationLayout, obs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(robot, relay): (..., K) bool masks of the neighbour slots holding a robot or a relay."""
+    valid = layout.get(obs, "nbr_valid") > 0.5
+    relay = layout.get(obs, "nbr_is_relay") > 0.5
+    return valid & ~relay, valid & relay
 
 
 def read_neighbours(layout: ObservationLayout, obs: np.ndarray) -> NeighbourView:
     """Decode stacked observations (N, layout.size) of any kind into a :class:`NeighbourView`."""
-    nbr_robot = _robot_slots(layout, obs)
+    nbr_robot, _ = slot_kinds(layout, obs)
     return NeighbourView(
         nbr_rel=layout.get(obs, "nbr_rel_pos").astype(np.float64),
         nbr_robot=nbr_robot,

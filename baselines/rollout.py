@@ -31,7 +31,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.protocol import decode_phase
+from baselines.protocol import decode_phase, slot_kinds
 from swarm_env.links import CONFINED, DISPERSING, NEW, NONE
 
 DEFAULT_CONVERGENCE_WINDOW: int = 20
@@ -78,7 +78,7 @@ class Rollout:
 def link_phase_summary(obs: Mapping[str, np.ndarray], layout: Any) -> tuple[bool, float, float]:
     """From the observations only: (no DISPERSING/NEW robot link, min and max CONFINED length)."""
     stacked = np.stack([np.asarray(o) for o in obs.values()])
-    robot = (layout.get(stacked, "nbr_valid") > 0.5) & ~(layout.get(stacked, "nbr_is_relay") > 0.5)
+    robot, _ = slot_kinds(layout, stacked)
     phase = np.where(robot, decode_phase(layout.get(stacked, "nbr_phase")), 0)
     settled = not np.isin(phase, (DISPERSING, NEW)).any()
     confined = phase == CONFINED
