@@ -200,3 +200,19 @@ def test_a_zero_budget_with_bc_ships_the_clone(tmp_path: Path) -> None:
     assert all((a[k] == b[k]).all() for k in a)
     with pytest.raises(ValueError, match="total_timesteps"):
         _tiny_args(tmp_path / "x", total_timesteps=0)
+
+
+def test_imitation_loss_weights_small_expert_actions_up() -> None:
+    from training.bc import action_weights, imitation_loss
+
+    labels = torch.tensor([[0.0, 0.0], [0.6, 0.8]])
+    # (1 + s) / (|a*| + s) with s = 0.02: 1.02 / 0.02 at rest, 1.02 / 1.02 at a unit action.
+    assert torch.allclose(action_weights(labels, 0.02), torch.tensor([51.0, 1.0]))
+    actions = torch.tensor([[0.1, 0.0], [0.6, 0.5]])  # squared errors 0.01 and 0.09
+    assert math.isclose(float(imitation_loss(actions, labels)), 0.05, rel_tol=1e-6)
+    weighted = (51.0 * 0.01 + 1.0 * 0.09) / 52.0
+    assert math.isclose(float(imitation_loss(actions, labels, 0.02)), weighted, rel_tol=1e-6)
+    with pytest.raises(ValueError, match="scale must be > 0"):
+        action_weights(labels, 0.0)
+    with pytest.raises(ValueError, match="bc_small_action_scale must be >= 0"):
+        _tiny_args(Path("unused"), bc_small_action_scale=-0.1)

@@ -169,6 +169,10 @@ class TrainArgs:
     """Passes over the aggregated data per round."""
     bc_learning_rate: float = 1e-3
     """Adam learning rate of behaviour cloning."""
+    bc_small_action_scale: float = 0.0
+    """Weight behaviour cloning's squared error by (1 + s) / (|expert action| + s) with this s
+    (normalised units; training.bc.action_weights), so the clone is accurate where the expert
+    barely moves and the formation settles; 0 is the plain squared error."""
     bc_value: bool = True
     """Also fit the critic to the discounted returns of the last round (PPO only)."""
     imitation_weight: float = 0.0
@@ -294,6 +298,10 @@ class TrainArgs:
             raise ValueError("imitation_weight needs algo='ppo' (it acts after each rollout)")
         if self.bc_noise < 0:
             raise ValueError(f"bc_noise must be >= 0, got {self.bc_noise!r}")
+        if not self.bc_small_action_scale >= 0:
+            raise ValueError(
+                f"bc_small_action_scale must be >= 0, got {self.bc_small_action_scale!r}"
+            )
         if self.curriculum:
             robots = self.n_envs * self.curriculum[0]
             bad = [n for n in self.curriculum if robots % n]

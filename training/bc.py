@@ -122,6 +122,32 @@ def collect(
     )
 
 
+def action_weights(labels: torch.Tensor, scale: float) -> torch.Tensor:
+    """Per-sample weights ``(1 + scale) / (|a*| + scale)`` of the regression on labels ``a*``.
+
+    A plain squared error is ruled by the large actions of dispersion and the barrier; the
+    near-zero actions of an almost settled formation cost it nothing, so a clone's small
+    residuals there (a few 0.01 normalised units) add up to a collective drift that keeps the
+    swarm from settling. These weights are 1 at a unit action and ``(1 + scale) / scale`` at
+    zero: the error allowed at equilibrium shrinks by the square root of that.
+    """
+    if not scale > 0.0:
+        raise ValueError(f"scale must be > 0, got {scale!r}")
+    return (1.0 + scale) / (torch.linalg.vector_norm(labels, dim=-1) + scale)
+
+
+def imitation_loss(
+    actions: torch.Tensor, labels: torch.Tensor, small_action_scale: float = 0.0
+) -> torch.Tensor:
+    """Squared error of (M, 2) ``actions`` to ``labels``: the mean, or the
+    :func:`action_weights`-weighted mean when ``small_action_scale`` > 0."""
+    err = ((actions - labels) ** 2).sum(dim=-1)
+    if small_action_scale == 0.0:
+        return err.mean()
+    w = action_weights(labels, small_action_scale)
+    return (w * err).sum() / w.sum()
+
+
 def mean_action(policy: Any, obs: torch.Tensor) -> torch.Tensor:
     """The policy's deterministic action before clipping (PPO: Gaussian mean; SAC: tanh mean)."""
     if hasattr(policy, "actor"):
@@ -201,6 +227,7 @@ def warm_start(
     seed: int = 0,
     logger: Logger | None = None,
     critic_n_max: int | None = None,
+    small_action_scale: float = 0.0,
 ) -> dict[str, float]:
     """Clone ``expert_name`` into ``model.policy`` in place (see the module docstring).
 
@@ -220,6 +247,8 @@ def warm_start(
         logger: SB3 logger to record ``bc/*`` into.
         critic_n_max: the adapter's ``n_max`` for a policy with a centralised critic
             (:mod:`training.critic`), whose observations carry the team view; None otherwise.
+        small_action_scale: weight the regression towards small expert actions
+            (:func:`action_weights`); 0 is the plain squared error.
 
     Returns:
         ``bc/action_mse`` (last round, last epoch), ``bc/expert_agreement_mse`` (the policy's
@@ -238,7 +267,7 @@ def warm_start(
         return np.clip(out.numpy(), -1.0, 1.0)
 
     def action_loss(x: torch.Tensor, y: torch.Tensor) -> torch.Tensor:
-        return ((mean_action(policy, x) - y) ** 2).sum(dim=-1).mean()
+        return imitation_loss(mean_action(policy, x), y, small_action_scale)
 
     data: list[Dataset] = []
     stats: dict[str, float] = {}

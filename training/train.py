@@ -403,6 +403,7 @@ def train(args: TrainArgs) -> Path:
             seed=_env_seed(args, 0, 0) + BC_SEED_OFFSET,
             logger=model.logger,
             critic_n_max=venv.unwrapped.n_max if args.critic == "team" else None,
+            small_action_scale=args.bc_small_action_scale,
         )
         bc_stats["bc/wall_s"] = time.perf_counter() - bc_started
         if args.algo == "ppo":
