@@ -18,7 +18,8 @@ parts, damping and safeguard) with three changes, each checkable from the two-ho
    held as well (item 2) and is what a frustrated cluster has (measured: seed 20002 at N = 7
    reaches G only with it). A released link exerts
    no pull and no barrier (only gamma's capped push below ``d1``, so the pair cannot collide),
-   and the safeguard ignores it.
+   and the safeguard ignores it. A failed neighbour (``failure_rate``; :mod:`baselines.lattice`,
+   item 5) is never a witness: the working robots' network leaves it out.
 2. **Every other link is held**, NEW links included: the safeguard keeps each end's step below
    half the link's margin to ``d2`` (to the band's edge for a CONFINED link inside the band).
    Since ``calm < strained`` and DISPERSING links are never released, a witness link is never
@@ -43,7 +44,7 @@ import numpy as np
 
 from baselines.dispersion import MIN_BETA
 from baselines.lattice import LatticeController
-from baselines.protocol import ObsView, positive, read_view, register, slot_kinds
+from baselines.protocol import ObsView, positive, register, slot_kinds
 from swarm_env.config import EnvConfig
 from swarm_env.links import CONFINED, DISPERSING, NEW
 from swarm_env.observations import ObservationLayout
@@ -184,22 +185,33 @@ class ConnectedLatticeController(LatticeController):
         no_spring = push - self.k_dispersing * np.minimum(x, 0.0)
         return np.where(phase == RELEASED, no_spring, coefficient)
 
-    def margins(self, view: ObsView) -> np.ndarray:
+    def margins(self, view: ObsView, reach: np.ndarray | float | None = None) -> np.ndarray:
         """(N,) smallest margin (m) of each robot's held links: to the band's edge for a
-        CONFINED link inside the band, to ``d2`` for every other robot link; released links
-        and relays have none (inf)."""
+        CONFINED link inside the band, to the link's reach (``d2`` when ``reach`` is None) for
+        every other robot link, a failed neighbour's included; released links and relays have
+        none (inf)."""
         c = self.config
+        reach = c.d2 if reach is None else reach
         r = np.linalg.norm(view.nbr_rel, axis=-1)
         band = np.minimum(r - (c.d1 - c.eta), (c.d1 + c.eta) - r)
         held = view.nbr_robot & (view.nbr_phase != RELEASED)
         in_band = (view.nbr_phase == CONFINED) & (band > 0.0)
-        margin = np.where(in_band, band, c.d2 - r)
+        margin = np.where(in_band, band, reach - r)
         return np.where(held, margin, np.inf).min(axis=-1, initial=np.inf)
 
+    def held_links(self, obs: np.ndarray) -> np.ndarray:
+        """(N, K) bool: the robot links this step does not release (the reach guard's)."""
+        view, _ = self.read(obs)
+        return view.nbr_robot & (self.held_view(view).nbr_phase != RELEASED)
+
     def velocities(self, obs: np.ndarray) -> np.ndarray:
-        """(N, 2) velocities (m/s): the lattice law on the held links, relay links held if asked."""
-        view = read_view(self.layout, obs)
-        v = self.view_velocities(self.held_view(view))
+        """(N, 2) velocities (m/s): the lattice law on the held links, relay links held if asked.
+
+        A failed neighbour (marked by :meth:`baselines.lattice.LatticeController.read`) is never
+        a witness: its links are no part of the working robots' network.
+        """
+        view, reach = self.read(obs)
+        v = self.view_velocities(self.held_view(view), reach)
         if not self.hold_relay_links:
             return v
         _, relay = slot_kinds(self.layout, obs)

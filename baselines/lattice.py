@@ -65,6 +65,22 @@ Per robot ``i``, with ``q_ij = q_j - q_i`` over its robot neighbour slots ``j``:
    beyond ``d1 + switch_tol``, is not visible as protected in the two-hop observation; the only
    such link in the paper, Case 2's A2-A3 at 1.044 m, is CONFINED two steps in.)
 
+5. Closing the network round a failed robot (``EnvConfig.failure_rate > 0`` only): a failed
+   robot stops and stays in the world, sensed by its neighbours, and sends no one-hop report,
+   so its slot reads a robot with an empty report (:func:`baselines.protocol.
+   silent_neighbours`). The working robots' network leaves it out, so a failed robot that joined
+   two parts of the swarm cuts it in two. Its working neighbours treat the link as
+   :data:`FAILED`: no psi, no angle triplets, and a spring ``k_failed (beta / rho**2 - 1)`` to
+   the gather distance ``rho = gather d1`` (:data:`DEFAULT_FAILED_GATHER`), under half the
+   smallest reach, so that the robots gathered round a failed one all see each other and the
+   network closes again round it. The spring pushes back below rho (no collision with the
+   static robot), and the safeguard keeps the link inside its reach (margin to the reach, as a
+   DISPERSING link's) and every other link as before.
+
+Reach: with per-robot radii (``EnvConfig.d2_spread > 0``) the observation carries each link's
+reach ``min(r_i, r_j)`` (``nbr_reach``), and the margins to ``d2`` above are margins to it
+(:func:`baselines.protocol.decode_reach`; ``d2`` itself without the field).
+
 Finally a deadband: a robot whose velocity is below ``deadband`` (m/s) stays still, so residual
 forces below the loop's convergence threshold do not keep a settled formation creeping.
 
@@ -75,6 +91,7 @@ seeds recorded in ``docs/beyond_the_paper.md`` and scored on disjoint held-out s
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -93,7 +110,15 @@ from baselines.dispersion import (
 )
 from baselines.extended import adjacent, centre_triplets, reaction_velocity
 from baselines.potentials import dgamma_dbeta, dpsi_dbeta
-from baselines.protocol import ObservationController, ObsView, positive, read_view, register
+from baselines.protocol import (
+    ObservationController,
+    ObsView,
+    decode_reach,
+    positive,
+    read_view,
+    register,
+    silent_neighbours,
+)
 from baselines.sequential import DEFAULT_LAMBDA, sequential_gate
 from swarm_env.config import EnvConfig
 from swarm_env.geometry import TARGET_ANGLE
@@ -117,6 +142,15 @@ DEFAULT_SAFETY: float = 0.1
 """Fraction of each link's half margin the safeguard keeps in reserve (dimensionless)."""
 DEFAULT_DEADBAND: float = 2.0e-4
 """Speed (m/s) below which a robot does not move; below the env's ``convergence_speed``."""
+FAILED: int = -2
+"""The controller's own phase code (not an env phase) of a link to a failed robot (item 5)."""
+DEFAULT_FAILED_GATHER: float = 0.45
+"""Distance to a failed neighbour that its working neighbours gather to, as a fraction of d1:
+under half the smallest reach a draw of ``d2_spread`` <= 0.1 gives (0.99 m), so every robot
+gathered round one failed robot is within reach of every other (item 5)."""
+DEFAULT_K_FAILED: float = 0.1
+"""Spring (1/s per unit of ``beta / rho**2 - 1``) pulling a robot to the gather distance rho of
+a failed neighbour: 0.8 m/s (saturated) at d1, 9 cm/s at 0.6 m."""
 STIFFNESS_STEP: float = 1.0e-6
 """Relative step of the central difference that measures ``dc/dbeta`` (dimensionless)."""
 
@@ -200,6 +234,10 @@ class LatticeController(ObservationController):
         damping: apply the stiffness damping ``D_i`` (item 3).
         one_side: an end whose nearer adjacent triplet about a centre is closing drops the
             farther one beyond :func:`far_side_max` (item 2).
+        close_failed: gather round failed neighbours (item 5); acts only under
+            ``failure_rate > 0``.
+        gather: gather distance to a failed neighbour, a fraction of d1 in (0, 1).
+        k_failed: spring to the gather distance (1/s).
     """
 
     needs_two_hop = True
@@ -223,6 +261,9 @@ class LatticeController(ObservationController):
         safeguard: bool = True,
         damping: bool = True,
         one_side: bool = True,
+        close_failed: bool = True,
+        gather: float = DEFAULT_FAILED_GATHER,
+        k_failed: float = DEFAULT_K_FAILED,
     ) -> None:
         super().__init__(layout, config)
         self.alpha = positive("alpha", alpha)
@@ -248,10 +289,22 @@ class LatticeController(ObservationController):
         self.safeguard = bool(safeguard)
         self.damping = bool(damping)
         self.one_side = bool(one_side)
+        self.close_failed = bool(close_failed)
+        self.gather = positive("gather", gather)
+        if not self.gather < 1.0:
+            raise ValueError(f"gather must lie in (0, 1) (a fraction of d1), got {gather!r}")
+        self.k_failed = positive("k_failed", k_failed)
         # chi = K (theta - pi/3) with K decaying over ``width`` peaks at pi/3 + width.
         self.closing = TARGET_ANGLE + (DEFAULT_WIDTH if width is None else float(width))
 
     def _coefficient(self, beta: np.ndarray, phase: np.ndarray) -> np.ndarray:
+        c = self.config
+        rho_sq = (self.gather * c.d1) ** 2
+        # To a failed neighbour: a spring to rho both ways (item 5).
+        to_failed = self.k_failed * (np.maximum(beta, MIN_BETA) / rho_sq - 1.0)
+        return np.where(phase == FAILED, to_failed, self._law_coefficient(beta, phase))
+
+    def _law_coefficient(self, beta: np.ndarray, phase: np.ndarray) -> np.ndarray:
         c = self.config
         return pair_coefficient(
             beta,
@@ -275,7 +328,8 @@ class LatticeController(ObservationController):
         dc = (self._coefficient(beta + h, phase) - self._coefficient(beta - h, phase)) / (2 * h)
         # d(2 c r)/dr = 2 c + 2 r dc/dbeta 2 r.
         stiffness = np.abs(2.0 * coeff + 4.0 * beta * dc)
-        return velocity, np.where(phase > 0, stiffness, 0.0).sum(axis=-1)
+        counted = (phase > 0) | (phase == FAILED)
+        return velocity, np.where(counted, stiffness, 0.0).sum(axis=-1)
 
     def angle_velocity(self, view: ObsView) -> np.ndarray:
         """(N, 2) unweighted angle part: adjacent triplets as ends, plus the centre's reaction."""
@@ -289,24 +343,39 @@ class LatticeController(ObservationController):
         # The centre takes minus the force on its ends, for the same triplets the ends act on.
         return ends + reaction_velocity(view, self.gain, (theta, active))
 
-    def margins(self, view: ObsView) -> np.ndarray:
-        """(N,) smallest margin (m) of each robot's CONFINED and DISPERSING links (inf: none)."""
+    def margins(self, view: ObsView, reach: np.ndarray | float | None = None) -> np.ndarray:
+        """(N,) smallest margin (m) of each robot's CONFINED, DISPERSING and FAILED links (inf:
+        none); ``reach`` is each slot's link reach (m), ``d2`` when None."""
         c = self.config
+        reach = c.d2 if reach is None else reach
         r = np.linalg.norm(view.nbr_rel, axis=-1)
         confined = np.minimum(r - (c.d1 - c.eta), (c.d1 + c.eta) - r)
+        to_reach = (view.nbr_phase == DISPERSING) | (view.nbr_phase == FAILED)
         margin = np.where(
             view.nbr_phase == CONFINED,
             confined,
-            np.where(view.nbr_phase == DISPERSING, c.d2 - r, np.inf),
+            np.where(to_reach, reach - r, np.inf),
         )
         return margin.min(axis=-1, initial=np.inf)
 
+    def read(self, obs: np.ndarray) -> tuple[ObsView, np.ndarray]:
+        """The decoded two-hop view, links to failed neighbours marked :data:`FAILED` (item 5,
+        under ``failure_rate > 0``), and (N, K) each slot's reach (m)."""
+        view = read_view(self.layout, obs)
+        if self.close_failed and self.config.failure_rate > 0:
+            failed = silent_neighbours(self.layout, obs)
+            view = replace(view, nbr_phase=np.where(failed, np.int8(FAILED), view.nbr_phase))
+        return view, decode_reach(self.layout, obs, self.config)
+
     def velocities(self, obs: np.ndarray) -> np.ndarray:
         """(N, 2) velocities (m/s) from stacked two-hop observations."""
-        return self.view_velocities(read_view(self.layout, obs))
+        return self.view_velocities(*self.read(obs))
 
-    def view_velocities(self, view: ObsView) -> np.ndarray:
-        """(N, 2) velocities (m/s) of the decoded observation ``view`` (items 1-4)."""
+    def view_velocities(
+        self, view: ObsView, reach: np.ndarray | float | None = None
+    ) -> np.ndarray:
+        """(N, 2) velocities (m/s) of the decoded observation ``view`` (items 1-5); ``reach``
+        is each slot's link reach (m), ``d2`` when None."""
         pair, stiffness = self.pair_velocity(view)
         v = self.alpha * pair + self.lam * self.angle_velocity(view)
         dt, vmax = self.config.dt, self.config.max_speed
@@ -316,7 +385,7 @@ class LatticeController(ObservationController):
         if self.safeguard:
             # The env moves a robot by dt min(|v|, max_speed) (direction-preserving saturation):
             # cap that speed itself, so the saturation cannot undo the safeguard.
-            allowed = (1.0 - self.safety) * np.maximum(self.margins(view), 0.0) / (2.0 * dt)
+            allowed = (1.0 - self.safety) * np.maximum(self.margins(view, reach), 0.0) / (2.0 * dt)
             capped = np.minimum(np.minimum(speed, vmax), allowed)
             v = v * np.where(speed > capped, capped / np.maximum(speed, 1e-300), 1.0)[:, None]
             speed = np.minimum(speed, capped)
@@ -338,4 +407,7 @@ class LatticeController(ObservationController):
             "safeguard": self.safeguard,
             "damping": self.damping,
             "one_side": self.one_side,
+            "close_failed": self.close_failed,
+            "gather": self.gather,
+            "k_failed": self.k_failed,
         }

@@ -17,6 +17,12 @@ action with :func:`velocities_to_actions`: divide by ``max_speed`` and scale any
 above 1 back to norm 1. That saturation keeps the commanded direction (the env's own clip is per
 component, which would bend the vector); the env then moves each robot by at most
 ``max_speed * dt`` per step.
+
+Per-robot radii (``EnvConfig.d2_spread > 0``): the layout then carries each slot's link reach
+``min(r_i, r_j)`` (``nbr_reach``), :func:`decode_reach` is its one decoder (``config.d2`` without
+the field), and :meth:`ObservationController.act` passes every scripted law's velocities through
+:func:`guard_reach`, so no held link grows past its own reach whatever the law's barrier assumes.
+Without the field nothing changes.
 """
 
 from __future__ import annotations
@@ -32,7 +38,7 @@ import numpy as np
 
 from swarm_env import links
 from swarm_env.config import EnvConfig
-from swarm_env.observations import PHASES, ObservationLayout
+from swarm_env.observations import PHASES, REACH_FIELD, ObservationLayout
 
 BUILTIN_MODULES: tuple[str, ...] = (
     "baselines.simple",
@@ -140,6 +146,93 @@ def slot_kinds(layout: ObservationLayout, obs: np.ndarray) -> tuple[np.ndarray, 
     valid = layout.get(obs, "nbr_valid") > 0.5
     relay = layout.get(obs, "nbr_is_relay") > 0.5
     return valid & ~relay, valid & relay
+
+
+MIN_DISTANCE: float = 1e-12
+"""Guards a division by a distance or a speed that may be zero."""
+
+
+REACH_RESERVE: float = 0.005
+"""Distance (m) that :func:`guard_reach` keeps each held link below its reach: it covers the
+second-order growth of a link whose two ends both move sideways by ``max_speed * dt`` in a step
+(0.2 mm at the defaults) and the float32 rounding of the observation, with room to spare."""
+
+
+def unreported_reach(config: EnvConfig) -> float:
+    """Reach (m) a robot assumes for a link whose partner's radius it has not heard (a lost
+    report, a failed robot): the smallest radius a draw can give, ``d2 * (1 - d2_spread)``."""
+    return config.d2 * (1.0 - config.d2_spread)
+
+
+def decode_reach(layout: ObservationLayout, obs: np.ndarray, config: EnvConfig) -> np.ndarray:
+    """(..., K) float64 reach (m) of each neighbour slot's link, the one decoder of it.
+
+    With the layout's ``nbr_reach`` field (``EnvConfig.d2_spread > 0``) its entries, a robot slot
+    that reads 0 (its report did not arrive) taking :func:`unreported_reach`; without it, the
+    shared sensing radius ``config.d2`` in every slot (relay slots included: the laws do not
+    steer relay links by their range). The laws' barrier margins and :func:`guard_reach` read it
+    in place of ``config.d2``.
+    """
+    robot, _ = slot_kinds(layout, obs)
+    if REACH_FIELD not in layout.slices:
+        return np.full(robot.shape, float(config.d2))
+    reach = layout.get(obs, REACH_FIELD).astype(np.float64)
+    return np.where(robot & (reach <= 0.0), unreported_reach(config), reach)
+
+
+def guard_reach(
+    velocity: np.ndarray,
+    rel: np.ndarray,
+    held: np.ndarray,
+    reach: np.ndarray,
+    dt: float,
+    reserve: float = REACH_RESERVE,
+) -> np.ndarray:
+    """``velocity`` bent so that no held link grows past ``reach - reserve`` in the step ``dt``.
+
+    Each end of a link may lengthen it by at most half its margin ``reach - reserve - r`` per
+    step, so the two ends together keep it inside whatever the other does (both run the guard).
+    Per held slot, an outward radial component above that share is removed (the rest of the
+    velocity kept); a robot that still exceeds some share after the pass (two links pulling
+    opposite ways) has its velocity scaled down until none does. Scaling a velocity down keeps
+    the bound, so the actions' saturation cannot undo it.
+
+    Args:
+        velocity: (N, 2) velocities (m/s).
+        rel: (N, K, 2) relative positions of the neighbour slots (m).
+        held: (N, K) bool, the slot's link must be kept.
+        reach: (N, K) reach of each slot's link (m) (:func:`decode_reach`).
+        dt: the env step (s).
+        reserve: distance kept below the reach (m).
+    """
+    v = np.array(velocity, dtype=np.float64)
+    r = np.linalg.norm(rel, axis=-1)
+    unit = rel / np.maximum(r, MIN_DISTANCE)[..., None]  # (N, K, 2) towards the neighbour
+    allowed = np.maximum(reach - reserve - r, 0.0) / (2.0 * dt)  # (N, K) outward speed (m/s)
+    for s in range(rel.shape[1]):
+        outward = -np.einsum("nd,nd->n", v, unit[:, s])
+        excess = np.where(held[:, s], outward - allowed[:, s], 0.0)
+        v += np.maximum(excess, 0.0)[:, None] * unit[:, s]
+    outward = -np.einsum("nd,nkd->nk", v, unit)
+    over = held & (outward > allowed)
+    scale = np.where(over, allowed / np.maximum(outward, MIN_DISTANCE), 1.0).min(
+        axis=-1, initial=1.0
+    )
+    return v * scale[:, None]
+
+
+def silent_neighbours(layout: ObservationLayout, obs: np.ndarray) -> np.ndarray:
+    """(..., K) bool: robot slots whose one-hop report is empty this step.
+
+    A working robot always reports something (it lists the robot observing it, the link being
+    symmetric), so an empty report means a failed robot (``EnvConfig.failure_rate``: it stays in
+    the world, sensed, and sends nothing) or a report lost this step (``message_loss``). Read from
+    ``hop_valid`` in a two-hop layout, ``nbr_degree`` in a local one.
+    """
+    robot, _ = slot_kinds(layout, obs)
+    if layout.kind == TWO_HOP_KIND:
+        return robot & ~(layout.get(obs, "hop_valid") > 0.5).any(axis=-1)
+    return robot & ~(layout.get(obs, "nbr_degree") > 0.5)
 
 
 def read_neighbours(layout: ObservationLayout, obs: np.ndarray) -> NeighbourView:
@@ -279,6 +372,12 @@ class ObservationController(ArrayController):
     needs_two_hop: bool = False
     """Whether the controller reads the two-hop fields (``nbr_pair_*``, ``hop_*``); those that do
     not work on every observation kind."""
+    guards_reach: bool = True
+    """Whether :meth:`act` keeps the :meth:`held_links` inside their reach by
+    :func:`guard_reach` when the layout carries each link's reach (``nbr_reach``, under
+    ``EnvConfig.d2_spread > 0``): the laws' own barriers are built on the shared ``d2`` and psi's
+    band edge ``d1 + eta``, which a pair of smaller radii does not reach. Without the field the
+    guard is off and the laws are exactly as written."""
 
     def __init__(self, layout: ObservationLayout, config: EnvConfig) -> None:
         if not isinstance(layout, ObservationLayout):
@@ -300,8 +399,25 @@ class ObservationController(ArrayController):
         """(N, 2) velocities (m/s) from stacked observations (N, layout.size)."""
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """(N, 2) float32 actions: :meth:`velocities` saturated by :func:`velocities_to_actions`."""
-        return velocities_to_actions(self.velocities(obs), self.config.max_speed)
+        """(N, 2) float32 actions: :meth:`velocities` (through :func:`guard_reach` where the
+        layout carries the reach, :attr:`guards_reach`) saturated by
+        :func:`velocities_to_actions`."""
+        v = self.velocities(obs)
+        if self.guards_reach and REACH_FIELD in self.layout.slices:
+            v = guard_reach(
+                v,
+                self.layout.get(obs, "nbr_rel_pos").astype(np.float64),
+                self.held_links(obs),
+                decode_reach(self.layout, obs, self.config),
+                self.config.dt,
+            )
+        return velocities_to_actions(v, self.config.max_speed)
+
+    def held_links(self, obs: np.ndarray) -> np.ndarray:
+        """(N, K) bool: the links :func:`guard_reach` keeps, every robot link by default (a law
+        that lets some go, ``lattice-connect``, narrows it)."""
+        robot, _ = slot_kinds(self.layout, obs)
+        return robot
 
     def __repr__(self) -> str:
         params = ", ".join(f"{k}={v!r}" for k, v in self.params().items())

@@ -13,6 +13,8 @@ from swarm_env.observations import ObservationLayout
 class ZeroController(ObservationController):
     """Zero velocity for every robot: the floor any controller must beat."""
 
+    guards_reach = False
+
     def velocities(self, obs: np.ndarray) -> np.ndarray:
         """(N, 2) zeros."""
         return np.zeros((obs.shape[0], 2))
@@ -23,13 +25,16 @@ class RandomController(ObservationController):
     """Velocities drawn uniformly on the disk of radius ``max_speed``, independently per robot.
 
     The only randomness is a ``np.random.Generator`` created here and reseeded by
-    :meth:`reset`; ``seed`` in the constructor seeds the first episode.
+    :meth:`reset`; ``seed`` in the constructor seeds the first episode. Unguarded (no
+    :func:`baselines.protocol.guard_reach`): it is the reference of chance.
 
     Args:
         layout: the env's observation layout.
         config: the env's configuration (``max_speed``).
         seed: seed of the generator until the next :meth:`reset`.
     """
+
+    guards_reach = False
 
     def __init__(
         self, layout: ObservationLayout, config: EnvConfig, *, seed: int | None = None

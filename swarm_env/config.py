@@ -221,7 +221,9 @@ class EnvConfig:
     """Fault: robot i's sensing radius is drawn at reset as ``d2 * (1 + d2_spread * u_i)`` with
     u_i uniform on [-1, 1] (the paper's "agents with varying radii", Section 7); a robot link
     needs both robots in range, so it exists when ``|q_ij| <= min(r_i, r_j)`` (sensing is
-    symmetric by that rule: the weaker robot decides). In [0, 1); 0 turns it off."""
+    symmetric by that rule: the weaker robot decides). Each robot's radius travels in its one-hop
+    report, so the observation gains ``nbr_reach`` (each slot's ``min(r_i, r_j)``, laid out last)
+    and the scripted laws guard each pair's own reach. In [0, 1); 0 turns it off."""
     failure_rate: float = 0.0
     """Fault: failures per robot per second (1/s). Each step a working robot fails with
     probability ``1 - exp(-failure_rate * dt)``; it stops, its last step reports it terminated

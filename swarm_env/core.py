@@ -6,9 +6,10 @@ The ParallelEnv (B = 1) and the batch engine both run :func:`reset` and :func:`s
     -> lost links -> observe -> measure (metrics) -> reward -> terminal
 
 and each stage is a function here or in its own module, computed once per step and passed on.
-Those numpy stages are the reference; without faults, :func:`reset` and :func:`step` run them as
-one compiled call instead (:mod:`swarm_env.kernels`, :func:`compiled`), which gives the same
-state and outcome (``tests/test_kernels.py``). What they read of the configuration, the
+Those numpy stages are the reference; without faults, the barrier guard or the connectivity task
+(:func:`swarm_env.kernels.supports`), :func:`reset` and :func:`step` run them as one compiled call
+instead (:mod:`swarm_env.kernels`, :func:`compiled`), which gives the same state and outcome
+(``tests/test_kernels.py``). What they read of the configuration, the
 :class:`~swarm_env.spec.Spec`, is built once by :mod:`swarm_env.spec` (re-exported here).
 """
 
@@ -23,7 +24,15 @@ from swarm_env import faults, kernels, links
 from swarm_env.config import PROTECT_CONNECTIVITY, EnvConfig
 from swarm_env.dynamics import guard_step, integrate
 from swarm_env.faults import StepFaults
-from swarm_env.geometry import HopTable, NeighborTable, Radius, Triplets, central_triplets, two_hop
+from swarm_env.geometry import (
+    HopTable,
+    NeighborTable,
+    Radius,
+    Triplets,
+    central_triplets,
+    slot_reach,
+    two_hop,
+)
 from swarm_env.metrics import (
     Band,
     Connectivity,
@@ -200,16 +209,20 @@ def sense(
 
 
 def observe(
-    layout: ObservationLayout, sensed: Sensed, out: np.ndarray | None = None
+    layout: ObservationLayout,
+    sensed: Sensed,
+    out: np.ndarray | None = None,
+    reach: np.ndarray | None = None,
 ) -> np.ndarray:
-    """(B, N, D) float32 observations of the layout's kind, written into ``out`` when given."""
+    """(B, N, D) float32 observations of the layout's kind, written into ``out`` when given;
+    ``reach`` (:func:`swarm_env.geometry.slot_reach`) fills the layout's ``nbr_reach``."""
     if layout.kind == "two_hop":
         return build_observations(
-            layout, sensed.table, sensed.phase, sensed.triplets, sensed.hop, out=out
+            layout, sensed.table, sensed.phase, sensed.triplets, sensed.hop, out=out, reach=reach
         )
     return build_local_observations(
         layout, sensed.table, sensed.phase, sensed.protected, sensed.triplets,
-        sensed.band.link, sensed.band.triangles_per_robot, out=out,
+        sensed.band.link, sensed.band.triangles_per_robot, out=out, reach=reach,
     )
 
 
@@ -222,7 +235,8 @@ def observe_with_faults(
 ) -> np.ndarray:
     """:func:`observe` through the faults (:mod:`swarm_env.faults`): each robot's measurements
     carry its noise (angles measured from the noisy vectors), and the reports of lost messages
-    and of failed robots read empty."""
+    and of failed robots read empty (a neighbour's radius is in its report: its ``nbr_reach``
+    entry too)."""
     noise = None if draws is None else draws.noise
     if noise is not None:
         table = sensed.table
@@ -236,7 +250,11 @@ def observe_with_faults(
                 state.radius(spec.config),
             )
         sensed = replace(sensed, table=seen, triplets=triplets, hop=hop)
-    obs = observe(spec.layout, sensed, out)
+    reach = None
+    if spec.layout.per_robot_reach:
+        table = sensed.table
+        reach = slot_reach(table.ids, table.valid, state.radius(spec.config), spec.relay_ranges)
+    obs = observe(spec.layout, sensed, out, reach)
     silent = faults.silent_slots(
         sensed.table.ids, sensed.table.robot, state.alive, None if draws is None else draws.lost
     )

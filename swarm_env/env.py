@@ -72,13 +72,19 @@ class CompactFormationEnv(ParallelEnv):
     | ``hop_theta`` | (K, K) | signed ``theta_ijk`` measured at j, CCW positive (rad) |
     | ``hop_phase`` | (K, K, 3) | one-hot phase of link j-k |
     | ``hop_my_phase`` | (K, K, 3) | one-hot phase of this robot's own link to k |
+    | ``nbr_reach`` | (K,) | link reach ``min(r_i, r_j)`` (m); under ``d2_spread > 0`` only |
 
     The ``hop_*`` fields are one communication hop: what each robot neighbour measures of its own
     neighbourhood (relays report nothing). ``observation="local"`` (96 floats at K = 8, sized for
     learners) keeps ``nbr_rel_pos``, ``nbr_valid``, ``nbr_is_relay`` and ``nbr_phase`` and adds
     per slot ``nbr_protected`` (the link is protected, see Metrics), ``nbr_shared`` (this robot's
     robot neighbours that neighbour s is linked to) and what neighbour s reports of itself:
-    ``nbr_degree``, ``nbr_band_links`` and ``nbr_band_triangles``. Link phases are the per-link
+    ``nbr_degree``, ``nbr_band_links`` and ``nbr_band_triangles`` (and ``nbr_reach`` last, under
+    ``d2_spread > 0``). ``nbr_reach`` is laid out last; robot j's radius travels in its one-hop
+    report, so j's entry reads 0 when that report is lost or j has failed, and a relay's entry is
+    its range. Without per-robot radii every link's reach is ``d2`` and the layout has no
+    ``nbr_reach``, so the default sizes (1144 and 96 floats at K = 8) and the compiled kernel's
+    layout are unchanged. Link phases are the per-link
     memory of the paper's hybrid controller (the switching instants t*_ij, t**_ij of Section 3.2;
     triplet (i, j, k) has passed t*_ijk when links j-i and j-k are both CONFINED); the
     environment keeps it as state so every policy acts on its observation alone. Empty entries

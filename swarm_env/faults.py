@@ -15,10 +15,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from swarm_env.config import EnvConfig
-from swarm_env.observations import ObservationLayout
+from swarm_env.observations import REACH_FIELD, ObservationLayout
 
 REPORTED_FIELDS: dict[str, tuple[str, ...]] = {
     "two_hop": (
+        REACH_FIELD,
         "nbr_pair_linked",
         "nbr_pair_phase",
         "hop_rel_pos",
@@ -30,10 +31,14 @@ REPORTED_FIELDS: dict[str, tuple[str, ...]] = {
         "hop_phase",
         "hop_my_phase",
     ),
-    "local": ("nbr_shared", "nbr_degree", "nbr_band_links", "nbr_band_triangles"),
+    "local": (
+        "nbr_shared", "nbr_degree", "nbr_band_links", "nbr_band_triangles", REACH_FIELD,
+    ),
 }
 """Per observation kind, the fields whose row s is what the neighbour in slot s reports (its
-one-hop message): they read empty when that report is lost or the neighbour has failed."""
+one-hop message): they read empty when that report is lost or the neighbour has failed. The
+neighbour's radius is in its report, so :data:`~swarm_env.observations.REACH_FIELD` (where the
+layout has it) reads 0 then too."""
 
 
 @dataclass(frozen=True)
@@ -123,6 +128,8 @@ def drop_reports(layout: ObservationLayout, obs: np.ndarray, silent: np.ndarray)
     batch, n, _ = obs.shape
     k = layout.max_neighbors
     for name in REPORTED_FIELDS[layout.kind]:
+        if name not in layout.slices:
+            continue
         block = obs[..., layout.slices[name]].reshape(batch, n, k, -1)
         block[silent] = 0.0
 

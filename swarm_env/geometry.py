@@ -42,6 +42,32 @@ def pair_radius_sq(d2: Radius, b: np.ndarray, i: np.ndarray, j: np.ndarray) -> f
     return r * r
 
 
+def slot_reach(
+    ids: np.ndarray, valid: np.ndarray, radius: Radius, relay_ranges: np.ndarray
+) -> np.ndarray:
+    """(B, N, K) reach (m) of the link to each neighbour slot: the pair's ``min(r_i, r_j)`` for a
+    robot (``d2`` for a shared radius), the relay's own range for a relay (the rule of
+    :func:`neighbor_table`), 0 for an empty slot.
+
+    Args:
+        ids: (B, N, K) neighbour node ids (robots ``0 .. N-1``, then relays).
+        valid: (B, N, K) bool, the slot holds a neighbour.
+        radius: the robots' sensing radius (:data:`Radius`).
+        relay_ranges: (R,) relay ranges (m).
+    """
+    batch, n = ids.shape[:2]
+    r = np.broadcast_to(np.asarray(radius, float), (batch, n))
+    nodes = np.concatenate(
+        [r, np.broadcast_to(np.asarray(relay_ranges, float), (batch, len(relay_ranges)))], axis=1
+    )
+    column = np.where(valid, ids, 0)
+    other = np.take_along_axis(nodes, column.reshape(batch, -1), axis=1).reshape(ids.shape)
+    # A relay's range alone decides its link; a robot pair needs both in range.
+    is_robot = valid & (ids < n)
+    own = np.broadcast_to(r[:, :, None], ids.shape)
+    return np.where(valid, np.where(is_robot, np.minimum(own, other), other), 0.0)
+
+
 def angle_error(theta: np.ndarray) -> np.ndarray:
     """| |theta| - pi/3 | (rad), the compactness error of a triplet."""
     return np.abs(np.abs(theta) - TARGET_ANGLE)

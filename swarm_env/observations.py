@@ -19,6 +19,10 @@ from swarm_env.geometry import HopTable, NeighborTable, Triplets
 
 PHASES: tuple[int, ...] = (links.DISPERSING, links.CONFINED, links.NEW)
 """Link phases in the order of the one-hot columns of ``nbr_phase`` and ``hop_phase``."""
+REACH_FIELD: str = "nbr_reach"
+"""The field of each slot's link reach (m), laid out last and only when the robots' sensing radii
+differ (``EnvConfig.d2_spread > 0``): the default layout, the compiled kernel's and the shipped
+checkpoints', does not have it."""
 
 
 @dataclass(frozen=True)
@@ -112,11 +116,17 @@ class ObservationLayout(FieldLayout):
         max_neighbors: slots K.
         position_bound: bound (m) on any relative position component: the largest link range.
         kind: one of :data:`OBSERVATION_KINDS`.
+        per_robot_reach: append :data:`REACH_FIELD` (``nbr_reach``, (K,)): the reach of each
+            slot's link, ``min(r_i, r_j)`` for a robot (each robot's radius travels in its
+            one-hop report, so the entry reads 0 when that report is lost or the robot has
+            failed), the relay's range for a relay, 0 for an empty slot. Set when the radii are
+            drawn per robot (``EnvConfig.d2_spread > 0``); every other field keeps its offset.
     """
 
     max_neighbors: int
     position_bound: float
     kind: str = "two_hop"
+    per_robot_reach: bool = False
 
     def __post_init__(self) -> None:
         if self.kind not in OBSERVATION_KINDS:
@@ -125,7 +135,17 @@ class ObservationLayout(FieldLayout):
 
     @cached_property
     def fields(self) -> tuple[Field, ...]:
-        """The fields, in storage order."""
+        """The fields, in storage order (:data:`REACH_FIELD` last, when laid out)."""
+        reach = (
+            (Field(REACH_FIELD, (self.max_neighbors,), 0.0, self.position_bound,
+                   "reach of the link to slot s (m): min(r_i, r_j), a relay's range; 0 if "
+                   "empty or unreported"),)
+            if self.per_robot_reach
+            else ()
+        )
+        return self._kind_fields() + reach
+
+    def _kind_fields(self) -> tuple[Field, ...]:
         k, p, n_ph = self.max_neighbors, self.position_bound, len(PHASES)
         if self.kind == "local":
             pairs = k * (k - 1) / 2
@@ -184,6 +204,19 @@ def _check_out(out: np.ndarray | None, expected: tuple[int, ...]) -> None:
         raise ValueError(f"out must be a C-contiguous float32 array of shape {expected}, got {got}")
 
 
+def _check_reach(layout: ObservationLayout, reach: np.ndarray | None) -> None:
+    if layout.per_robot_reach and reach is None:
+        raise ValueError(
+            f"this layout has the {REACH_FIELD!r} field (per-robot radii, d2_spread > 0): pass "
+            "reach=swarm_env.geometry.slot_reach(...)"
+        )
+    if reach is not None and not layout.per_robot_reach:
+        raise ValueError(
+            f"reach was given, but this layout has no {REACH_FIELD!r} field (build it with "
+            "per_robot_reach=True)"
+        )
+
+
 def build_local_observations(
     layout: ObservationLayout,
     table: NeighborTable,
@@ -194,6 +227,7 @@ def build_local_observations(
     band_triangles: np.ndarray,
     *,
     out: np.ndarray | None = None,
+    reach: np.ndarray | None = None,
 ) -> np.ndarray:
     """Every robot's ``local`` observation (:data:`swarm_env.config.OBSERVATION_KINDS`).
 
@@ -209,9 +243,12 @@ def build_local_observations(
         band_link: (B, N, K) bool, the slot's link lies in the band.
         band_triangles: (B, N) in-band triangles of each robot.
         out: optional (B, N, layout.size) float32 array to write into.
+        reach: (B, N, K) link reach of each slot (m, :func:`swarm_env.geometry.slot_reach`);
+            needed exactly when the layout has :data:`REACH_FIELD`.
     """
     batch, n, k = table.ids.shape
     _check_out(out, (batch, n, layout.size))
+    _check_reach(layout, reach)
     robot = table.robot
     # Each robot's summaries, gathered by its neighbours (zeros for relays and empty slots).
     own = np.stack(
@@ -231,6 +268,7 @@ def build_local_observations(
         "nbr_degree": told[..., 0],
         "nbr_band_links": told[..., 1],
         "nbr_band_triangles": told[..., 2],
+        REACH_FIELD: reach,
     }
     if out is None:
         out = np.empty((batch, n, layout.size), dtype=np.float32)
@@ -247,6 +285,7 @@ def build_observations(
     hop: HopTable,
     *,
     out: np.ndarray | None = None,
+    reach: np.ndarray | None = None,
 ) -> np.ndarray:
     """Every robot's observation.
 
@@ -258,6 +297,8 @@ def build_observations(
         hop: the 2-hop table.
         out: optional C-contiguous (B, N, layout.size) float32 array to write into (every entry
             is overwritten); a new array when ``None``.
+        reach: (B, N, K) link reach of each slot (m, :func:`swarm_env.geometry.slot_reach`);
+            needed exactly when the layout has :data:`REACH_FIELD`.
 
     Returns:
         (B, N, layout.size) float32: ``out`` when given.
@@ -265,6 +306,7 @@ def build_observations(
     batch, n, k = table.ids.shape
     expected = (batch, n, layout.size)
     _check_out(out, expected)
+    _check_reach(layout, reach)
     rows = batch * n
     n_ph = len(PHASES)
     # Each robot's own fields as float32 rows plus a zero sentinel row: the nbr_* fields are a
@@ -305,6 +347,7 @@ def build_observations(
         "hop_my_phase": lambda lo, hi: by_slot.take(
             first[lo:hi] + hop.my_slot.reshape(rows, k, k)[lo:hi], axis=0
         ),
+        REACH_FIELD: lambda lo, hi: np.reshape(reach, (rows, k))[lo:hi],
     }
     if out is None:
         out = np.empty(expected, dtype=np.float32)

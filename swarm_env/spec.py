@@ -91,7 +91,12 @@ def make_layout(config: EnvConfig, relay_ranges: np.ndarray) -> ObservationLayou
     """The observation layout for a configuration and its relays."""
     bound = max([config.max_d2, *np.asarray(relay_ranges, float).tolist()])
     return ObservationLayout(
-        max_neighbors=config.max_neighbors, position_bound=bound, kind=config.observation
+        max_neighbors=config.max_neighbors,
+        position_bound=bound,
+        kind=config.observation,
+        # Only drawn radii add the field: the default layout (the kernel's, the checkpoints')
+        # keeps its size, and d2 alone gives every reach otherwise.
+        per_robot_reach=config.d2_spread > 0,
     )
 
 

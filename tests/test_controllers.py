@@ -22,9 +22,12 @@ from baselines import potentials as pot
 from baselines.bishop import BishopController
 from baselines.extended import adjacent
 from baselines.protocol import (
+    REACH_RESERVE,
     Controller,
     controller_names,
     decode_phase,
+    decode_reach,
+    guard_reach,
     make_controller,
     read_neighbours,
     read_view,
@@ -32,6 +35,8 @@ from baselines.protocol import (
 )
 from baselines.rollout import rollout
 from baselines.sequential import SequentialController
+from swarm_env import core
+from swarm_env.faults import StepFaults
 from swarm_env.links import CONFINED, DISPERSING, NEW, NONE
 
 EXPECTED_NAMES = {
@@ -586,3 +591,116 @@ def test_env_loop_matches_a_fine_integration_of_the_law_on_case_3() -> None:
     np.testing.assert_allclose(_sides(fine), _sides(run.final_positions), atol=CROSS_SHAPE_TOL)
     np.testing.assert_allclose(_sides(fine), D1, atol=CROSS_SHAPE_TOL)
     np.testing.assert_allclose(fine, run.final_positions, atol=CROSS_POSITION_TOL)
+
+
+# -- per-robot reach (EnvConfig.d2_spread) -------------------------------------------------------
+def _run_core(config, positions, radii, name: str, steps: int, failing=None):
+    """Run controller ``name`` on the core stages from ``positions`` with the given radii;
+    ``failing`` (N,) bool fails those robots at the first step. Returns the final state and
+    outcome."""
+    spec = core.make_spec(config)
+    pos = np.asarray(positions, float)[None]
+    state, out = core.reset(
+        spec, pos, np.zeros((1, 0, 2)), radii=None if radii is None else np.asarray(radii)[None]
+    )
+    controller = make_controller(name, SimpleNamespace(layout=spec.layout, config=config))
+    controller.reset(0)
+    n = pos.shape[1]
+    for step in range(steps):
+        live = np.flatnonzero(state.alive[0])
+        actions = controller({str(i): out.obs[0, i] for i in live})
+        stacked = np.zeros((1, n, 2))
+        for i in live:
+            stacked[0, i] = actions[str(i)]
+        draws = None
+        if failing is not None and step == 0:
+            draws = StepFaults(failing=np.asarray(failing)[None], noise=None, lost=None)
+        state, out = core.step(spec, state, stacked, draws=draws)
+    return state, out
+
+
+def test_decode_reach_reads_the_field_or_d2() -> None:
+    env = swarm_env.parallel_env(scenario="random_cluster", n_agents=5, d2_spread=0.1)
+    obs, _ = env.reset(seed=1)
+    stacked = np.stack([obs[a] for a in env.agents])
+    reach = decode_reach(env.layout, stacked, env.config)
+    assert np.array_equal(reach, env.layout.get(stacked, "nbr_reach").astype(np.float64))
+    # An unreported robot slot takes the smallest radius a draw can give.
+    silent = stacked.copy()
+    env.layout.get(silent, "nbr_reach")[...] = 0.0  # a view into the copy
+    robot = env.layout.get(stacked, "nbr_valid") > 0.5
+    want = np.where(robot, 1.1 * 0.9, 0.0)
+    assert np.allclose(decode_reach(env.layout, silent, env.config), want)
+    plain = swarm_env.parallel_env(scenario="random_cluster", n_agents=5)
+    obs, _ = plain.reset(seed=1)
+    stacked = np.stack([obs[a] for a in plain.agents])
+    assert (decode_reach(plain.layout, stacked, plain.config) == plain.config.d2).all()
+
+
+def test_guard_reach_bounds_each_ends_share_of_the_margin() -> None:
+    dt, reach = 0.05, 1.15
+    # Neighbour 1 m ahead (+x): each end may lengthen the link by (1.15 - 0.005 - 1) / 2 a step.
+    rel = np.array([[[1.0, 0.0], [0.0, 0.0]]])
+    held = np.array([[True, False]])
+    share = (reach - REACH_RESERVE - 1.0) / (2 * dt)  # 1.45 m/s
+    away = np.array([[-3.0, 0.5]])
+    guarded = guard_reach(away, rel, held, np.array([[reach, 0.0]]), dt)
+    assert guarded[0] == pytest.approx([-share, 0.5])  # outward part cut, the sideways one kept
+    towards = np.array([[0.2, 0.1]])
+    assert np.array_equal(guard_reach(towards, rel, held, np.array([[reach, 0.0]]), dt), towards)
+    # Two held links pulling opposite ways, both at their reach: the robot stays still.
+    rel = np.array([[[1.0, 0.0], [-1.0, 0.0]]])
+    stuck = guard_reach(np.array([[0.1, 0.0]]), rel, np.ones((1, 2), bool),
+                        np.full((1, 2), 1.0 + REACH_RESERVE), dt)
+    assert stuck[0] == pytest.approx([0.0, 0.0])
+
+
+REACH_PAIR_M = 1.101
+"""A link held at reset beyond d2 = 1.1 m, inside its pair's reach (issue 20, item 4)."""
+
+
+@pytest.mark.parametrize("name", ["lattice", "extended", "sequential", "dispersion"])
+def test_a_link_held_at_reset_inside_its_reach_is_kept(name: str) -> None:
+    # Robot 2 sits between 0 and 1, close to both: its dispersion pushes them apart, so every
+    # law pulls the 0-1 link (1.101 m, reach min(1.2, 1.15) = 1.15 m) past d2 and, unguarded,
+    # past its reach.
+    positions = [(0.0, 0.0), (REACH_PAIR_M, 0.0), (0.6, 0.05)]
+    config = swarm_env.make_config(positions=positions, d2_spread=0.1)
+    state, _ = _run_core(config, positions, [1.2, 1.15, 1.2], name, 300)
+    assert state.links_lost[0] == 0
+    assert np.linalg.norm(state.positions[0, 1] - state.positions[0, 0]) <= 1.15
+
+
+@pytest.mark.parametrize("name", ["lattice", "extended", "sequential", "dispersion"])
+def test_a_link_whose_reach_is_below_d1_is_kept(name: str) -> None:
+    # Two robots 0.9 m apart whose reach min(1.0, 0.995) lies below d1: every law drives the
+    # link to d1 = 1 m (psi's band reaches d1 + eta = 1.08 m), past its reach unless guarded.
+    positions = [(0.0, 0.0), (0.9, 0.0)]
+    config = swarm_env.make_config(positions=positions, d2_spread=0.1)
+    state, _ = _run_core(config, positions, [1.0, 0.995], name, 300)
+    assert state.links_lost[0] == 0
+    assert np.linalg.norm(state.positions[0, 1] - state.positions[0, 0]) <= 0.995
+
+
+FAILED_HUBS = {
+    "chain": [(0.0, 0.0), (-1.0, 0.0), (1.0, 0.0)],
+    "star": [(0.0, 0.0), (1.0, 0.0), (-0.5, 0.866), (-0.5, -0.866)],
+}
+"""Starts whose robot 0 joins all the others: once it fails the working robots are cut apart."""
+
+
+@pytest.mark.parametrize("shape", sorted(FAILED_HUBS))
+@pytest.mark.parametrize(
+    ("name", "protect"), [("lattice", "links"), ("lattice-connect", "connectivity")]
+)
+def test_the_working_robots_close_the_network_round_a_failed_one(
+    shape: str, name: str, protect: str
+) -> None:
+    positions = FAILED_HUBS[shape]
+    config = swarm_env.make_config(positions=positions, failure_rate=0.01, protect=protect)
+    failing = np.arange(len(positions)) == 0
+    state, out = _run_core(config, positions, None, name, 400, failing=failing)
+    assert not state.alive[0, 0] and state.alive[0, 1:].all()
+    assert out.metrics["components"][0] == 1  # the working robots form one network again
+    assert state.links_lost[0] == 0
+    assert out.metrics["min_distance"][0] > 0.3  # nobody ran into the failed robot

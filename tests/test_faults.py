@@ -10,7 +10,7 @@ import pytest
 from pettingzoo.test import api_test, parallel_api_test
 
 import swarm_env
-from swarm_env import faults, graph, kernels
+from swarm_env import core, faults, graph, kernels
 from swarm_env.config import make_config
 from swarm_env.geometry import neighbor_table, signed_angle
 from swarm_env.metrics import lost_links
@@ -460,3 +460,14 @@ def test_masked_batch_copies_replay_masked_parallel_envs() -> None:
                 ended += 1
                 env.reset()
     assert ended >= 3
+
+
+def test_the_reach_field_never_reaches_the_compiled_kernel() -> None:
+    # Drawn radii are a fault: the numpy stages run, and they fill nbr_reach.
+    config = make_config(scenario="random_cluster", n_agents=5, d2_spread=0.05)
+    spec = core.make_spec(config)
+    assert "nbr_reach" in spec.layout.slices and not core.compiled(spec)
+    # A layout with the field handed to the kernel is refused by name, not misread.
+    plain = make_config(scenario="random_cluster", n_agents=5)
+    with pytest.raises(RuntimeError, match="nbr_reach"):
+        kernels.constants(plain, spec.layout, np.zeros(0), 5)

@@ -14,9 +14,18 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from swarm_env.geometry import central_triplets, neighbor_table, two_hop
+import swarm_env
+from swarm_env.config import EnvConfig, make_config
+from swarm_env.geometry import central_triplets, neighbor_table, slot_reach, two_hop
 from swarm_env.links import CONFINED, DISPERSING, NEW, NONE
-from swarm_env.observations import PHASES, ObservationLayout, build_observations, one_hot_phase
+from swarm_env.observations import (
+    PHASES,
+    REACH_FIELD,
+    ObservationLayout,
+    build_observations,
+    one_hot_phase,
+)
+from swarm_env.spec import make_layout
 
 D2 = 1.1
 ORACLE_SETTINGS = settings(max_examples=150, deadline=None)
@@ -263,3 +272,64 @@ def test_relabelling_robots_permutes_observations(scene: oracle.Scene, random) -
     new_phase[:, perm] = phase
     relabelled, _ = observe(scene, positions=positions, phase=new_phase)
     np.testing.assert_array_equal(relabelled[:, perm], base)
+
+
+# ----------------------------------------------------------------------------------------------
+# Per-robot reach (EnvConfig.d2_spread)
+# ----------------------------------------------------------------------------------------------
+
+
+def test_default_layouts_have_no_reach_field_and_keep_their_size() -> None:
+    for kind, size in (("two_hop", 1144), ("local", 96)):
+        layout = make_layout(make_config(observation=kind), np.zeros(0))
+        assert REACH_FIELD not in layout.slices
+        assert layout.size == size
+        spread = make_layout(make_config(observation=kind, d2_spread=0.1), np.zeros(0))
+        # The field is laid out last: every other field keeps its offset.
+        assert list(spread.slices)[-1] == REACH_FIELD
+        assert spread.size == size + EnvConfig().max_neighbors
+        for name, sl in layout.slices.items():
+            assert spread.slices[name] == sl
+
+
+def test_reach_is_the_weaker_radius_for_robots_and_the_range_for_relays() -> None:
+    # Robots 0 (r = 1.15), 1 (r = 1.05) and 2 (r = 1.2) in a row 0.9 m apart; a relay of range
+    # 5 m at (0, 1). Link 0-2 (1.8 m) is out of reach.
+    positions = np.array([[[0.0, 0.0], [0.9, 0.0], [1.8, 0.0]]])
+    relays = np.array([[[0.0, 1.0]]])
+    ranges = np.array([5.0])
+    radii = np.array([[1.15, 1.05, 1.2]])
+    table = neighbor_table(positions, relays, ranges, radii, 4)
+    reach = slot_reach(table.ids, table.valid, radii, ranges)
+    by_node = [dict(zip(table.ids[0, i][table.valid[0, i]].tolist(),
+                        reach[0, i][table.valid[0, i]].tolist(), strict=True)) for i in range(3)]
+    assert by_node[0] == pytest.approx({1: 1.05, 3: 5.0})
+    assert by_node[1] == pytest.approx({0: 1.05, 2: 1.05, 3: 5.0})
+    assert by_node[2] == pytest.approx({1: 1.05, 3: 5.0})
+    assert (reach[~table.valid] == 0).all()
+    # A shared radius gives d2 in every robot slot.
+    assert slot_reach(table.ids, table.valid, 1.1, ranges)[0, 1, :2] == pytest.approx([1.1, 1.1])
+    # The builder writes it into the field, and refuses a layout/reach mismatch.
+    phase = oracle.random_phases(table.robot, np.random.default_rng(0))
+    trip = central_triplets(positions, table, radii)
+    _, hop = two_hop(positions, relays, ranges, table, phase, radii)
+    layout = ObservationLayout(max_neighbors=4, position_bound=5.0, per_robot_reach=True)
+    obs = build_observations(layout, table, phase, trip, hop, reach=reach)
+    assert np.array_equal(layout.get(obs, REACH_FIELD), reach.astype(np.float32))
+    with pytest.raises(ValueError, match="nbr_reach"):
+        build_observations(layout, table, phase, trip, hop)
+    with pytest.raises(ValueError, match="per_robot_reach"):
+        build_observations(ObservationLayout(4, 5.0), table, phase, trip, hop, reach=reach)
+
+
+def test_env_reports_each_pairs_reach() -> None:
+    env = swarm_env.parallel_env(scenario="random_cluster", n_agents=7, d2_spread=0.1)
+    obs, _ = env.reset(seed=5)
+    radii = env.swarm_state.radii[0]
+    ids = env.swarm_state.link_ids[0]
+    for i, agent in enumerate(env.agents):
+        reach = env.layout.get(obs[agent], REACH_FIELD)
+        for s, j in enumerate(ids[i]):
+            want = min(radii[i], radii[j]) if j >= 0 else 0.0
+            assert reach[s] == pytest.approx(want, abs=FLOAT32_ATOL)
+        assert env.observation_space(agent).contains(obs[agent])
