@@ -11,9 +11,13 @@ differ (numpy's vectorised ``arctan2`` and the C library's differ by an ulp): th
 
 from __future__ import annotations
 
+import ast
+import inspect
 import os
+import re
 import subprocess
 import sys
+import textwrap
 from contextlib import contextmanager
 from dataclasses import fields
 
@@ -203,7 +207,7 @@ def test_kernel_grid_equals_the_kdtree_path(n: int) -> None:
 
 def test_kernel_searches_densely_when_the_swarm_spans_too_many_grid_cells() -> None:
     """Two clusters 1e12 m apart: more cells than the grid takes, so the copy is searched pair by
-    pair (kernels._step.GRID_MAX_CELLS_PER_AXIS); the tables still equal numpy's."""
+    pair (kernels._copies.GRID_MAX_CELLS_PER_AXIS); the tables still equal numpy's."""
     n = 70
     config = make_config(scenario="random_cluster", n_agents=n)
     spec = core.make_spec(config)
@@ -241,10 +245,87 @@ def test_auto_resets_equal_numpy() -> None:
             assert_equal(got[3], want[3], "truncated")
 
 
+@pytest.mark.parametrize("observation", ["two_hop", "local"])
+def test_the_parallel_driver_equals_the_serial_one(observation: str, monkeypatch) -> None:
+    """The two compilations of the one driver body give the same bits (the other tests' swarms
+    are below kernels.PARALLEL_MIN_ROWS robots, so they run the serial one)."""
+    runs = {}
+    for parallel in (False, True):
+        monkeypatch.setattr(kernels, "PARALLEL_MIN_ROWS", 0 if parallel else 10**9)
+        env = BatchEnv(3, scenario="random_cluster", n_agents=70, observation=observation,
+                       max_steps=3)
+        log = [env.reset(seed=5)[0]]
+        rng = np.random.default_rng(2)
+        for _ in range(4):
+            obs, rewards, *_ = env.step(rng.uniform(-1, 1, (3, 70, 2)))
+            log += [obs, rewards, env.swarm_state.link_phase, env.swarm_state.potential]
+        runs[parallel] = log
+    for got, want in zip(runs[True], runs[False], strict=True):
+        assert got.dtype == want.dtype and got.tobytes() == want.tobytes()
+
+
+def _snake(name: str) -> str:
+    return re.sub(r"(?<!^)(?=[A-Z])", "_", name).lower()
+
+
+def test_the_argument_groups_are_named_as_in_the_interface() -> None:
+    """The driver unpacks, and kernels.sense_step builds, each group of
+    kernels.interface.GROUPS as variables named as its fields, in their order."""
+    from swarm_env.kernels import _step, interface
+
+    fields_of = {_snake(g.__name__): g._fields for g in interface.GROUPS}
+    drive = ast.parse(textwrap.dedent(inspect.getsource(_step._drive))).body[0]
+    assert [a.arg for a in drive.args.args] == [*fields_of, "obs"]
+    unpacked = {
+        node.value.id: tuple(t.id for t in node.targets[0].elts)
+        for node in ast.walk(drive)
+        if isinstance(node, ast.Assign) and isinstance(node.value, ast.Name)
+        and isinstance(node.targets[0], ast.Tuple)
+    }
+    assert unpacked == fields_of
+    sense = ast.parse(textwrap.dedent(inspect.getsource(kernels.sense_step))).body[0]
+    built = {
+        node.targets[0].id: tuple(e.id for e in node.value.elts)
+        for node in ast.walk(sense)
+        if isinstance(node, ast.Assign) and isinstance(node.targets[0], ast.Name)
+        and node.targets[0].id in fields_of and isinstance(node.value, ast.Tuple)
+    }
+    assert built == {name: f for name, f in fields_of.items() if name != "static"}
+    static = kernels.constants(make_config(), core.make_spec(make_config()).layout,
+                               np.zeros(0), 4)
+    assert static.args == tuple(static.static) and type(static.static) is interface.Static
+
+
+def test_the_kernel_reads_the_constants_by_name() -> None:
+    """kernels.interface names each entry of the params and offsets vectors."""
+    from swarm_env.kernels import interface
+
+    config = make_config(scenario="paper_case_2", observation="local",
+                         reward={"mode": "state", "team_ratio": 0.25})
+    spec = core.make_spec(config)
+    static = spec.kernel_constants.static
+    assert tuple(static) == spec.kernel_constants.args
+    assert static.params[interface.P_D1] == config.d1
+    assert static.params[interface.P_D2SQ] == config.d2**2
+    assert static.params[interface.P_TEAM_RATIO] == 0.25
+    assert static.params[interface.P_SHAPED] == 0.0
+    assert static.params[interface.P_DT] == config.dt
+    weights = static.params[interface.P_W0:]
+    assert weights[interface.T_EFFORT] == config.reward.effort
+    assert static.offsets[interface.O_NBR_BAND_TRIANGLES] == (
+        spec.layout.slices["nbr_band_triangles"].start
+    )
+    two_hop = core.make_spec(make_config(scenario="paper_case_2"))
+    offsets = two_hop.kernel_constants.static.offsets
+    assert offsets[interface.O_HOP_THETA] == two_hop.layout.slices["hop_theta"].start
+    assert offsets[interface.O_NBR_PHASE] == two_hop.layout.slices["nbr_phase"].start
+
+
 def test_import_does_not_load_numba_or_compile() -> None:
     code = (
         "import sys, swarm_env, swarm_env.core, swarm_env.vector, swarm_env.kernels;"
-        "bad = [m for m in ('numba', 'swarm_env.kernels._step', 'torch') if m in sys.modules];"
+        "bad = [m for m in ('numba', 'swarm_env.kernels._step', 'swarm_env.kernels._rows',"
+        " 'swarm_env.kernels._copies', 'swarm_env.kernels._sums', 'torch') if m in sys.modules];"
         "print(bad); sys.exit(1 if bad else 0)"
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)

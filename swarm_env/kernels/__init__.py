@@ -8,10 +8,12 @@
 dataclasses, so that :func:`swarm_env.core.step` has one production path and the numpy stages stay
 as its test oracle.
 
-Compilation is lazy: this module imports neither numba nor the compiled module
-(:mod:`swarm_env.kernels._step`) until the first compiled step, and numba caches the machine code
-on disk (``cache=True``), so only the first step after an install or an edit pays for it
-(``benchmarks/run.py`` reports that latency cold and cached).
+Compilation is lazy: this module imports neither numba nor the compiled modules
+(:mod:`swarm_env.kernels._step`, which drives :mod:`~swarm_env.kernels._rows`,
+:mod:`~swarm_env.kernels._copies` and :mod:`~swarm_env.kernels._sums`) until the first compiled
+step, and numba caches the machine code on disk (``cache=True``), so only the first step after an
+install or an edit pays for it (``benchmarks/run.py`` reports that latency cold and cached). What
+the kernel reads and writes is named once, in :mod:`swarm_env.kernels.interface` (plain Python).
 
 Equality with the numpy stages (``tests/test_kernels.py``): integers, booleans, table floats,
 observations other than ``hop_theta``, metrics other than the angle errors, and the band and
@@ -24,8 +26,9 @@ rewards by :data:`ANGLE_SUM_BOUND`.
 Faults, the barrier guard and the connectivity task take the numpy path, which models them:
 :func:`supports` is the one test (``EnvConfig.faults_on``, ``barrier_guard``, ``protect``;
 per-robot radii, failures, noise, message loss and the guard's step rejection are not in the
-kernel). Its signature leaves room for them: the tables read one squared radius per robot pair
-test, so per-robot radii (the min rule) and an ``alive`` mask would be extra arrays.
+kernel). Its interface leaves room for them: the tables read one squared radius per robot pair
+test, so per-robot radii (the min rule) and an ``alive`` mask would be extra arrays of its
+groups.
 """
 
 from __future__ import annotations
@@ -38,6 +41,8 @@ import numpy as np
 
 from swarm_env.config import PROTECT_LINKS, EnvConfig
 from swarm_env.geometry import HopTable, NeighborTable, Triplets
+from swarm_env.kernels import interface
+from swarm_env.kernels.interface import FLOAT_METRICS, INT_METRICS, LOCAL_FIELDS, TWO_HOP_FIELDS
 from swarm_env.metrics import STEP_METRICS, Band, LostLinks, max_unit_pairs
 from swarm_env.observations import ObservationLayout
 from swarm_env.rewards import TERM_NAMES, weights
@@ -60,24 +65,8 @@ GRID_MIN_ROBOTS: int = 64
 """From this many robots a copy's neighbours are found through a grid of d2 cells (O(N)) instead
 of comparing every pair (O(N^2)); both give the same table."""
 PARALLEL_MIN_ROWS: int = 4096
-"""Robots (B * N) from which the parallel drivers run: below, a thread launch costs more than the
+"""Robots (B * N) from which the parallel driver runs: below, a thread launch costs more than the
 step."""
-
-TWO_HOP_FIELDS: tuple[str, ...] = (
-    "nbr_rel_pos", "nbr_valid", "nbr_is_relay", "nbr_phase", "nbr_pair_linked", "nbr_pair_phase",
-    "hop_rel_pos", "hop_valid", "hop_is_self", "hop_is_relay", "hop_is_my_neighbor", "hop_theta",
-    "hop_phase", "hop_my_phase",
-)
-LOCAL_FIELDS: tuple[str, ...] = (
-    "nbr_rel_pos", "nbr_valid", "nbr_is_relay", "nbr_phase", "nbr_protected", "nbr_shared",
-    "nbr_degree", "nbr_band_links", "nbr_band_triangles",
-)
-"""The observation fields in the order the kernel writes them (checked against the layout)."""
-_INT_METRICS = ("links", "band_links", "band_triangles", "complete_triplets", "overflow")
-_FLOAT_METRICS = (
-    "compactness", "in_G", "fraction_in_band_triangle", "triangle_angle_error_deg",
-    "open_triplet_angle_error_deg", "mean_degree", "min_distance",
-)
 
 _enabled: bool | None = None
 
@@ -110,13 +99,16 @@ def supports(config: EnvConfig) -> bool:
 
 @dataclass(frozen=True)
 class Constants:
-    """What the kernel reads of a configuration, built once per spec."""
+    """What the kernel reads of a spec (:class:`~swarm_env.kernels.interface.Static`), built once
+    per spec (``Spec.kernel_constants``)."""
 
-    params: np.ndarray  # (11 + T,) float64, in the order of swarm_env.kernels._step's P_*
-    relay_r2: np.ndarray  # (R,) squared relay ranges (m^2)
-    offsets: np.ndarray  # (F,) int64 start of each observation field
-    two_hop: bool
-    bound: int  # a(N), max_unit_pairs
+    static: interface.Static
+    args: tuple  # tuple(static): how it crosses into numba (a named tuple types slowly)
+
+    @property
+    def two_hop(self) -> bool:
+        """Whether the observation is the two-hop one (else the local one)."""
+        return self.static.two_hop
 
 
 def constants(
@@ -128,22 +120,23 @@ def constants(
         return None
     d1, d2, eta, tol = config.d1, config.d2, config.eta, config.switch_tol
     reward = config.reward
-    params = np.array(
-        [d2 * d2, (d1 - tol) ** 2, (d1 + tol) ** 2, (d1 - eta) ** 2, (d1 + eta) ** 2, d1, eta,
-         reward.team_ratio, 1.0 if reward.mode == "shaped" else 0.0, config.max_speed,
-         config.dt, *weights(reward).tolist()],
-        dtype=np.float64,
+    scalars = interface.Params(
+        d2_sq=d2 * d2, phase_lo=(d1 - tol) ** 2, phase_hi=(d1 + tol) ** 2,
+        band_lo=(d1 - eta) ** 2, band_hi=(d1 + eta) ** 2, d1=d1, eta=eta,
+        team_ratio=reward.team_ratio, shaped=1.0 if reward.mode == "shaped" else 0.0,
+        max_speed=config.max_speed, dt=config.dt,
     )
     names = TWO_HOP_FIELDS if layout.kind == "two_hop" else LOCAL_FIELDS
     if tuple(layout.slices) != names:
         raise RuntimeError(f"observation layout {tuple(layout.slices)} is not the kernel's {names}")
-    return Constants(
-        params=params,
+    static = interface.Static(
+        params=np.array([*scalars, *weights(reward).tolist()], dtype=np.float64),
         relay_r2=np.asarray(relay_ranges, float) ** 2,
         offsets=np.array([layout.slices[name].start for name in names], np.int64),
         two_hop=layout.kind == "two_hop",
-        bound=max_unit_pairs(n_agents),
+        unit_pairs=max_unit_pairs(n_agents),
     )
+    return Constants(static=static, args=tuple(static))
 
 
 @dataclass(frozen=True)
@@ -166,9 +159,6 @@ class StepResult:
     speeds: np.ndarray  # (B, N) commanded speeds (m/s), empty at reset
 
 
-_NO_GRID_BOOL = np.zeros(0, bool)
-_NO_GRID_CELL = np.zeros((0, 0, 2), np.int64)
-_NO_GRID_ROWS = np.zeros((0, 0), np.int64)
 _NO_STEP_2 = np.zeros((0, 0), np.float64)
 _NO_STEP_3 = np.zeros((0, 0, 0), np.float64)
 _NO_STEP_3I = np.zeros((0, 0, 0), np.int64)
@@ -205,90 +195,96 @@ def sense_step(
     k = layout.max_neighbors
     shape = (batch, n, k)
     pairs = (batch, n, k, k)
-    has_prev = prev is not None
-    state_pos = np.ascontiguousarray(positions, dtype=np.float64)
-    if has_prev:
-        pos = np.empty((batch, n, 2))
-        act = np.empty((batch, n, 2))
-        speeds = np.empty((batch, n))
-        prev_ids, prev_phase, prev_init, before = (np.ascontiguousarray(a) for a in prev)
+    stepping = prev is not None
+    use_grid = n >= GRID_MIN_ROBOTS
+    state_positions = np.ascontiguousarray(positions, dtype=np.float64)
+    # Each array named as its field of kernels.interface (tests/test_kernels.py checks the
+    # tuples below against the classes); a few blocks split into arrays allocate less. The
+    # kernel allocates its own scratch (interface.GROUPS).
+    if stepping:
+        link_ids, link_phase, link_initial, potential_before = (
+            np.ascontiguousarray(a) for a in prev
+        )
         raw_actions = np.ascontiguousarray(actions, dtype=np.float64)
+        positions = np.empty((batch, n, 2))
+        speeds = np.empty((batch, n))
         dropped = np.empty((batch, n * k, 3), np.int64)
-        stacked = np.empty((batch, len(TERM_NAMES), n))
-        total = np.empty((batch, n))
+        terms = np.empty((batch, len(TERM_NAMES), n))
+        rewards = np.empty((batch, n))
     else:
-        pos = state_pos
-        act = raw_actions = state_pos
-        speeds = total = _NO_STEP_2
-        prev_ids, prev_phase, prev_init = _NO_PREV_I, _NO_PREV_P, _NO_PREV_B
-        before = stacked = _NO_STEP_3
+        link_ids, link_phase, link_initial = _NO_PREV_I, _NO_PREV_P, _NO_PREV_B
+        potential_before = terms = _NO_STEP_3
+        positions = raw_actions = state_positions
+        speeds = rewards = _NO_STEP_2
         dropped = _NO_STEP_3I
-    i3 = np.empty((2,) + shape, np.int64)  # ids, hop rows
+    # (Indexing a block is faster than unpacking it by iteration.)
+    slot_ints = np.empty((2,) + shape, np.int64)
+    ids, hop_rows = slot_ints[0], slot_ints[1]
+    slot_flags = np.empty((4,) + shape, bool)
+    valid, is_relay, initial, band_link = slot_flags[0], slot_flags[1], slot_flags[2], slot_flags[3]
     rel = np.empty(shape + (2,))
     beta = np.empty(shape)
-    b3 = np.empty((4,) + shape, bool)  # valid, is_relay, initial, band link
     phase = np.empty(shape, np.int8)
-    self_slot = np.empty(shape, np.uint8)
-    i2 = np.empty((6, batch, n), np.int64)  # degree, n_in_range, 3 counts, protected losses
-    f2 = np.empty((4, batch, n))  # nearest, 3 per-robot metric summaries
+    hop_self_slot = np.empty(shape, np.uint8)
+    robot_ints = np.empty((3, batch, n), np.int64)
+    degree, n_in_range, links_lost = robot_ints[0], robot_ints[1], robot_ints[2]
+    nearest = np.empty((batch, n))
     potential = np.empty((batch, 3, n))
-    b4 = np.empty((4,) + pairs, bool)  # pair, complete, band triangle, hop is_my_neighbor
-    u4 = np.empty((2,) + pairs, np.uint8)  # hop my_slot, pair_slot
-    f4 = np.empty((3,) + pairs)  # triplet theta, hop theta, slot angles
+    pair_flags = np.empty((4,) + pairs, bool)
+    pair, complete = pair_flags[0], pair_flags[1]
+    band_triangle, hop_is_my_neighbor = pair_flags[2], pair_flags[3]
+    pair_slots = np.empty((2,) + pairs, np.uint8)
+    hop_my_slot, hop_pair_slot = pair_slots[0], pair_slots[1]
+    pair_angles = np.empty((3,) + pairs)
+    triplet_theta, hop_theta, slot_angle = pair_angles[0], pair_angles[1], pair_angles[2]
+    per_copy = np.empty((len(INT_METRICS) + 2, batch), np.int64)
+    metrics_i = per_copy[: len(INT_METRICS)]
+    links_lost_total, n_dropped = per_copy[-2], per_copy[-1]
+    metrics_f = np.empty((len(FLOAT_METRICS), batch))
     if obs_out is None:
         obs = np.empty((batch, n, layout.size), np.float32)
     else:
         _check_out(obs_out, (batch, n, layout.size))
         obs = obs_out
-    use_grid = n >= GRID_MIN_ROBOTS
-    if use_grid:
-        grid_ok = np.empty(batch, bool)
-        cell = np.empty((batch, n, 2), np.int64)
-        order = np.empty((batch, n), np.int64)
-        keys = np.empty((batch, n), np.int64)
-        gy_of = np.empty((batch, 1), np.int64)
-    else:
-        grid_ok = np.zeros(batch, bool)
-        cell, order, keys, gy_of = _NO_GRID_CELL, _NO_GRID_ROWS, _NO_GRID_ROWS, _NO_GRID_ROWS
-    metrics_i = np.empty((len(_INT_METRICS) + 2, batch), np.int64)
-    metrics_f = np.empty((len(_FLOAT_METRICS), batch))
+    inputs = (stepping, use_grid, state_positions, raw_actions, relay_positions, link_ids,
+              link_phase, link_initial, potential_before)
+    moved = (positions, speeds)
+    table = (ids, rel, beta, valid, is_relay, degree, n_in_range, nearest)
+    memory = (phase, initial)
+    formation = (band_link, band_triangle, potential, slot_angle, triplet_theta, pair, complete)
+    hop = (hop_rows, hop_self_slot, hop_my_slot, hop_pair_slot, hop_is_my_neighbor, hop_theta)
+    outcome = (links_lost, links_lost_total, n_dropped, dropped, metrics_i, metrics_f, terms,
+               rewards)
     kernel = _step.step_parallel if batch * n >= PARALLEL_MIN_ROWS else _step.step_serial
-    kernel(
-        state_pos, raw_actions, relay_positions, const.relay_r2, const.params, has_prev,
-        has_prev, prev_ids, prev_phase, prev_init, before, use_grid, grid_ok, cell, order, keys,
-        gy_of, pos, act, speeds, i3, rel, beta, b3, phase, self_slot, i2, f2, potential, b4, u4,
-        f4, const.two_hop, obs, const.offsets, const.bound, metrics_i, metrics_f, dropped,
-        stacked, total,
+    kernel(inputs, const.args, moved, table, memory, formation, hop, outcome, obs)
+    nb_table = NeighborTable(
+        ids=ids, rel=rel, beta=beta, valid=valid, is_relay=is_relay, degree=degree,
+        n_in_range=n_in_range, nearest=nearest,
     )
-    valid, is_relay, initial, link = b3
-    table = NeighborTable(
-        ids=i3[0], rel=rel, beta=beta, valid=valid, is_relay=is_relay, degree=i2[0],
-        n_in_range=i2[1], nearest=f2[0],
-    )
-    pair, complete, triangle, is_my_nb = b4
-    triplets = Triplets(theta=f4[0], pair=pair, complete=complete)
-    hop = None
+    hop_table = None
     if const.two_hop:
-        hop = HopTable(
-            rows=i3[1], self_slot=self_slot, my_slot=u4[0], pair_slot=u4[1],
-            is_my_neighbor=is_my_nb, theta=f4[1], source=table, source_phase=phase,
+        hop_table = HopTable(
+            rows=hop_rows, self_slot=hop_self_slot, my_slot=hop_my_slot, pair_slot=hop_pair_slot,
+            is_my_neighbor=hop_is_my_neighbor, theta=hop_theta, source=nb_table,
+            source_phase=phase,
         )
-    metrics = dict(zip(_INT_METRICS, metrics_i, strict=False))
-    metrics.update(zip(_FLOAT_METRICS, metrics_f, strict=True))
-    lost = rewards = terms = None
-    if has_prev:
-        n_dropped = metrics_i[-1]
+    metrics = dict(zip(INT_METRICS, metrics_i, strict=True))
+    metrics.update(zip(FLOAT_METRICS, metrics_f, strict=True))
+    lost = None
+    reward_terms = None
+    if stepping:
         if n_dropped.any():
             rows = np.concatenate([dropped[b, : n_dropped[b]] for b in np.flatnonzero(n_dropped)])
         else:
             rows = _NO_DROPS
-        lost = LostLinks(i2[5], metrics_i[-2], rows)
-        rewards = total
-        terms = dict(zip(TERM_NAMES, stacked.transpose(1, 0, 2), strict=True))
+        lost = LostLinks(links_lost, links_lost_total, rows)
+        reward_terms = dict(zip(TERM_NAMES, terms.transpose(1, 0, 2), strict=True))
     return StepResult(
-        table=table, phase=phase, initial=initial, triplets=triplets, hop=hop,
-        band=Band(link=link, triangle=triangle), obs=obs, potential=potential, metrics=metrics,
-        lost=lost, rewards=rewards, terms=terms, positions=pos, speeds=speeds,
+        table=nb_table, phase=phase, initial=initial,
+        triplets=Triplets(theta=triplet_theta, pair=pair, complete=complete), hop=hop_table,
+        band=Band(link=band_link, triangle=band_triangle), obs=obs, potential=potential,
+        metrics=metrics, lost=lost, rewards=rewards if stepping else None, terms=reward_terms,
+        positions=positions, speeds=speeds,
     )
 
 
