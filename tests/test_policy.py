@@ -302,3 +302,33 @@ def test_packed_local_extractor_equals_the_dense_pair_sums() -> None:
     # One pair MLP row per ordered pair of distinct filled slots, no more.
     assert captured["rows"] == int((filled * (filled - 1)).sum())
     assert rel.shape[1] == lay.max_neighbors
+
+
+def test_policy_controller_acts_with_one_torch_thread_and_restores_the_callers(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from training.train import build_model, make_vec_env
+
+    args = _tiny_args(tmp_path)
+    model = build_model(args, make_vec_env(args))
+    seen: list[int] = []
+    predict = model.policy.predict
+
+    def recording(*a: object, **k: object) -> object:
+        seen.append(torch.get_num_threads())
+        return predict(*a, **k)
+
+    monkeypatch.setattr(model.policy, "predict", recording)
+    env = swarm_env.parallel_env(scenario="random_cluster", n_agents=4)
+    obs, _ = env.reset(seed=1)
+    callers = torch.get_num_threads()
+    try:
+        torch.set_num_threads(2)
+        PolicyController(model)(obs)
+        PolicyController(model, threads=None)(obs)
+        assert seen == [1, 2] and torch.get_num_threads() == 2
+    finally:
+        torch.set_num_threads(callers)
+    for bad in (0, 1.5, True):
+        with pytest.raises(ValueError, match="threads must be an int >= 1 or None"):
+            PolicyController(model, threads=bad)  # type: ignore[arg-type]

@@ -29,7 +29,8 @@ import io
 import json
 import pickletools
 import zipfile
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -468,3 +469,36 @@ def refuse_rllib_checkpoint(path: str | Path) -> None:
         f"one runs code from the folder; refused (pass {TRUST_FLAG} only for a checkpoint you "
         "trust, such as one you trained)"
     )
+
+
+INFERENCE_THREADS: int = 1
+"""Torch threads a loaded controller acts with (:func:`inference_threads`). A call acts for one
+swarm's robots (tens of rows): one thread does it in about 1.5 ms, while torch's default of one
+thread per core took 97-132 ms per call on this 2-core machine beside one other busy process
+(its threads spin waiting for a core), at no gain when idle."""
+
+
+def check_threads(threads: int | None) -> int | None:
+    """``threads`` if it is an int >= 1 or None, else a ValueError naming it."""
+    if threads is not None and (
+        isinstance(threads, bool) or not isinstance(threads, int) or threads < 1
+    ):
+        raise ValueError(f"threads must be an int >= 1 or None, got {threads!r}")
+    return threads
+
+
+@contextmanager
+def inference_threads(threads: int | None) -> Iterator[None]:
+    """Run the block with ``threads`` torch intra-op threads, then restore the caller's count;
+    ``None`` leaves torch's setting alone."""
+    if check_threads(threads) is None:
+        yield
+        return
+    before = torch.get_num_threads()
+    if before != threads:
+        torch.set_num_threads(threads)
+    try:
+        yield
+    finally:
+        if before != threads:
+            torch.set_num_threads(before)

@@ -22,6 +22,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from baselines.protocol import ArrayController
 from swarm_env.config import OBSERVATION_KINDS
 from swarm_env.observations import ObservationLayout
+from training.checkpoint import INFERENCE_THREADS, check_threads, inference_threads
 
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
 """SB3 algorithms a checkpoint may come from, by the name used in ``--controller ALGO:PATH``."""
@@ -37,6 +38,9 @@ class PolicyController(ArrayController):
     Args:
         policy: a trained algorithm (its ``.policy`` is used) or an SB3 policy.
         deterministic: use the mean action (the default) rather than a sample.
+        threads: torch threads each call acts with, the caller's count restored after
+            (:data:`training.checkpoint.INFERENCE_THREADS`: one, since a call is one swarm's
+            robots); ``None`` leaves torch's setting alone (for large batches).
         name: label for reports.
     """
 
@@ -48,6 +52,7 @@ class PolicyController(ArrayController):
         *,
         deterministic: bool = True,
         name: str = "policy",
+        threads: int | None = INFERENCE_THREADS,
     ) -> None:
         if isinstance(policy, BaseAlgorithm):
             policy = policy.policy
@@ -64,6 +69,7 @@ class PolicyController(ArrayController):
         self.policy = policy
         self.deterministic = bool(deterministic)
         self.name = name
+        self.threads = check_threads(threads)
         width = int(np.prod(policy.observation_space.shape))
         # A centralised critic's block (training.critic) follows the robot's observation in
         # training; acting needs the observation only, so the block is padded with zeros.
@@ -112,7 +118,8 @@ class PolicyController(ArrayController):
             return np.zeros((0, ACTION_DIM), np.float32)
         if self._padding:
             obs = np.concatenate([obs, np.zeros((obs.shape[0], self._padding), np.float32)], 1)
-        actions, _ = self.policy.predict(obs, deterministic=self.deterministic)
+        with inference_threads(self.threads):
+            actions, _ = self.policy.predict(obs, deterministic=self.deterministic)
         return np.clip(np.asarray(actions, dtype=np.float32), -1.0, 1.0)
 
     def __repr__(self) -> str:

@@ -53,7 +53,7 @@ from baselines.scoring import score, summarise, validation_score
 from swarm_env.config import EnvConfig
 from swarm_env.env import AGENT_PREFIX
 from training.args import TRAIN_SEED_BASE, TrainArgs
-from training.checkpoint import refuse_rllib_checkpoint
+from training.checkpoint import INFERENCE_THREADS, inference_threads, refuse_rllib_checkpoint
 
 POLICY_ID = "shared"
 """The one RLModule every robot maps to (parameter sharing)."""
@@ -390,7 +390,7 @@ class RLlibController(ArrayController):
         self.check_obs(obs)
         if obs.shape[0] == 0:
             return np.zeros((0, ACTION_DIM), np.float32)
-        with torch.no_grad():
+        with torch.no_grad(), inference_threads(INFERENCE_THREADS):
             out = self.module.forward_inference({"obs": torch.from_numpy(obs)})
             actions = self._dist.from_logits(out["action_dist_inputs"]).to_deterministic()
             actions = actions.sample().numpy()
