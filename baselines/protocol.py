@@ -478,3 +478,38 @@ def make_controller(name: str, env: Any, **params: Any) -> ObservationController
         return _REGISTRY[name](env.layout, env.config, **params)
     except TypeError as err:
         raise TypeError(f"controller {name!r}: {err}") from None
+
+
+class LeadingFields(ArrayController):
+    """A controller trained on a layout's leading fields, acting in a layout that appends more.
+
+    Under ``d2_spread`` the observation appends ``nbr_reach`` after every other field
+    (:attr:`swarm_env.observations.ObservationLayout.base_size`); a policy trained without it
+    reads the first ``inner.obs_dim`` floats, exactly the vector it was trained on, and acts
+    as it did before the field existed (the radii it never saw stay unseen).
+
+    Args:
+        inner: the controller, reading ``layout.base_size`` floats.
+        layout: the env's layout, with the appended field.
+    """
+
+    def __init__(self, inner: ArrayController, layout: ObservationLayout) -> None:
+        if layout.base_size != inner.obs_dim or layout.size == inner.obs_dim:
+            raise ValueError(
+                f"LeadingFields needs a layout that appends fields to {inner.obs_dim} floats, "
+                f"got size {layout.size} with base size {layout.base_size}"
+            )
+        self.inner = inner
+        self.obs_dim = layout.size
+        self.name = inner.name
+        self.size_hint = inner.size_hint
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """The inner controller's actions on the leading ``inner.obs_dim`` floats."""
+        obs = np.asarray(obs, dtype=np.float32)
+        self.check_obs(obs)
+        return self.inner.act(obs[:, : self.inner.obs_dim])
+
+    def reset(self, seed: int | None = None) -> None:
+        """Reset the inner controller."""
+        self.inner.reset(seed)

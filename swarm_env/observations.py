@@ -145,6 +145,13 @@ class ObservationLayout(FieldLayout):
         )
         return self._kind_fields() + reach
 
+    @cached_property
+    def base_size(self) -> int:
+        """Floats of every field but :data:`REACH_FIELD`: the whole vector of the same layout
+        without drawn radii. The reach is laid out last, so these lead at the same offsets, and
+        a policy trained without ``d2_spread`` reads them unchanged under it."""
+        return self.size - (self.max_neighbors if self.per_robot_reach else 0)
+
     def _kind_fields(self) -> tuple[Field, ...]:
         k, p, n_ph = self.max_neighbors, self.position_bound, len(PHASES)
         if self.kind == "local":

@@ -346,3 +346,30 @@ def test_reports_merge_cell_by_cell_and_refuse_other_episodes(tmp_path: Path) ->
 
     with pytest.raises(CommandLineError, match="no report at"):
         cli_main(["evaluate", "--merge", str(tmp_path / "nope.json"), "--out", str(tmp_path / "x")])
+
+
+def test_a_checkpoint_trained_without_drawn_radii_acts_under_d2_spread_on_its_own_fields() -> None:
+    from baselines.protocol import LeadingFields
+    from training.evaluate import controller_factory
+    from training.policy import PolicyController
+
+    path = Path(__file__).resolve().parents[1] / "training" / "checkpoints" / "ppo_scratch.zip"
+    plain = swarm_env.parallel_env(scenario="random_cluster", n_agents=5)
+    spread = swarm_env.parallel_env(scenario="random_cluster", n_agents=5, d2_spread=0.1)
+    # nbr_reach (K floats) is appended after every field a default-layout policy reads.
+    assert spread.layout.size == plain.layout.size + plain.layout.max_neighbors
+    assert spread.layout.base_size == plain.layout.size == plain.layout.base_size
+    controller = controller_factory(f"ppo:{path}")(spread)
+    assert isinstance(controller, LeadingFields)
+    obs, _ = spread.reset(seed=3)
+    stacked = np.stack([obs[a] for a in obs])
+    direct = PolicyController.load(path).act(stacked[:, : plain.layout.size])
+    got = controller(obs)
+    assert all(np.array_equal(got[a], direct[i]) for i, a in enumerate(obs))
+    # Any other size mismatch is still refused by name.
+    with pytest.raises(ValueError, match="reads observations of"):
+        controller_factory(f"ppo:{path}")(
+            swarm_env.parallel_env(scenario="random_cluster", n_agents=5, max_neighbors=6)
+        )
+    with pytest.raises(ValueError, match="LeadingFields needs a layout"):
+        LeadingFields(PolicyController.load(path), plain.layout)

@@ -29,7 +29,7 @@ import numpy as np
 
 import swarm_env
 from baselines import controller_names, make_controller
-from baselines.protocol import ArrayController
+from baselines.protocol import ArrayController, LeadingFields
 from baselines.scoring import (
     CONFIDENCE,
     DEFAULT_MAX_STEPS,
@@ -218,7 +218,11 @@ def _checked(policy: ArrayController) -> ControllerFactory:
     """``env -> policy`` that first checks the env's observation size against the policy's."""
 
     def checked(env: swarm_env.CompactFormationEnv) -> ArrayController:
-        policy.check_layout(env.layout, who=f"checkpoint {policy.name!r}",
+        layout = env.layout
+        if layout.size != policy.obs_dim and layout.base_size == policy.obs_dim:
+            # d2_spread appends each link's reach: the policy reads what it was trained on.
+            return LeadingFields(policy, layout)
+        policy.check_layout(layout, who=f"checkpoint {policy.name!r}",
                             hint=_trained_layout(policy.obs_dim))
         return policy
 
