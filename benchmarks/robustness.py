@@ -10,6 +10,7 @@ connected at the end, plus the first level at which each controller loses a prot
     python benchmarks/robustness.py                      # the README's table (~30 min, 2 cores)
     python benchmarks/robustness.py --seeds 2 --levels 1 --max-steps 200 --out /tmp/r  # smoke
     python benchmarks/robustness.py --controller lattice --merge     # add one controller's rows
+    python benchmarks/robustness.py --controller lattice --fault d2_spread --merge  # one fault
 
 Writes ``robustness.json`` (every episode) and ``robustness.md`` into ``--out``
 (default ``benchmarks/results/``).
@@ -92,15 +93,26 @@ def _score_row(
 
 
 def run(
-    controllers: list[str], seeds: list[int], levels: int, max_steps: int, workers: int
+    controllers: list[str],
+    seeds: list[int],
+    levels: int,
+    max_steps: int,
+    workers: int,
+    faults: list[str] | None = None,
 ) -> dict[str, Any]:
+    """Every controller under every setting: the fault-free row and each fault of ``faults``
+    (default: all of :data:`FAULT_LEVELS`) at its first ``levels`` levels."""
+    unknown = sorted(set(faults or ()) - {"none", *FAULT_LEVELS})
+    if unknown:
+        raise ValueError(f"unknown fault(s) {unknown}; use none or {', '.join(FAULT_LEVELS)}")
     rows = []
     specs = list(dict.fromkeys(controllers))
     for spec in specs:  # named errors (an unknown name, a missing checkpoint) before any episode
         _factory(spec)
-    settings: list[tuple[str, float]] = [("none", 0.0)]
+    settings: list[tuple[str, float]] = [("none", 0.0)] if not faults or "none" in faults else []
     for fault, values in FAULT_LEVELS.items():
-        settings += [(fault, v) for v in values[:levels]]
+        if not faults or fault in faults:
+            settings += [(fault, v) for v in values[:levels]]
     for fault, level in settings:
         start = time.perf_counter()
         overrides = {} if fault == "none" else {fault: level}
@@ -171,20 +183,26 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--max-steps", type=int, default=3000)
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--out", type=Path, default=HERE / "results")
+    parser.add_argument("--fault", action="append", default=None,
+                        choices=("none", *FAULT_LEVELS),
+                        help="run only these faults (repeatable; default: the fault-free row "
+                        "and every fault)")
     parser.add_argument("--merge", action="store_true",
-                        help="keep the other controllers' rows of an existing robustness.json "
-                        "(same seeds and budget) and replace or add these controllers'")
+                        help="keep the other rows of an existing robustness.json (same seeds "
+                        "and budget) and replace or add these controllers' rows of the faults "
+                        "run")
     ns = parser.parse_args(argv)
     seeds = report_seeds()[: ns.seeds]
     result = run(ns.controller or list(DEFAULT_CONTROLLERS), seeds, ns.levels, ns.max_steps,
-                 ns.workers)
+                 ns.workers, ns.fault)
     ns.out.mkdir(parents=True, exist_ok=True)
     if ns.merge and (ns.out / "robustness.json").exists():
         old = json.loads((ns.out / "robustness.json").read_text())
         if (old["seeds"], old["max_steps"]) != (result["seeds"], result["max_steps"]):
             parser.error("--merge: the existing robustness.json has other seeds or budget")
-        mine = {row["controller"] for row in result["rows"]}
-        result["rows"] = [r for r in old["rows"] if r["controller"] not in mine] + result["rows"]
+        mine = {(row["controller"], row["fault"]) for row in result["rows"]}
+        kept = [r for r in old["rows"] if (r["controller"], r["fault"]) not in mine]
+        result["rows"] = kept + result["rows"]
     (ns.out / "robustness.json").write_text(json.dumps(result, indent=1, allow_nan=True) + "\n")
     text = to_markdown(result)
     (ns.out / "robustness.md").write_text(text)
