@@ -81,3 +81,37 @@ def test_a_loaded_run_is_marked_not_quiet(start: float | None, end: float, quiet
     results["load_average_end"] = [end, end, end]
     assert report.is_quiet(results) is quiet
     assert ("**Not a quiet run**" in report.markdown(results)) is (not quiet)
+
+
+BEYOND = SCRIPT.parent / "beyond_the_paper.py"
+
+
+@pytest.mark.smoke
+def test_beyond_the_paper_tasks_table_has_both_tasks_and_the_cases(tmp_path: Path) -> None:
+    # N = 4, one seed, 20 steps: every (controller, task) row and both Cases, not the numbers.
+    out = tmp_path / "tasks.json"
+    done = subprocess.run(
+        [sys.executable, str(BEYOND), "--tasks", "--sizes", "4:1", "--task-budget", "20",
+         "--case-budget", "20", "--no-reuse", "--tasks-out", str(out)],
+        capture_output=True, text=True, timeout=QUICK_RUN_TIMEOUT_S, check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    result = json.loads(out.read_text())
+    rows = {(c["controller"], c["protect"]) for c in result["cells"]}
+    assert rows == {("lattice", "links"), ("extended", "links"),
+                    ("lattice-connect", "connectivity"), ("lattice", "connectivity")}
+    assert all(c["seeds"] == [30000] and c["source"] == "run" for c in result["cells"])
+    assert {c["case"] for c in result["cases"]} == {"paper_case_1", "paper_case_2"}
+    table = out.with_suffix(".md").read_text()
+    tasks_head, cases_head = (line for line in table.splitlines() if line.startswith("| N |")
+                              or line.startswith("| case |"))
+    for column in ("compactness", "in G", "protected links lost", "connectivity lost",
+                   "relays reachable", "components"):
+        assert f"| {column} |" in tasks_head, column
+    for column in ("base→operator hops, end", "max robot hops to the base, end",
+                   "relays reachable", "connectivity lost"):
+        assert f"| {column} |" in cases_head, column
+    # Case 1 starts with the operator 4 hops from the base (Section 6.1).
+    start = "| paper_case_1 | links | `sequential` |"
+    (case_1,) = [line for line in table.splitlines() if line.startswith(start)]
+    assert case_1.split(" | ")[4] == "4"
