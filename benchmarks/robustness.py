@@ -81,14 +81,10 @@ def _factory(spec: str) -> ControllerFactory:
 
 
 def _score_row(
-    spec: str, seeds: list[int], max_steps: int, overrides: dict[str, float], one_thread: bool
+    spec: str, seeds: list[int], max_steps: int, overrides: dict[str, float]
 ) -> list[dict[str, float]]:
-    """Per-episode metrics of one controller under one fault setting; with ``one_thread`` (a
-    pool of workers) a checkpoint runs a one-thread torch, as ``training.evaluate``'s workers do."""
-    if one_thread and CHECKPOINT_SEPARATOR in spec:
-        import torch
-
-        torch.set_num_threads(1)
+    """Per-episode metrics of one controller under one fault setting (a checkpoint acts with one
+    torch thread, ``controller_factory``'s default, in a worker as here)."""
     return score(_factory(spec), N_AGENTS, seeds, max_steps=max_steps, env_overrides=overrides)
 
 
@@ -116,7 +112,7 @@ def run(
     for fault, level in settings:
         start = time.perf_counter()
         overrides = {} if fault == "none" else {fault: level}
-        jobs = [(spec, seeds, max_steps, overrides, workers > 1) for spec in specs]
+        jobs = [(spec, seeds, max_steps, overrides) for spec in specs]
         episodes = dict(zip(specs, run_tasks(_score_row, jobs, workers=workers), strict=True))
         for spec in controllers:
             summary = summarise(episodes[spec])

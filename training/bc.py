@@ -288,8 +288,8 @@ def warm_start(
         if r > 0:
             with torch.no_grad():
                 x = torch.as_tensor(part.obs.astype(np.float32))
-                err = ((mean_action(policy, x) - torch.as_tensor(part.actions)) ** 2).sum(-1)
-            stats["bc/expert_agreement_mse"] = float(err.mean())
+                err = imitation_loss(mean_action(policy, x), torch.as_tensor(part.actions))
+            stats["bc/expert_agreement_mse"] = float(err)
         if last_round:
             # The last round only measures the clone and feeds the critic.
             if fit_value and hasattr(policy, "predict_values"):
@@ -390,7 +390,7 @@ class ImitationTerm:
         size = -(-obs.shape[0] // self.batches)
         for k in range(self.batches):
             rows = slice(k * size, (k + 1) * size)
-            loss = ((mean_action(policy, x[rows]) - labels[rows]) ** 2).sum(-1).mean()
+            loss = imitation_loss(mean_action(policy, x[rows]), labels[rows])
             policy.optimizer.zero_grad()
             (weight * loss).backward()
             torch.nn.utils.clip_grad_norm_(_actor_parameters(policy), MAX_GRAD_NORM)

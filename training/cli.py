@@ -276,7 +276,8 @@ def add_evaluate_command(subparsers: Any) -> argparse.ArgumentParser:
                         "HOST:PORT joins a cluster, local starts Ray here (needs the ray extra; "
                         "the report is the same; --workers is then unused)")
     parser.add_argument("--threads", type=int, default=1,
-                        help="torch threads for checkpoints, 0 for torch's default "
+                        help="torch threads of this process, 0 for torch's default; a "
+                        "checkpoint's own calls act with one (training.args.INFERENCE_THREADS) "
                         "(default: %(default)s)")
     parser.add_argument("--trust-checkpoint", action="store_true",
                         help="load checkpoints that need their pickled objects (SB3 zips with "

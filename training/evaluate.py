@@ -43,7 +43,7 @@ from baselines.scoring import (
     summarise,
 )
 from baselines.tasks import Progress, run_tasks
-from training.args import TRAIN_SEED_BASE, parse_seeds, report_seeds
+from training.args import INFERENCE_THREADS, TRAIN_SEED_BASE, parse_seeds, report_seeds
 
 SPEC_SEPARATOR = ":"
 RLLIB_ALGO = "rllib"
@@ -148,12 +148,15 @@ def resolve_seeds(seeds: int | str | Sequence[int] | None) -> list[int]:
     return out
 
 
-def controller_factory(spec: str, *, trust: bool = False) -> ControllerFactory:
+def controller_factory(
+    spec: str, *, trust: bool = False, threads: int | None = INFERENCE_THREADS
+) -> ControllerFactory:
     """``env -> controller`` for a baseline name or ``ALGO:PATH`` (a checkpoint, loaded once).
 
     A checkpoint loads its weights only (:mod:`training.checkpoint`); ``trust`` also accepts
     one that needs its pickled objects, which runs code from the file (RLlib checkpoints
-    always do, so they need ``trust``).
+    always do, so they need ``trust``). A checkpoint acts with ``threads`` torch threads
+    (``None``: torch's setting).
     """
     algo, sep, path = spec.partition(SPEC_SEPARATOR)
     if sep and algo == RLLIB_ALGO:
@@ -161,7 +164,7 @@ def controller_factory(spec: str, *, trust: bool = False) -> ControllerFactory:
             from training.checkpoint import refuse_rllib_checkpoint
 
             refuse_rllib_checkpoint(path)
-        return _rllib_factory(spec, path)
+        return _rllib_factory(spec, path, threads)
     if sep:
         from training.policy import ALGORITHMS, PolicyController
 
@@ -170,7 +173,9 @@ def controller_factory(spec: str, *, trust: bool = False) -> ControllerFactory:
                 f"controller {spec!r}: a checkpoint spec is ALGO:PATH with ALGO in "
                 f"{sorted(ALGORITHMS)}, got ALGO={algo!r}"
             )
-        return _checked(PolicyController.load(path, algo=algo, name=spec, trust=trust))
+        return _checked(
+            PolicyController.load(path, algo=algo, name=spec, trust=trust, threads=threads)
+        )
     if spec not in controller_names():
         raise ValueError(
             f"unknown controller {spec!r}; use one of {', '.join(controller_names())} or "
@@ -191,7 +196,7 @@ def _trained_layout(size: int) -> str:
     return f", e.g. --env observation={kind} max_neighbors={layout.max_neighbors}"
 
 
-def _rllib_factory(spec: str, path: str) -> ControllerFactory:
+def _rllib_factory(spec: str, path: str, threads: int | None) -> ControllerFactory:
     """``env -> controller`` for ``rllib:PATH`` (an RLlib checkpoint, loaded once; needs Ray)."""
     try:
         from training.rllib import RLlibController
@@ -201,7 +206,8 @@ def _rllib_factory(spec: str, path: str) -> ControllerFactory:
             '`pip install "torch==2.13.0" -e ".[train,ray]"`'
         ) from err
     try:
-        policy = RLlibController.load(path, name=spec, trust=True)  # the caller checked trust
+        # The caller checked trust.
+        policy = RLlibController.load(path, name=spec, trust=True, threads=threads)
     except FileNotFoundError:
         raise
     except Exception as exc:  # noqa: BLE001 - a damaged folder fails in many ways inside Ray
@@ -328,13 +334,8 @@ def evaluate(
 def _score_cell(
     spec: str, n: int, seeds: list[int], options: dict[str, Any], trust: bool = False
 ) -> list[dict[str, float]]:
-    """:func:`score` of one (controller, N) cell in a worker process (a one-thread torch)."""
-    try:
-        import torch
-
-        torch.set_num_threads(1)
-    except ImportError:  # scripted controllers only
-        pass
+    """:func:`score` of one (controller, N) cell in a worker process (a checkpoint acts with
+    one torch thread, :func:`controller_factory`'s default)."""
     return score(controller_factory(spec, trust=trust), n, seeds, **options)
 
 

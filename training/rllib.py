@@ -52,8 +52,8 @@ from baselines.protocol import ArrayController
 from baselines.scoring import score, summarise, validation_score
 from swarm_env.config import EnvConfig
 from swarm_env.env import AGENT_PREFIX
-from training.args import TRAIN_SEED_BASE, TrainArgs
-from training.checkpoint import INFERENCE_THREADS, inference_threads, refuse_rllib_checkpoint
+from training.args import INFERENCE_THREADS, TRAIN_SEED_BASE, TrainArgs, check_threads
+from training.checkpoint import inference_threads, refuse_rllib_checkpoint
 
 POLICY_ID = "shared"
 """The one RLModule every robot maps to (parameter sharing)."""
@@ -354,13 +354,17 @@ class RLlibController(ArrayController):
     Args:
         module: the shared policy's ``RLModule``.
         name: label for reports.
+        threads: torch threads each call acts with, as :class:`training.policy.PolicyController`'s.
     """
 
     size_hint = "; was it trained with another observation kind or max_neighbors?"
 
-    def __init__(self, module: RLModule, *, name: str = "rllib") -> None:
+    def __init__(
+        self, module: RLModule, *, name: str = "rllib", threads: int | None = INFERENCE_THREADS
+    ) -> None:
         self.module = module
         self.name = name
+        self.threads = check_threads(threads)
         self.obs_dim = int(np.prod(module.observation_space.shape))
         self._dist = module.get_inference_action_dist_cls()
 
@@ -390,7 +394,7 @@ class RLlibController(ArrayController):
         self.check_obs(obs)
         if obs.shape[0] == 0:
             return np.zeros((0, ACTION_DIM), np.float32)
-        with torch.no_grad(), inference_threads(INFERENCE_THREADS):
+        with torch.no_grad(), inference_threads(self.threads):
             out = self.module.forward_inference({"obs": torch.from_numpy(obs)})
             actions = self._dist.from_logits(out["action_dist_inputs"]).to_deterministic()
             actions = actions.sample().numpy()
