@@ -56,22 +56,6 @@ TRAIN_SEED_BASE: int = 1_000_000_000
 """Training environments (and behaviour cloning) are seeded from here up, far from every
 evaluation seed (the seed plan is in the module docstring): no training episode starts where an
 evaluation episode does."""
-INFERENCE_THREADS: int = 1
-"""Torch threads a loaded controller acts with (:func:`training.checkpoint.inference_threads`).
-A call acts for one swarm's robots (tens of rows): one thread does it in about 1.5 ms, while
-torch's default of one thread per core took 97-132 ms per call on this 2-core machine beside one
-other busy process (its threads spin waiting for a core), at no gain when idle."""
-
-
-def check_threads(threads: int | None) -> int | None:
-    """``threads`` if it is an int >= 1 or None, else a ValueError naming it."""
-    if threads is not None and (
-        isinstance(threads, bool) or not isinstance(threads, int) or threads < 1
-    ):
-        raise ValueError(f"threads must be an int >= 1 or None, got {threads!r}")
-    return threads
-
-
 SEED_LIST_SEPARATOR = ","
 _COUNT = re.compile(r"\d+", re.ASCII)
 _SEED_ITEM = re.compile(r"(\d+)(?:-(\d+))?", re.ASCII)

@@ -39,7 +39,7 @@ import gymnasium
 import numpy as np
 import torch
 
-from training.args import check_threads
+from training.threads import check_threads
 
 TRUST_FLAG = "--trust-checkpoint"
 """The command-line opt-in that loads a checkpoint with its pickled code."""

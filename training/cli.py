@@ -277,7 +277,7 @@ def add_evaluate_command(subparsers: Any) -> argparse.ArgumentParser:
                         "the report is the same; --workers is then unused)")
     parser.add_argument("--threads", type=int, default=1,
                         help="torch threads of this process, 0 for torch's default; a "
-                        "checkpoint's own calls act with one (training.args.INFERENCE_THREADS) "
+                        "checkpoint's own calls act with one (training.threads.INFERENCE_THREADS) "
                         "(default: %(default)s)")
     parser.add_argument("--trust-checkpoint", action="store_true",
                         help="load checkpoints that need their pickled objects (SB3 zips with "

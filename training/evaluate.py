@@ -43,7 +43,8 @@ from baselines.scoring import (
     summarise,
 )
 from baselines.tasks import Progress, run_tasks
-from training.args import INFERENCE_THREADS, TRAIN_SEED_BASE, parse_seeds, report_seeds
+from training.args import TRAIN_SEED_BASE, parse_seeds, report_seeds
+from training.threads import INFERENCE_THREADS
 
 SPEC_SEPARATOR = ":"
 RLLIB_ALGO = "rllib"

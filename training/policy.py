@@ -22,8 +22,8 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from baselines.protocol import ArrayController
 from swarm_env.config import OBSERVATION_KINDS
 from swarm_env.observations import ObservationLayout
-from training.args import INFERENCE_THREADS, check_threads
 from training.checkpoint import inference_threads
+from training.threads import INFERENCE_THREADS, check_threads
 
 ALGORITHMS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC}
 """SB3 algorithms a checkpoint may come from, by the name used in ``--controller ALGO:PATH``."""
@@ -40,7 +40,7 @@ class PolicyController(ArrayController):
         policy: a trained algorithm (its ``.policy`` is used) or an SB3 policy.
         deterministic: use the mean action (the default) rather than a sample.
         threads: torch threads each call acts with, the caller's count restored after
-            (:data:`training.args.INFERENCE_THREADS`: one, since a call is one swarm's
+            (:data:`training.threads.INFERENCE_THREADS`: one, since a call is one swarm's
             robots); ``None`` leaves torch's setting alone (for large batches).
         name: label for reports.
     """

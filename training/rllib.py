@@ -52,8 +52,9 @@ from baselines.protocol import ArrayController
 from baselines.scoring import score, summarise, validation_score
 from swarm_env.config import EnvConfig
 from swarm_env.env import AGENT_PREFIX
-from training.args import INFERENCE_THREADS, TRAIN_SEED_BASE, TrainArgs, check_threads
+from training.args import TRAIN_SEED_BASE, TrainArgs
 from training.checkpoint import inference_threads, refuse_rllib_checkpoint
+from training.threads import INFERENCE_THREADS, check_threads
 
 POLICY_ID = "shared"
 """The one RLModule every robot maps to (parameter sharing)."""
