@@ -206,12 +206,18 @@ class CompactFormationEnv(ParallelEnv):
         self.observation_spaces = dict.fromkeys(self.possible_agents, self._observation_space)
         self.action_spaces = dict.fromkeys(self.possible_agents, self._action_space)
         self.state_layout = self.spec.state_layout
-        self.state_space = self.state_layout.space()
         self._state: core.SwarmState | None = None
         self._outcome: core.Outcome | None = None
         self._human_figure: Any = None
 
     # -- spaces ---------------------------------------------------------------------------------
+    @functools.cached_property
+    def state_space(self) -> gymnasium.spaces.Box:
+        """The Box of :meth:`state` (4 N^2 + 4 N + 2 R + 1 floats), built at first access: its
+        bounds alone take 3 GiB at N = 10 000 and 112 GiB at N = 100 000, which an env that never
+        reads the state should not pay at construction."""
+        return self.state_layout.space()
+
     def observation_space(self, agent: str) -> gymnasium.spaces.Box:
         """The observation space of ``agent`` (built once: the same object every call)."""
         self._check_agent(agent)

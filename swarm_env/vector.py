@@ -8,6 +8,7 @@ rewards exist once; this module only seeds, draws starts, validates actions and 
 from __future__ import annotations
 
 import copy
+import functools
 from collections.abc import Sequence
 from typing import Any
 
@@ -115,11 +116,16 @@ class BatchEnv:
         self.single_observation_space = self.layout.space()
         self.single_action_space = gymnasium.spaces.Box(-1.0, 1.0, (ACTION_DIM,), np.float32)
         self.state_layout = self.spec.state_layout
-        self.single_state_space = self.state_layout.space()
         self._rngs = [
             np.random.default_rng(s) for s in np.random.SeedSequence().spawn(self.num_envs)
         ]
         self._state: core.SwarmState | None = None
+
+    @functools.cached_property
+    def single_state_space(self) -> gymnasium.spaces.Box:
+        """The Box of one row of :meth:`state`, built at first access (its bounds grow as N^2:
+        see :attr:`swarm_env.CompactFormationEnv.state_space`)."""
+        return self.state_layout.space()
 
     # -- episode --------------------------------------------------------------------------------
     def reset(

@@ -107,6 +107,16 @@ def test_layout_fields_sizes_and_errors() -> None:
     assert "| `link_phase` | (4, 4, 3) | 8 |" in four.state_layout.describe()
 
 
+def test_state_space_is_built_at_first_access() -> None:
+    # Its bounds grow as N^2 (112 GiB at N = 100 000): construction must not pay for them.
+    env = swarm_env.parallel_env(scenario="random_cluster", n_agents=2_000)
+    batch = BatchEnv(2, scenario="random_cluster", n_agents=2_000)
+    assert "state_space" not in vars(env) and "single_state_space" not in vars(batch)
+    assert env.state_space is env.state_space
+    assert env.state_space.shape == (env.state_layout.size,) == (4 * 2_000**2 + 4 * 2_000 + 1,)
+    assert batch.single_state_space == env.state_space
+
+
 def test_state_space_bounds() -> None:
     env = swarm_env.parallel_env(scenario="random_cluster", n_agents=5, d2_spread=0.2)
     layout, space = env.state_layout, env.state_space
