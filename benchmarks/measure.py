@@ -463,6 +463,42 @@ def machine() -> dict[str, Any]:
     }
 
 
+BUSY_FIELDS = slice(1, 9)
+"""Columns user, nice, system, idle, iowait, irq, softirq, steal of /proc/stat's ``cpu`` line (all
+but idle and iowait are work)."""
+
+
+def cpu_clock() -> dict[str, float] | None:
+    """Wall time, the machine's busy CPU seconds (all cores, /proc/stat) and this process's CPU
+    seconds (its children's included): two readings give the CPU others used in between.
+    None where /proc/stat cannot be read."""
+    try:
+        with open("/proc/stat") as f:
+            fields = f.readline().split()
+    except OSError:
+        return None
+    user, nice, system, _idle, _iowait, irq, softirq, steal = map(int, fields[BUSY_FIELDS])
+    ticks = os.sysconf("SC_CLK_TCK")
+    own = os.times()
+    return {
+        "wall": time.monotonic(),
+        "busy": (user + nice + system + irq + softirq + steal) / ticks,
+        "own": own.user + own.system + own.children_user + own.children_system,
+    }
+
+
+def others_load(start: dict[str, float] | None, end: dict[str, float] | None) -> float | None:
+    """Mean number of cores other processes kept busy between two :func:`cpu_clock` readings.
+
+    The load average cannot say this at the end of a run: it counts the benchmark's own
+    threads, so a one-process run on an idle machine ends near 1 and a run that uses both
+    cores near 2."""
+    if start is None or end is None or end["wall"] <= start["wall"]:
+        return None
+    others = (end["busy"] - start["busy"]) - (end["own"] - start["own"])
+    return max(others, 0.0) / (end["wall"] - start["wall"])
+
+
 def log(message: str) -> None:
     print(message, flush=True)
 
@@ -470,6 +506,7 @@ def log(message: str) -> None:
 def run(plan: Plan) -> dict[str, Any]:
     budget = plan.budget
     results: dict[str, Any] = {"machine": machine(), "notes": plan.notes}
+    clock = cpu_clock()
     layout = BatchEnv(1, scenario=SCENARIO).layout
     results["slots"], results["obs_size"] = layout.max_neighbors, layout.size
 
@@ -576,6 +613,7 @@ def run(plan: Plan) -> dict[str, Any]:
         plan.notes.append("VMAS not importable: install the bench extra to compare")
     results["maxrss_bytes"] = maxrss_bytes()
     results["load_average_end"] = os.getloadavg()
+    results["others_load"] = others_load(clock, cpu_clock())
     try:
         import numba
 

@@ -48,7 +48,8 @@ ISSUE_PEER_REFERENCE = {
 
 
 QUIET_LOAD: float = 1.0
-"""Largest 1-minute load average (at the start and at the end of a run) of a quiet machine. Above
+"""Largest load of a quiet machine: the 1-minute load average at the start of a run (before it
+works) and the mean number of cores other processes kept busy during it (``others_load``). Above
 it the peers gain more from the idle cores they lack than we do, so ratios are not comparable."""
 
 
@@ -56,11 +57,31 @@ def _load(values: Any) -> str:
     return "n/a" if not values else ", ".join(f"{x:.1f}" for x in values)
 
 
+def _during(results: dict[str, Any]) -> float | None:
+    """Others' load over the run; runs that predate its record fall back to the 1-minute load
+    average at their end (which counts the run's own threads, so it can only err towards
+    "not quiet")."""
+    if results.get("others_load") is not None:
+        return float(results["others_load"])
+    end = results.get("load_average_end")
+    return float(end[0]) if end else None
+
+
+def _load_line(results: dict[str, Any]) -> str:
+    others = results.get("others_load")
+    during = (
+        f"other processes used {others:.2f} cores on average during it"
+        if others is not None
+        else f"{_load(results.get('load_average_end'))} at its end"
+    )
+    return f"1-minute load {_load(results['machine'].get('load_average'))} at the start, {during}"
+
+
 def is_quiet(results: dict[str, Any]) -> bool:
-    """Whether the run's 1-minute load stayed below :data:`QUIET_LOAD` at its start and end
-    (a run without a recorded load is not known to be quiet)."""
-    loads = [results["machine"].get("load_average"), results.get("load_average_end")]
-    return all(load and load[0] < QUIET_LOAD for load in loads)
+    """Whether the load stayed below :data:`QUIET_LOAD` at the run's start and, from other
+    processes, during it (a run without a recorded load is not known to be quiet)."""
+    start, during = results["machine"].get("load_average"), _during(results)
+    return bool(start) and start[0] < QUIET_LOAD and during is not None and during < QUIET_LOAD
 
 
 def _find(rows: list[dict[str, Any]], **keys: Any) -> dict[str, Any] | None:
@@ -82,8 +103,7 @@ def markdown(results: dict[str, Any]) -> str:
         "",
         *(
             [] if is_quiet(results) else [
-                f"**Not a quiet run** (1-minute load {_load(m.get('load_average'))} at the start, "
-                f"{_load(results.get('load_average_end'))} at the end, limit {QUIET_LOAD:g}): "
+                f"**Not a quiet run** ({_load_line(results)}; limit {QUIET_LOAD:g}): "
                 "every ratio below is marked and must not be published or compared with a "
                 "quiet run's.",
                 "",
@@ -92,9 +112,9 @@ def markdown(results: dict[str, Any]) -> str:
         f"Machine: {m['cpu']}, {m['cpus']} CPUs; Python {m['python']}; numpy {v['numpy']}, "
         f"numba {v.get('numba')} (threading layer {results.get('numba_threading_layer')}), "
         f"scipy {v['scipy']}, torch {v['torch']}, mpe2 {v['mpe2']}, vmas {v['vmas']}. "
-        f"Load average (1, 5, 15 min) at the start {_load(m.get('load_average'))}, at the end "
-        f"{_load(results.get('load_average_end'))}: the machine is shared, so compare rows of one "
-        "run only. "
+        f"Load: {_load_line(results)} (load average at the end "
+        f"{_load(results.get('load_average_end'))}, the run's own threads included); compare "
+        "rows of one run only. "
         "Medians of timed calls after warm-up; random actions drawn before the timer; swarm_env "
         f"starts from `{SCENARIO}` with the default config (K = {results['slots']} slots, "
         f"{results['obs_size']} floats per robot).",

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 import subprocess
 import sys
@@ -61,26 +62,53 @@ def test_robustness_table_runs_and_names_the_first_loss(tmp_path: Path) -> None:
     assert zero_row.count("none up to") == 4
 
 
-def _report_module():
+def _benchmark_module(name: str):
     sys.path.insert(0, str(SCRIPT.parent))
     try:
-        import report
+        return importlib.import_module(name)
     finally:
         sys.path.remove(str(SCRIPT.parent))
-    return report
 
 
 @pytest.mark.parametrize(
-    ("start", "end", "quiet"),
-    [(0.3, 0.9, True), (1.0, 0.2, False), (0.2, 1.4, False), (None, 0.2, False)],
+    ("start", "end", "others", "quiet"),
+    [
+        (0.3, 0.9, None, True),
+        (1.0, 0.2, None, False),
+        (0.2, 1.4, None, False),
+        (None, 0.2, None, False),
+        # The load average at the end counts the run's own threads; others' load does not.
+        (0.2, 1.9, 0.1, True),
+        (0.2, 0.5, 1.2, False),
+        (1.3, 0.5, 0.1, False),
+    ],
 )
-def test_a_loaded_run_is_marked_not_quiet(start: float | None, end: float, quiet: bool) -> None:
-    report = _report_module()
+def test_a_loaded_run_is_marked_not_quiet(
+    start: float | None, end: float, others: float | None, quiet: bool
+) -> None:
+    report = _benchmark_module("report")
     results = json.loads((SCRIPT.parent / "results" / "results.json").read_text())
     results["machine"]["load_average"] = None if start is None else [start, start, start]
     results["load_average_end"] = [end, end, end]
+    results.pop("others_load", None)
+    if others is not None:
+        results["others_load"] = others
     assert report.is_quiet(results) is quiet
     assert ("**Not a quiet run**" in report.markdown(results)) is (not quiet)
+
+
+def test_others_load_is_the_cpu_other_processes_used() -> None:
+    measure = _benchmark_module("measure")
+    start = {"wall": 100.0, "busy": 500.0, "own": 20.0}
+    # 10 s: the machine did 14 CPU-seconds of work, 11 of them this process's.
+    end = {"wall": 110.0, "busy": 514.0, "own": 31.0}
+    assert measure.others_load(start, end) == pytest.approx(0.3)
+    assert measure.others_load(start, {"wall": 110.0, "busy": 510.0, "own": 31.0}) == 0.0
+    assert measure.others_load(None, start) is None
+    assert measure.others_load(start, start) is None
+    clock = measure.cpu_clock()
+    if clock is not None:  # Linux
+        assert clock["busy"] > 0 and clock["own"] > 0
 
 
 BEYOND = SCRIPT.parent / "beyond_the_paper.py"
