@@ -9,6 +9,8 @@ Whole-array numpy over every copy at once; the one-graph functions of :mod:`swar
 
 from __future__ import annotations
 
+import operator
+
 import numpy as np
 
 from swarm_env.graph import squared_distances
@@ -16,6 +18,13 @@ from swarm_env.graph import squared_distances
 NOT_IN_NETWORK: int = -1
 """Component label of a robot that is not in the network (it has failed: a failed robot relays
 nothing, ``EnvConfig.failure_rate``)."""
+SMALL_LABELS: int = 64
+"""Most labels :func:`component_count` and :func:`relays_reachable` count in Python: below it a
+loop over a list beats numpy's fixed cost per call (a single env's step has N + R labels)."""
+SMALL_SLOTS: int = 256
+"""Most neighbour slots (B N K) whose components :func:`batch_component_labels` finds by a
+union-find over Python lists rather than in whole-array operations, whose fixed cost is larger
+there."""
 
 
 def relay_links(relay_positions: np.ndarray, relay_ranges: np.ndarray) -> np.ndarray:
@@ -77,7 +86,9 @@ def batch_component_labels(
     robot-robot and robot-relay links are read from each robot's neighbour slots, the
     relay-relay links from ``relay_linked``; a robot that is not working (and every link to it)
     is left out. All copies are solved together as one block-diagonal graph in whole-array
-    operations (:func:`_smallest_node_components`), with no Python loop over robots or copies.
+    operations (:func:`_smallest_node_components`), with no Python loop over robots or copies;
+    up to :data:`SMALL_SLOTS` slots in all (a single env's step), a union-find over Python lists
+    gives the same labels faster (:func:`_small_component_labels`).
 
     Args:
         ids: (B, N, K) int node ids of each robot's neighbours; entries where ``valid`` is
@@ -114,6 +125,8 @@ def batch_component_labels(
         )
     r = relay_linked.shape[1]
     m = n + r
+    if ids.size <= SMALL_SLOTS and ids.dtype.kind in "iu":
+        return _small_component_labels(ids, valid, working, relay_linked, extra_edges)
     if np.any(valid & ((ids < 0) | (ids >= m))):
         raise ValueError(
             f"ids must index nodes in [0, {m}) where valid, got {ids[valid].tolist()}."
@@ -140,10 +153,75 @@ def batch_component_labels(
     return labels
 
 
+def _root(parent: list[int], x: int) -> int:
+    """The root of node ``x`` in the union-find forest ``parent``, halving the path on the way."""
+    while parent[x] != x:
+        parent[x] = parent[parent[x]]
+        x = parent[x]
+    return x
+
+
+def _small_component_labels(
+    ids: np.ndarray,
+    valid: np.ndarray,
+    working: np.ndarray,
+    relay_linked: np.ndarray,
+    extra_edges: np.ndarray | None,
+) -> np.ndarray:
+    """:func:`batch_component_labels` of a few small copies (arguments checked there but for
+    the ids' range), by union-find over Python lists: the same labels, the same errors.
+
+    Each union hooks the larger root under the smaller, so every root is the smallest node of
+    its set, which is the label the whole-array solver gives.
+    """
+    batch, n, _ = ids.shape
+    r = relay_linked.shape[1]
+    m = n + r
+    copy, robot, _ = np.nonzero(valid)
+    ends = ids[valid].tolist()
+    if ends and not (min(ends) >= 0 and max(ends) < m):
+        raise ValueError(f"ids must index nodes in [0, {m}) where valid, got {ends}.")
+    # Every copy's links: the slots', then the relay-relay links and the extra edges.
+    links: list[list[tuple[int, int]]] = [[] for _ in range(batch)]
+    for b, i, j in zip(copy.tolist(), robot.tolist(), ends, strict=True):
+        links[b].append((i, j))
+    if r:
+        for b, a, c in np.argwhere(relay_linked).tolist():
+            links[b].append((n + a, n + c))
+    if extra_edges is not None and len(extra_edges):
+        for b, a, c in np.asarray(extra_edges, dtype=np.int64).reshape(-1, 3).tolist():
+            links[b].append((a, c))
+    relays_working = [True] * r
+    rows = []
+    for robots_working, edges in zip(working.tolist(), links, strict=True):
+        node_working = robots_working + relays_working
+        parent = list(range(m))
+        for a, c in edges:
+            if node_working[a] and node_working[c]:
+                # The two roots (the find of _root, inline: the loop's hot path).
+                while parent[a] != a:
+                    parent[a] = parent[parent[a]]
+                    a = parent[a]
+                while parent[c] != c:
+                    parent[c] = parent[parent[c]]
+                    c = parent[c]
+                if a < c:
+                    parent[c] = a
+                elif c < a:
+                    parent[a] = c
+        rows.append([_root(parent, x) if node_working[x] else NOT_IN_NETWORK for x in range(m)])
+    return np.array(rows, np.int64).reshape(batch, m)
+
+
 def component_count(labels: np.ndarray) -> np.ndarray:
     """(B,) int64 components of the network of labels ``labels`` (:func:`batch_component_labels`):
     the nodes that are their component's smallest node. Nodes not in the network count in none."""
     labels = np.asarray(labels)
+    if labels.size <= SMALL_LABELS:
+        # A step's few labels: counted in Python, without numpy's per-call overhead.
+        return np.array(
+            [sum(map(operator.eq, row, range(len(row)))) for row in labels.tolist()], np.int64
+        )
     return (labels == np.arange(labels.shape[-1])).sum(axis=-1).astype(np.int64, copy=False)
 
 
@@ -154,10 +232,17 @@ def relays_reachable(labels: np.ndarray, n_robots: int) -> np.ndarray:
     the swarm exactly when its label is a robot's index. 1.0 without relays (none is cut off).
     """
     labels = np.asarray(labels)
-    relays = labels[:, n_robots:]
-    if relays.shape[1] == 0:
+    r = labels.shape[1] - n_robots
+    if labels.size <= SMALL_LABELS:
+        # The same float64 quotient (an exact count over r) as the array branch.
+        n = int(n_robots)
+        return np.array(
+            [sum(label < n for label in row[n:]) / r if r else 1.0 for row in labels.tolist()],
+            np.float64,
+        )
+    if r == 0:
         return np.ones(labels.shape[0])
-    return np.add.reduce(relays < n_robots, axis=-1, dtype=np.float64) / relays.shape[1]
+    return np.add.reduce(labels[:, n_robots:] < n_robots, axis=-1, dtype=np.float64) / r
 
 
 def cut_events(previous: np.ndarray, labels: np.ndarray, n_robots: int) -> np.ndarray:

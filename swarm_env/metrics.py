@@ -353,6 +353,10 @@ def connectivity(
         The :class:`Connectivity`; ``cut`` counts :func:`swarm_env.components.cut_events`.
     """
     n, batch = positions.shape[1], positions.shape[0]
+    if previous is not None and _unchanged(table, alive, previous_ids, previous_alive):
+        # Most steps: every copy keeps its tables in slot order, so the network is the
+        # previous step's (the shortcut of the general check below, in a few byte compares).
+        return _previous_network(previous, n)
     if previous is None or previous_ids is None or previous_alive is None:
         solve = np.arange(batch)
     else:
@@ -369,13 +373,7 @@ def connectivity(
             ).all(axis=(1, 2))
         solve = np.flatnonzero(~(kept & same))
     if previous is not None and solve.size == 0:
-        # Relays never move, so the network is the previous step's (most steps).
-        return Connectivity(
-            labels=previous,
-            components=components.component_count(previous),
-            relays_reachable=components.relays_reachable(previous, n),
-            cut=np.zeros(batch, np.int64),
-        )
+        return _previous_network(previous, n)
     # Copies are independent (one block each of a block-diagonal graph): solve the changed ones.
     extra = None
     overflowing = solve[table.overflow[solve].any(axis=-1)]
@@ -404,6 +402,41 @@ def connectivity(
         components=components.component_count(labels),
         relays_reachable=components.relays_reachable(labels, n),
         cut=cut,
+    )
+
+
+def _same_ints(a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether two integer or bool arrays hold the same values, shape and dtype, by their bytes
+    (a tenth of ``np.array_equal``'s cost on a step's small arrays). Equal bytes are equal values;
+    a bool array whose bytes are not 0/1 may read as unequal, which only costs the full check."""
+    return a.shape == b.shape and a.dtype == b.dtype and a.tobytes() == b.tobytes()
+
+
+def _unchanged(
+    table: NeighborTable,
+    alive: np.ndarray,
+    previous_ids: np.ndarray | None,
+    previous_alive: np.ndarray | None,
+) -> bool:
+    """Whether every copy keeps its working robots and its tables slot by slot, with no table
+    full: the case in which :func:`connectivity`'s per-copy check keeps every copy's labels."""
+    return (
+        previous_ids is not None
+        and previous_alive is not None
+        and _same_ints(table.ids, previous_ids)
+        and _same_ints(alive, previous_alive)
+        and not np.count_nonzero(table.valid[..., -1])
+    )
+
+
+def _previous_network(previous: np.ndarray, n: int) -> Connectivity:
+    """The network of a step in which no copy's network changed: the previous labels."""
+    # Relays never move, so an unchanged network reaches the same relays.
+    return Connectivity(
+        labels=previous,
+        components=components.component_count(previous),
+        relays_reachable=components.relays_reachable(previous, n),
+        cut=np.zeros(previous.shape[0], np.int64),
     )
 
 
