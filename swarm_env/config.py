@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import math
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -123,10 +124,17 @@ class RewardConfig:
     @property
     def term_names(self) -> tuple[str, ...]:
         """Names of the reward terms, in reporting order (``mode`` and ``team_ratio`` excluded)."""
-        return tuple(f.name for f in dataclasses.fields(self) if f.name not in _NOT_TERMS)
+        return _term_names(type(self))
 
 
 _NOT_TERMS = ("mode", "team_ratio")
+
+
+@functools.cache
+def _term_names(cls: type) -> tuple[str, ...]:
+    """:attr:`RewardConfig.term_names` of a reward class: its fields are fixed, so they are read
+    once per class rather than every step."""
+    return tuple(f.name for f in dataclasses.fields(cls) if f.name not in _NOT_TERMS)
 
 
 @dataclass(frozen=True)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import functools
+import operator
 import weakref
 from typing import Any
 
@@ -21,7 +22,7 @@ from swarm_env.config import (
     EnvConfig,
     make_config,
 )
-from swarm_env.metrics import TEAM_METRICS, graph_metrics
+from swarm_env.metrics import graph_metrics
 from swarm_env.scenarios import custom_scenario
 
 AGENT_PREFIX = "robot_"
@@ -442,23 +443,35 @@ class CompactFormationEnv(ParallelEnv):
     def _fill_valid_actions(self, actions: dict[str, Any], out: np.ndarray) -> bool:
         """Write ``actions`` into ``out`` at once when they are certainly valid, else False.
 
-        The fast path of :meth:`_action_array` for large swarms: arrays of one numeric dtype,
-        shape (2,) and finite, for known agents. Anything else takes the per-agent checks, which
-        raise the named errors; both paths store the same float64 values.
+        The fast path of :meth:`_action_array`: arrays of one numeric dtype, shape (2,) and
+        finite, for known agents. Anything else takes the per-agent checks, which raise the
+        named errors; both paths store the same float64 values.
         """
         values = list(actions.values())
-        if not values or not all(type(a) is np.ndarray for a in values):
+        if not values or set(map(type, values)) != _PLAIN_ARRAY or (
+            len(set(map(_dtype_of, values))) != 1
+        ):
             return False
-        dtype = values[0].dtype
-        if dtype.kind not in "fiu" or dtype == np.bool_ or any(a.dtype != dtype for a in values):
+        kind = values[0].dtype.kind
+        if kind not in "fiu":
             return False
         try:
-            rows = [self._index[agent] for agent in actions]
             # np.array builds the (N, 2) block 3x faster than np.stack; a ragged set raises.
             stacked = np.array(values)
-        except (KeyError, ValueError):
+        except ValueError:
             return False
-        if stacked.shape != (len(values), 2) or not np.isfinite(stacked).all():
+        if stacked.shape != (len(values), 2) or (
+            kind == "f" and not np.logical_and.reduce(np.isfinite(stacked), axis=None)
+        ):
+            return False
+        agents = list(actions)
+        if agents == self.possible_agents:
+            # Every agent, in order (the usual dict): the rows are the block itself.
+            out[0] = stacked
+            return True
+        try:
+            rows = [self._index[agent] for agent in agents]
+        except KeyError:
             return False
         out[0, rows] = stacked
         return True
@@ -501,31 +514,31 @@ class CompactFormationEnv(ParallelEnv):
             return {agent: {ACTIVE_KEY: alive} for agent, alive in pairs}
         if self.config.infos == TEAM_INFOS:
             # One dict, shared by every robot's entry: the team metrics are read once.
-            team = {self._metric_key(name): value[0].item() for name, value in out.metrics.items()}
+            team = _team_metrics(out.metrics)
             if active is None:
                 return dict.fromkeys(self.agents, team)
             shared = {alive: {**team, ACTIVE_KEY: alive} for alive in (True, False)}
             return {agent: shared[alive] for agent, alive in zip(self.agents, active, strict=True)}
-        template = {key: None for key in self._term_keys}
-        template.update(
-            (self._metric_key(name), value[0].item()) for name, value in out.metrics.items()
-        )
-        template["metric/degree"] = None
+        term_keys = self._term_keys
+        template = dict.fromkeys(term_keys)
+        template.update(_team_metrics(out.metrics))
+        own_keys = term_keys + (DEGREE_KEY,)
+        # Each robot's own values, one tuple per robot: its reward terms, degree (and "active").
+        columns = [v[0].tolist() for v in out.terms.values()]
+        columns.append(out.table.degree[0].tolist())
+        template[DEGREE_KEY] = None
         if active is not None:
             template[ACTIVE_KEY] = None
-        columns = [v[0].tolist() for v in out.terms.values()]
-        degree = out.table.degree[0].tolist()
+            own_keys += (ACTIVE_KEY,)
+            columns.append(active)
+        own = list(zip(*columns, strict=True))
         live = self._live_rows()
-        rows = range(self.n_agents) if live is None else live
-        term_keys = self._term_keys
+        if live is not None:
+            own = [own[i] for i in live]
         infos = {}
-        for agent, i in zip(self.agents, rows, strict=True):
+        for agent, values in zip(self.agents, own, strict=True):
             info = template.copy()
-            for key, column in zip(term_keys, columns, strict=True):
-                info[key] = column[i]
-            info["metric/degree"] = degree[i]
-            if active is not None:
-                info[ACTIVE_KEY] = active[i]
+            info.update(zip(own_keys, values, strict=True))
             infos[agent] = info
         return infos
 
@@ -537,20 +550,31 @@ class CompactFormationEnv(ParallelEnv):
     def _term_keys(self) -> tuple[str, ...]:
         return _term_keys(self.config.reward.term_names)
 
-    @staticmethod
-    def _metric_key(name: str) -> str:
-        key = _METRIC_KEYS.get(name)
-        return f"metric/{name}" if key is None else key
 
-
-_METRIC_KEYS: dict[str, str] = {name: f"metric/{name}" for name in TEAM_METRICS}
-"""``infos`` key of each per-step metric, built once."""
+DEGREE_KEY = "metric/degree"
+"""``infos`` key of the robot's own degree (robot neighbours within d2)."""
+_PLAIN_ARRAY = {np.ndarray}
+"""The one type of the actions :meth:`CompactFormationEnv._fill_valid_actions` takes at once."""
+_dtype_of = operator.attrgetter("dtype")
 
 
 @functools.lru_cache(maxsize=64)
 def _term_keys(names: tuple[str, ...]) -> tuple[str, ...]:
     """``reward/<term>`` keys, built once per set of terms."""
     return tuple(f"reward/{name}" for name in names)
+
+
+@functools.lru_cache(maxsize=64)
+def _metric_keys(names: tuple[str, ...]) -> tuple[str, ...]:
+    """``metric/<name>`` keys, built once per set of metrics."""
+    return tuple(f"metric/{name}" for name in names)
+
+
+def _team_metrics(metrics: dict[str, np.ndarray]) -> dict[str, Any]:
+    """The team metrics of copy 0 as flat ``metric/<name>`` Python scalars, in their order."""
+    return dict(
+        zip(_metric_keys(tuple(metrics)), [v.item(0) for v in metrics.values()], strict=True)
+    )
 
 
 def parallel_env(render_mode: str | None = None, **config: Any) -> CompactFormationEnv:

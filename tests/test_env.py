@@ -498,6 +498,32 @@ def test_missing_agents_stay_still() -> None:
     np.testing.assert_array_equal(env.swarm_state.steps, [2])
 
 
+def test_every_form_and_order_of_an_action_dict_moves_the_robots_alike() -> None:
+    # The block read at once (arrays of one dtype, every agent in order), a reordered dict, a
+    # subset and mixed forms (the per-agent checks) must store the same float64 actions.
+    values = np.random.default_rng(5).uniform(-1.2, 1.2, (4, 2)).astype(np.float32)
+    agents = [f"robot_{i}" for i in range(4)]
+    forms = {
+        "block": {a: values[i] for i, a in enumerate(agents)},
+        "reversed": {a: values[i] for i, a in reversed(list(enumerate(agents)))},
+        "lists": {a: values[i].tolist() for i, a in enumerate(agents)},
+        "mixed": {a: values[i] if i % 2 else values[i].astype(np.float64)
+                  for i, a in enumerate(agents)},
+        "subset": {a: values[i] for i, a in enumerate(agents) if i != 2},
+    }
+    moved = {}
+    for name, actions in forms.items():
+        env = swarm_env.parallel_env(scenario="paper_case_1")
+        env.reset(seed=0)
+        before = env.swarm_state.positions[0].copy()
+        env.step(actions)
+        moved[name] = env.swarm_state.positions[0] - before
+    for name in ("reversed", "lists", "mixed"):
+        np.testing.assert_array_equal(moved[name], moved["block"], err_msg=name)
+    np.testing.assert_array_equal(moved["subset"][[0, 1, 3]], moved["block"][[0, 1, 3]])
+    np.testing.assert_array_equal(moved["subset"][2], 0.0)
+
+
 # -- bad actions: clear error, state untouched ------------------------------------------------
 BAD_ACTIONS: list[tuple[str, Any, type[Exception], tuple[str, ...]]] = [
     ("shape_3", np.zeros(3), ValueError, ("actions['robot_1']", "(2,)", "(3,)")),
@@ -704,6 +730,34 @@ def test_the_infos_switch_leaves_the_trajectory_alone(mode: str) -> None:
             trace.append((obs, rew, term, trunc, env.metrics()))
         runs.append(trace)
     _assert_equal_nested(runs[0], runs[1])
+
+
+def test_full_infos_are_fresh_dicts_of_the_steps_values_in_a_fixed_order() -> None:
+    env = swarm_env.parallel_env(scenario="paper_case_1")
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    kept = env.step(_random_actions(env, rng))[-1]
+    frozen = {agent: dict(info) for agent, info in kept.items()}
+    out = env._outcome
+    terms = env.config.reward.term_names
+    for i, agent in enumerate(env.possible_agents):
+        info = kept[agent]
+        assert list(info) == (
+            [f"reward/{t}" for t in terms] + [f"metric/{m}" for m in TEAM_METRICS]
+            + ["metric/degree"]
+        )
+        for t in terms:
+            assert info[f"reward/{t}"] == out.terms[t][0, i].item()
+            assert type(info[f"reward/{t}"]) is float
+        for m in TEAM_METRICS:
+            assert info[f"metric/{m}"] == out.metrics[m][0].item()
+            assert type(info[f"metric/{m}"]) is type(out.metrics[m][0].item())
+        assert info["metric/degree"] == out.table.degree[0, i].item()
+    assert len({id(info) for info in kept.values()}) == env.n_agents
+    later = env.step(_random_actions(env, rng))[-1]
+    # A later step builds new dicts: what a caller kept (a replay buffer, a Monitor) stays.
+    assert all(later[agent] is not kept[agent] for agent in kept)
+    assert kept == frozen
 
 
 # -- imports and rendering --------------------------------------------------------------------
