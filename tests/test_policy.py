@@ -332,3 +332,87 @@ def test_policy_controller_acts_with_one_torch_thread_and_restores_the_callers(
     for bad in (0, 1.5, True):
         with pytest.raises(ValueError, match="threads must be an int >= 1 or None"):
             PolicyController(model, threads=bad)  # type: ignore[arg-type]
+
+
+# -- the equivariant action head -------------------------------------------------------------------
+def _turned(layout: swarm_env.ObservationLayout, obs: np.ndarray, angle: float) -> np.ndarray:
+    """The stacked observations of the same swarm rotated by ``angle`` about any point."""
+    rot = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    turned = obs.copy()
+    for name in ("nbr_rel_pos", "hop_rel_pos"):
+        x = layout.get(obs, name).astype(np.float64) @ rot.T
+        turned[:, layout.slices[name]] = x.reshape(obs.shape[0], -1)
+    return turned
+
+
+def _mean_actions(policy: SettlingPolicy, obs: np.ndarray) -> np.ndarray:
+    with torch.no_grad():
+        x = torch.as_tensor(obs, dtype=torch.float32)
+        return policy.get_distribution(x).distribution.mean.numpy().astype(np.float64)
+
+
+@pytest.mark.parametrize("critic", ["local", "team"])
+def test_the_equivariant_head_rotates_the_action_with_the_world(
+    tmp_path: Path, critic: str
+) -> None:
+    from training.train import build_model, make_vec_env
+
+    heads = {}
+    for head in ("linear", "equivariant"):
+        args = _tiny_args(tmp_path / head, action_head=head, critic=critic)
+        heads[head] = build_model(args, make_vec_env(args)).policy
+    policy = heads["equivariant"]
+    assert [name for name, _ in policy.action_net.named_parameters()] == ["weight"]  # no bias
+    with torch.no_grad():  # weights of the size a trained policy has
+        policy.action_net.weight.copy_(torch.linspace(-1.0, 1.0, policy.action_net.vectors))
+    env = swarm_env.parallel_env(scenario="random_cluster", n_agents=6)
+    obs = np.stack(list(env.reset(seed=0)[0].values()))
+    angle = 0.7
+    rot = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    # The team critic's block is appended after the observation; the actor ignores it.
+    width = policy.observation_space.shape[0]
+    pad = np.zeros((obs.shape[0], width - obs.shape[1]), np.float32)
+    plain, turned = (np.hstack([o, pad]) for o in (obs, _turned(env.layout, obs, angle)))
+    base = _mean_actions(policy, plain)
+    assert np.abs(base).max() > 0.05  # the check below is not on actions of zero
+    np.testing.assert_allclose(_mean_actions(policy, turned), base @ rot.T, atol=1e-4)
+    # SB3's linear head mixes x and y and adds a bias: it does not rotate with the world.
+    linear = heads["linear"]
+    with torch.no_grad():
+        linear.action_net.weight.normal_(0.0, 1.0)
+    moved = _mean_actions(linear, turned) - _mean_actions(linear, plain) @ rot.T
+    assert np.abs(moved).max() > 0.05
+
+
+def test_the_equivariant_head_survives_save_and_load(tmp_path: Path) -> None:
+    from training.train import build_model, make_vec_env
+
+    args = _tiny_args(tmp_path, action_head="equivariant", deadband=0.01)
+    model = build_model(args, make_vec_env(args))
+    model.save(tmp_path / "m.zip")
+    controller = PolicyController.load(tmp_path / "m.zip")
+    assert controller.policy.action_head == "equivariant"
+    torch.testing.assert_close(
+        controller.policy.action_net.weight, model.policy.action_net.weight
+    )
+    env = swarm_env.parallel_env(scenario="random_cluster", n_agents=4)
+    obs, _ = env.reset(seed=1)
+    # One batched forward against one per robot: equal up to float32 summation order.
+    np.testing.assert_allclose(
+        np.stack(list(controller(obs).values())),
+        np.stack([model.predict(o, deterministic=True)[0] for o in obs.values()]).clip(-1, 1),
+        atol=1e-6,
+    )
+
+
+@pytest.mark.parametrize(
+    ("overrides", "match"),
+    [
+        ({"action_head": "spin"}, "action_head must be one of"),
+        ({"action_head": "equivariant", "policy": "mlp"}, "needs algo='ppo' and policy='slots'"),
+        ({"action_head": "equivariant", "algo": "sac"}, "needs algo='ppo' and policy='slots'"),
+    ],
+)
+def test_a_bad_action_head_is_rejected(overrides: dict[str, object], match: str) -> None:
+    with pytest.raises(ValueError, match=match):
+        TrainArgs(**overrides)  # type: ignore[arg-type]

@@ -49,6 +49,13 @@ BACKENDS: tuple[str, ...] = ("sb3", "rllib")
 ACTIVATIONS: tuple[str, ...] = ("relu", "tanh")
 POLICIES: tuple[str, ...] = ("slots", "mlp")
 CRITICS: tuple[str, ...] = ("local", "team")
+LINEAR_HEAD = "linear"
+"""SB3's action head: a linear map of all the features, with a bias."""
+EQUIVARIANT_HEAD = "equivariant"
+"""training.policy.EquivariantHead: one weight per vector feature, so the action rotates with the
+world."""
+ACTION_HEADS: tuple[str, ...] = (LINEAR_HEAD, EQUIVARIANT_HEAD)
+"""Action heads of the PPO slots policy (``action_head``)."""
 SEED_STRIDE: int = 1_000_003
 """Offset (a prime) between the environment seeds of runs with successive ``seed`` values, of
 curriculum stages and of resumed runs, so their start streams never overlap."""
@@ -117,8 +124,12 @@ class TrainArgs:
     """PPO: stop an update early once the approximate KL exceeds this (None: never)."""
     policy: str = "slots"
     """Network: slots (training.policy.NeighbourhoodExtractor: small MLPs shared across the
-    neighbour slots, summed into force-like vectors, then a linear action head) or mlp (SB3's
+    neighbour slots, summed into force-like vectors, then the action head) or mlp (SB3's
     plain MLP on the flat observation)."""
+    action_head: str = LINEAR_HEAD
+    """PPO with policy=slots: linear (SB3's: all features, x and y mixed, a bias) or equivariant
+    (training.policy.EquivariantHead: one weight per force-like vector, no bias, so the action
+    rotates with the world and a formation whose per-link weights vanish rests)."""
     slot_hidden: int = 32
     """slots: hidden width of the pair and slot MLPs."""
     slot_channels: int = 4
@@ -247,6 +258,15 @@ class TrainArgs:
             raise ValueError(f"policy must be one of {POLICIES}, got {self.policy!r}")
         if self.critic not in CRITICS:
             raise ValueError(f"critic must be one of {CRITICS}, got {self.critic!r}")
+        if self.action_head not in ACTION_HEADS:
+            raise ValueError(
+                f"action_head must be one of {ACTION_HEADS}, got {self.action_head!r}"
+            )
+        if self.action_head == EQUIVARIANT_HEAD and (self.algo != "ppo" or self.policy != "slots"):
+            raise ValueError(
+                "action_head='equivariant' needs algo='ppo' and policy='slots' (it reads the slot "
+                f"extractor's vectors), got algo={self.algo!r}, policy={self.policy!r}"
+            )
         if self.critic == "team" and (self.algo != "ppo" or self.policy != "slots"):
             raise ValueError(
                 f"critic='team' needs algo='ppo' and policy='slots', got algo={self.algo!r}, "
@@ -403,6 +423,7 @@ def _check_rllib_fields(args: TrainArgs) -> None:
         "deadband": (args.deadband != 0.0, "the deadband is part of SB3's SettlingPolicy"),
         "target_kl": (args.target_kl is not None, "SB3's early stop has no RLlib twin here"),
         "critic": (args.critic != "local", "the team critic is an SB3 policy"),
+        "action_head": (args.action_head != LINEAR_HEAD, "the equivariant head is an SB3 policy"),
         "imitation_weight": (args.imitation_weight != 0, "the imitation term acts on SB3"),
     }
     bad = [f"{name} ({why})" for name, (hit, why) in refused.items() if hit]

@@ -73,6 +73,7 @@ POLICY_KWARGS: dict[str, tuple[type, ...]] = {
     "net_arch": (dict, list),
     "log_std_init": (float, int),
     "deadband": (float, int),
+    "action_head": (str,),
     "ortho_init": (bool,),
     "normalize_images": (bool,),
     "use_sde": (bool,),

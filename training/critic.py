@@ -147,6 +147,7 @@ class ActorCriticExtractor(BaseFeaturesExtractor):
         self.obs_size = obs_size
         self.actor_dim = actor.features_dim
         self.critic_dim = total - obs_size
+        self.vector_features = actor.vector_features
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """The actor's features of the observation part, then the critic block."""

@@ -22,6 +22,7 @@ from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from baselines.protocol import ArrayController
 from swarm_env.config import OBSERVATION_KINDS
 from swarm_env.observations import ObservationLayout
+from training.args import ACTION_HEADS, EQUIVARIANT_HEAD, LINEAR_HEAD
 from training.checkpoint import inference_threads
 from training.threads import INFERENCE_THREADS, check_threads
 
@@ -144,11 +145,34 @@ class SettlingPolicy(ActorCriticPolicy):
         deadband: the norm (normalised action units) below which the mean action is zero.
     """
 
-    def __init__(self, *args: Any, deadband: float = 0.0, **kwargs: Any) -> None:
+    def __init__(
+        self, *args: Any, deadband: float = 0.0, action_head: str = LINEAR_HEAD, **kwargs: Any
+    ) -> None:
         if not deadband >= 0.0:
             raise ValueError(f"deadband must be >= 0, got {deadband!r}")
+        if action_head not in ACTION_HEADS:
+            raise ValueError(f"action_head must be one of {ACTION_HEADS}, got {action_head!r}")
         self.deadband = float(deadband)
+        self.action_head = action_head
         super().__init__(*args, **kwargs)
+
+    def _build(self, lr_schedule: Any) -> None:
+        super()._build(lr_schedule)
+        if self.action_head == EQUIVARIANT_HEAD:
+            extractor = self.pi_features_extractor
+            vectors = getattr(extractor, "vector_features", None)
+            hidden = self.net_arch.get("pi", []) if isinstance(self.net_arch, dict) else None
+            if vectors is None or hidden != []:
+                raise ValueError(
+                    "action_head='equivariant' needs a slots extractor read directly by the head "
+                    f"(policy=slots, net_arch pi=[]), got {type(extractor).__name__} and "
+                    f"net_arch={self.net_arch!r}"
+                )
+            self.action_net = EquivariantHead(vectors)
+            # SB3 built the optimiser over the linear head it made; rebuild it over this one.
+            self.optimizer = self.optimizer_class(
+                self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs
+            )
 
     def _get_action_dist_from_latent(self, latent_pi: torch.Tensor) -> Any:
         mean = self.action_net(latent_pi)
@@ -164,7 +188,39 @@ class SettlingPolicy(ActorCriticPolicy):
     def _get_constructor_parameters(self) -> dict[str, Any]:
         data = super()._get_constructor_parameters()
         data["deadband"] = self.deadband
+        data["action_head"] = self.action_head
         return data
+
+
+class EquivariantHead(torch.nn.Module):
+    """The action mean as a weighted sum of the extractor's 2-D vector features, no bias.
+
+    The slot extractors' first ``2 * vectors`` features are ``vectors`` 2-D vectors, each a sum
+    ``sum_s a_s q_s`` or ``sum_s b_s R_ot q_s`` with weights computed from rotation-invariant
+    quantities. A plain linear head mixes their x and y components with different weights and
+    adds the invariant features and a bias, so its output does not rotate with the world: it
+    has a preferred world direction (the drift of a formation at rest) and a preferred spin.
+    One scalar weight per vector, the same for both components, keeps the map equivariant:
+    rotating every robot's neighbourhood rotates its action (translations change nothing, as the
+    observation is relative), so the law has the form of the paper's (eqs. 3.2, 4.2) and a
+    formation whose per-link weights vanish is at rest.
+
+    Args:
+        vectors: the 2-D vectors at the front of the features (2 per channel: along, across).
+        init_std: standard deviation of the initial weights (small, like SB3's 0.01 gain).
+    """
+
+    def __init__(self, vectors: int, init_std: float = 0.01) -> None:
+        super().__init__()
+        if vectors < 1:
+            raise ValueError(f"vectors must be >= 1, got {vectors}")
+        self.vectors = vectors
+        self.weight = torch.nn.Parameter(torch.randn(vectors) * init_std)
+
+    def forward(self, latent: torch.Tensor) -> torch.Tensor:
+        """(M, 2) action means of (M, F) features whose first ``2 * vectors`` are the vectors."""
+        v = latent[:, : 2 * self.vectors].reshape(latent.shape[0], self.vectors, ACTION_DIM)
+        return torch.einsum("mkd,k->md", v, self.weight)
 
 
 class NeighbourhoodExtractor(BaseFeaturesExtractor):
@@ -199,6 +255,8 @@ class NeighbourhoodExtractor(BaseFeaturesExtractor):
         self.layout = layout_for(int(observation_space.shape[0]))
         super().__init__(observation_space, features_dim=4 * channels + pooled)
         self.channels, self.pooled = channels, pooled
+        self.vector_features = 2 * channels
+        """2-D vectors at the front of the features (along, then across; x, y interleaved)."""
         self.pair_net = _mlp(PAIR_INPUTS, hidden, channels + pooled)
         self.slot_net = _mlp(SLOT_INPUTS + pooled, hidden, 2 * channels + pooled)
 
@@ -395,6 +453,8 @@ class LocalNeighbourhoodExtractor(BaseFeaturesExtractor):
         self.layout = layout_for(int(observation_space.shape[0]), "local")
         super().__init__(observation_space, features_dim=4 * channels + pooled)
         self.channels, self.pooled = channels, pooled
+        self.vector_features = 2 * channels
+        """2-D vectors at the front of the features (as :class:`NeighbourhoodExtractor`'s)."""
         self.pair_net = _mlp(2 * LOCAL_SLOT_INPUTS + LOCAL_PAIR_EXTRA, hidden, channels + pooled)
         self.slot_net = _mlp(LOCAL_SLOT_INPUTS + pooled, hidden, 2 * channels + pooled)
 

@@ -35,7 +35,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
 from baselines.scoring import EPISODE_METRICS, score, summarise, validation_score
 from swarm_env.vector import BatchEnv
-from training.args import SEED_STRIDE, TRAIN_SEED_BASE, TrainArgs
+from training.args import LINEAR_HEAD, SEED_STRIDE, TRAIN_SEED_BASE, TrainArgs
 from training.checkpoint import load_training_state
 from training.critic import ActorCriticExtractor, CentralCriticPolicy
 from training.evaluate import plot_learning_curves
@@ -140,6 +140,9 @@ def policy_kwargs(args: TrainArgs, obs_size: int | None = None) -> dict[str, Any
     if args.algo == "ppo":
         out["log_std_init"] = args.log_std_init
         out["deadband"] = args.deadband
+        if args.action_head != LINEAR_HEAD:
+            # Only when set: a linear-head run's policy_kwargs stay those of earlier checkpoints.
+            out["action_head"] = args.action_head
     return out
 
 
