@@ -6,11 +6,13 @@ The ParallelEnv (B = 1) and the batch engine both run :func:`reset` and :func:`s
     -> lost links -> observe -> measure (metrics) -> reward -> terminal
 
 and each stage is a function here or in its own module, computed once per step and passed on.
-Those numpy stages are the reference; without faults, the barrier guard or the connectivity task
+Those numpy stages are the reference; except under the connectivity task
 (:func:`swarm_env.kernels.supports`), :func:`reset` and :func:`step` run them as one compiled call
-instead (:mod:`swarm_env.kernels`, :func:`compiled`), which gives the same state and outcome
-(``tests/test_kernels.py``). What they read of the configuration, the
-:class:`~swarm_env.spec.Spec`, is built once by :mod:`swarm_env.spec` (re-exported here).
+instead (:mod:`swarm_env.kernels`, :func:`compiled`), faults and the barrier guard included, which
+gives the same state and outcome (``tests/test_kernels.py``). Either way the fault draws are made
+in numpy, from the env's generators (:mod:`swarm_env.faults`), and the kernel reads them. What
+they read of the configuration, the :class:`~swarm_env.spec.Spec`, is built once by
+:mod:`swarm_env.spec` (re-exported here).
 """
 
 from __future__ import annotations
@@ -381,9 +383,14 @@ def reset(
         radii = np.full((batch, n), config.d2)
     radii = np.array(radii, dtype=float)
     radius = radii if config.d2_spread else config.d2
-    compiled_path = draws is None and (const := _kernel_constants(spec)) is not None
-    if compiled_path:
-        res = kernels.sense_step(const, spec.layout, positions, relay_positions)
+    const = _kernel_constants(spec)
+    if const is not None:
+        res = kernels.sense_step(
+            const, spec.layout, positions, relay_positions,
+            radii=radii if config.d2_spread else None,
+            noise=None if draws is None else draws.noise,
+            lost=None if draws is None else draws.lost,
+        )
         sensed, potential = _sensed_of(res), res.potential
     else:
         sensed = sense(config, positions, relay_positions, spec.relay_ranges, None, radius)
@@ -409,7 +416,7 @@ def reset(
         component_labels=network.labels,
         connectivity_lost=zeros_b.copy(),
     )
-    if compiled_path:
+    if const is not None:
         obs = res.obs
         metrics = kernels.ordered_metrics(res.metrics, state.links_lost, state.new_links_dropped)
     else:
@@ -439,8 +446,7 @@ def reset(
 def compiled(spec: Spec) -> bool:
     """Whether :func:`reset` and :func:`step` run the compiled kernel (:mod:`swarm_env.kernels`)
     for this spec, or the numpy stages (numba missing or switched off, or a configuration
-    :func:`swarm_env.kernels.supports` leaves out: faults, the barrier guard, the connectivity
-    task)."""
+    :func:`swarm_env.kernels.supports` leaves out: the connectivity task)."""
     return _kernel_constants(spec) is not None
 
 
@@ -479,14 +485,11 @@ def step(
             per-step fault is on.
     """
     const = _kernel_constants(spec)
-    if const is not None and draws is None:
-        return _step_compiled(spec, const, state, actions, obs_out)
+    alive, failed = _failures(state.alive, draws)
+    if const is not None:
+        return _step_compiled(spec, const, state, actions, obs_out, draws, alive, failed)
     config = spec.config
     actions = np.clip(actions, -1.0, 1.0)
-    alive, failed = state.alive, None
-    if draws is not None and draws.failing is not None:
-        failed = draws.failing & alive
-        alive = alive & ~failed
     all_alive = bool(alive.all())
     if not all_alive:
         # A failed robot stops at once, the step it fails included.
@@ -544,6 +547,16 @@ def step(
     return new_state, outcome
 
 
+def _failures(
+    alive: np.ndarray, draws: StepFaults | None
+) -> tuple[np.ndarray, np.ndarray | None]:
+    """(alive after this step's failures, the robots that failed this step or None)."""
+    if draws is None or draws.failing is None:
+        return alive, None
+    failed = draws.failing & alive
+    return alive & ~failed, failed
+
+
 def mask_failed(outcome: Outcome, alive: np.ndarray) -> Outcome:
     """``outcome`` with the failed robots' observations, rewards and reward terms zeroed
     (``EnvConfig.failed_agents="masked"``); ``alive`` is the (B, N) mask after the step.
@@ -567,24 +580,32 @@ def _step_compiled(
     state: SwarmState,
     actions: np.ndarray,
     obs_out: np.ndarray | None,
+    draws: StepFaults | None,
+    alive: np.ndarray,
+    failed: np.ndarray | None,
 ) -> tuple[SwarmState, Outcome]:
-    """:func:`step` by the compiled kernel, transition included (the same state and outcome)."""
+    """:func:`step` by the compiled kernel, transition, guard and faults included (the same state
+    and outcome); ``alive`` and ``failed`` are :func:`_failures` of the state and ``draws``."""
     config = spec.config
+    all_alive = bool(alive.all())
     res = kernels.sense_step(
         const, spec.layout, state.positions, state.relay_positions,
         (state.link_ids, state.link_phase, state.link_initial, state.potential), actions, obs_out,
+        radii=state.radii if config.d2_spread else None,
+        alive=None if all_alive else alive,
+        noise=None if draws is None else draws.noise,
+        lost=None if draws is None else draws.lost,
     )
     speeds = res.speeds
     sensed = _sensed_of(res)
     network = connectivity(
         res.table, res.positions, state.relay_positions, spec.relay_ranges,
-        state.radius(config), state.alive, state.component_labels, state.link_ids, state.alive,
+        state.radius(config), alive, state.component_labels, state.link_ids, state.alive,
     )
-    new_state = _advance(
-        state, res.positions, sensed, res.potential, res.lost, state.alive, network
-    )
+    new_state = _advance(state, res.positions, sensed, res.potential, res.lost, alive, network)
     metrics = kernels.ordered_metrics(
-        res.metrics, new_state.links_lost, new_state.new_links_dropped
+        res.metrics, new_state.links_lost, new_state.new_links_dropped,
+        None if all_alive else alive, res.guarded,
     )
     metrics.update(connectivity_metrics(network, new_state.connectivity_lost))
     terminated, truncated = terminal(config, metrics, speeds, new_state.steps)
@@ -597,6 +618,7 @@ def _step_compiled(
         speeds=speeds,
         terminated=terminated,
         truncated=truncated,
+        failed=failed,
     )
     return new_state, outcome
 

@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 import swarm_env
 from baselines.protocol import make_controller
 from baselines.rollout import Rollout, rollout
-from swarm_env import core
+from swarm_env import core, kernels
 from swarm_env.links import CONFINED
 
 CONFIG = swarm_env.EnvConfig()
@@ -55,9 +55,23 @@ def test_a_longer_step_crosses_psi_s_barrier_unless_guarded() -> None:
     assert final["links_lost"] == 0 and final["in_G"] == 1.0
 
 
-def test_the_guard_takes_the_numpy_path() -> None:
+def test_the_compiled_guard_equals_the_numpy_one() -> None:
+    """The guard runs in the compiled step (where numba is there) and gives the numpy stages'
+    trajectory, bit for bit, on the fast Case 2 where it acts."""
     on = core.make_spec(swarm_env.EnvConfig(barrier_guard=True))
-    assert not core.compiled(on)
+    assert core.compiled(on) == kernels.enabled()
+    runs = {}
+    for compiled in (True, False):
+        kernels.set_enabled(compiled)
+        try:
+            runs[compiled] = _case_2(barrier_guard=True, max_speed=FAST, enforce_step_rule=False)
+        finally:
+            kernels.set_enabled(None)
+    assert runs[False].metrics["guarded_robots"].any()
+    np.testing.assert_array_equal(runs[True].positions, runs[False].positions)
+    np.testing.assert_array_equal(
+        runs[True].metrics["guarded_robots"], runs[False].metrics["guarded_robots"]
+    )
 
 
 @pytest.mark.parametrize("observation", ["two_hop", "local"])

@@ -21,8 +21,8 @@ CLUSTER = {"scenario": "random_cluster", "n_agents": 10}
 
 
 def assert_same_infos(clean: dict, faulty: dict) -> None:
-    """The same infos, but for the atan2 ulps of the angle terms: the clean env runs the compiled
-    step and the faulty one the numpy stages (swarm_env.kernels.ANGLE_SUM_BOUND)."""
+    """The same infos, within the atan2 ulps of the angle terms (swarm_env.kernels.ANGLE_SUM_BOUND:
+    either env may run the compiled step or the numpy stages)."""
     assert clean.keys() == faulty.keys()
     for agent, info in clean.items():
         assert info.keys() == faulty[agent].keys()
@@ -462,12 +462,29 @@ def test_masked_batch_copies_replay_masked_parallel_envs() -> None:
     assert ended >= 3
 
 
-def test_the_reach_field_never_reaches_the_compiled_kernel() -> None:
-    # Drawn radii are a fault: the numpy stages run, and they fill nbr_reach.
+def test_the_compiled_kernel_fills_the_reach_field_of_drawn_radii() -> None:
+    # Drawn radii run compiled, and the kernel fills nbr_reach as the numpy stages do.
     config = make_config(scenario="random_cluster", n_agents=5, d2_spread=0.05)
     spec = core.make_spec(config)
-    assert "nbr_reach" in spec.layout.slices and not core.compiled(spec)
-    # A layout with the field handed to the kernel is refused by name, not misread.
+    assert "nbr_reach" in spec.layout.slices and core.compiled(spec) == kernels.enabled()
+    obs = {}
+    for compiled in (True, False):
+        kernels.set_enabled(compiled)
+        try:
+            env = swarm_env.parallel_env(**CLUSTER, d2_spread=SPREAD)
+            env.reset(seed=SEED)
+            for _ in range(5):
+                out, *_ = env.step(_zero(env))
+            obs[compiled] = np.stack([out[a] for a in env.agents])
+        finally:
+            kernels.set_enabled(None)
+    reach = env.layout.get(obs[False], "nbr_reach")
+    assert reach.any()
+    np.testing.assert_array_equal(env.layout.get(obs[True], "nbr_reach"), reach)
+    # A layout with the field handed to a kernel without drawn radii is refused by name, not
+    # misread (and a layout without it under drawn radii).
     plain = make_config(scenario="random_cluster", n_agents=5)
     with pytest.raises(RuntimeError, match="nbr_reach"):
         kernels.constants(plain, spec.layout, np.zeros(0), 5)
+    with pytest.raises(RuntimeError, match="nbr_reach"):
+        kernels.constants(config, core.make_spec(plain).layout, np.zeros(0), 5)

@@ -2,11 +2,12 @@
 
 Every case runs :func:`swarm_env.core.reset` / :func:`swarm_env.core.step` twice from the same
 start and actions, once through :mod:`swarm_env.kernels` and once through the numpy stages, and
-compares every field of the state and the outcome. Only what is computed from ``atan2`` may
-differ (numpy's vectorised ``arctan2`` and the C library's differ by an ulp): the bounds are
-:data:`swarm_env.kernels.THETA_BOUND`, :data:`~swarm_env.kernels.DEGREE_BOUND`,
-:data:`~swarm_env.kernels.THETA32_BOUND` and
-:data:`~swarm_env.kernels.ANGLE_SUM_BOUND`.
+compares every field of the state and the outcome. Faults and the barrier guard are compared the
+same way: each run draws its faults (:mod:`swarm_env.faults`) from fresh generators of the same
+seeds, in the env's order, so both paths read the same draws. Only what is computed from
+``atan2`` may differ (numpy's vectorised ``arctan2`` and the C library's differ by an ulp): the
+bounds are :data:`swarm_env.kernels.THETA_BOUND`, :data:`~swarm_env.kernels.DEGREE_BOUND`,
+:data:`~swarm_env.kernels.THETA32_BOUND` and :data:`~swarm_env.kernels.ANGLE_SUM_BOUND`.
 """
 
 from __future__ import annotations
@@ -26,8 +27,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from swarm_env import core, kernels
-from swarm_env.config import make_config
+from swarm_env import core, faults, kernels
+from swarm_env.config import PROTECT_CONNECTIVITY, make_config
 from swarm_env.geometry import NeighborTable, Triplets
 from swarm_env.metrics import Band
 from swarm_env.scenarios import Relay
@@ -37,6 +38,11 @@ ANGLE_METRICS = ("triangle_angle_error_deg", "open_triplet_angle_error_deg")
 GRID_SIDE = 9
 """Grid starts: n robots on distinct points of a GRID_SIDE x GRID_SIDE grid of spacing d2 / 2."""
 HOP_FIELDS = ("rows", "self_slot", "my_slot", "pair_slot", "is_my_neighbor", "theta")
+EVERY_FAULT = {
+    "barrier_guard": True, "d2_spread": 0.1, "failure_rate": 1.0, "position_noise_std": 0.02,
+    "message_loss": 0.2,
+}
+"""Every fault and the guard at once (1 failure per robot per 20 steps at dt = 0.05 s)."""
 
 
 @contextmanager
@@ -106,6 +112,9 @@ def compare_outcomes(spec: core.Spec, got: core.Outcome, want: core.Outcome) -> 
         assert_close(got.terms[name], want.terms[name], kernels.ANGLE_SUM_BOUND, name)
     for name in ("speeds", "terminated", "truncated"):
         assert_equal(getattr(got, name), getattr(want, name), name)
+    assert (got.failed is None) == (want.failed is None)
+    if want.failed is not None:
+        assert_equal(got.failed, want.failed, "failed")
 
 
 def compare_states(got: core.SwarmState, want: core.SwarmState) -> None:
@@ -118,17 +127,25 @@ def compare_states(got: core.SwarmState, want: core.SwarmState) -> None:
             assert_equal(a, b, f.name)
 
 
-def run_both(spec, positions, relay_positions, actions) -> None:
-    """Reset and step both paths from ``positions`` with the (T, B, N, 2) ``actions``."""
+def run_both(
+    spec, positions, relay_positions, actions, seed: int = 0
+) -> tuple[list[core.SwarmState], list[core.Outcome]]:
+    """Reset and step both paths from ``positions`` with the (T, B, N, 2) ``actions``, the
+    faults drawn from generators seeded ``(seed, copy)``; returns the compiled run."""
+    config, batch, n = spec.config, positions.shape[0], positions.shape[1]
     runs = {}
     for compiled in (True, False):
         with path(compiled):
             assert core.compiled(spec) == compiled
-            state, first = core.reset(spec, positions, relay_positions)
+            rngs = [np.random.default_rng([seed, b]) for b in range(batch)]
+            state, first = core.reset(
+                spec, positions, relay_positions, radii=faults.draw_radii(config, rngs, n),
+                draws=faults.draw_step(config, rngs, n, failures=False),
+            )
             outcomes = [first]
             states = [state]
             for a in actions:
-                state, out = core.step(spec, state, a)
+                state, out = core.step(spec, state, a, draws=faults.draw_step(config, rngs, n))
                 states.append(state)
                 outcomes.append(out)
         runs[compiled] = (states, outcomes)
@@ -136,10 +153,11 @@ def run_both(spec, positions, relay_positions, actions) -> None:
         compare_outcomes(spec, got, want)
     for got, want in zip(*(runs[c][0] for c in (True, False)), strict=True):
         compare_states(got, want)
+    return runs[True]
 
 
 @st.composite
-def cases(draw: st.DrawFn):
+def cases(draw: st.DrawFn, steps: int = 3):
     batch = draw(st.integers(1, 3))
     n = draw(st.sampled_from([1, 2, 3, 4, 7, 12, 30, 70]))
     r = draw(st.integers(0, 2))
@@ -169,7 +187,7 @@ def cases(draw: st.DrawFn):
     )
     relay_positions = np.repeat(relay_positions[:1], batch, axis=0)
     speed = draw(st.sampled_from([0.0, 1.0, 30.0]))  # large moves break and make links
-    actions = rng.uniform(-1, 1, (3, batch, n, 2)) * min(speed, 1.0)
+    actions = rng.uniform(-1, 1, (steps, batch, n, 2)) * min(speed, 1.0)
     if speed > 1.0:
         config = make_config(config, max_speed=speed)
     return core.make_spec(config), positions, relay_positions, actions
@@ -179,6 +197,50 @@ def cases(draw: st.DrawFn):
 @given(cases())
 def test_kernel_equals_numpy_on_random_configurations(case) -> None:
     run_both(*case)
+
+
+@st.composite
+def fault_cases(draw: st.DrawFn):
+    """:func:`cases` over six steps with any mix of the faults and the barrier guard."""
+    spec, positions, relay_positions, actions = draw(cases(steps=6))
+    fields = {
+        "barrier_guard": draw(st.booleans()),
+        "d2_spread": draw(st.sampled_from([0.0, 0.05, 0.3])),
+        # 4 / s fails a robot with probability 0.18 per step: most fail within the six steps.
+        "failure_rate": draw(st.sampled_from([0.0, 0.5, 4.0])),
+        # 1 m of noise is clipped at the observation bound.
+        "position_noise_std": draw(st.sampled_from([0.0, 0.02, 1.0])),
+        "message_loss": draw(st.sampled_from([0.0, 0.3, 1.0])),
+    }
+    spec = core.make_spec(make_config(spec.config, **fields))
+    return spec, positions, relay_positions, actions, draw(st.integers(0, 2**32 - 1))
+
+
+@settings(max_examples=150, deadline=None)
+@given(fault_cases())
+def test_kernel_equals_numpy_with_faults_and_the_guard(case) -> None:
+    run_both(*case)
+
+
+@pytest.mark.parametrize("observation", ["two_hop", "local"])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("n", [7, 20])
+def test_kernel_equals_numpy_while_robots_fail_and_the_guard_acts(
+    observation: str, seed: int, n: int
+) -> None:
+    """Forty fast steps of three copies with every fault: robots fail mid-episode (the failed
+    ones stop and send no report) and the guard shortens steps, on both paths alike."""
+    config = make_config(scenario="random_cluster", n_agents=n, observation=observation,
+                         max_speed=0.9, enforce_step_rule=False, **EVERY_FAULT)
+    spec = core.make_spec(config)
+    rng = np.random.default_rng(seed)
+    starts, _ = core.start_batch(config, [rng] * 3)
+    actions = rng.choice([-1.0, 1.0], (40, 3, n, 2))
+    states, outcomes = run_both(spec, starts, np.zeros((3, 0, 2)), actions, seed)
+    failed = np.array([o.metrics["failed_agents"] for o in outcomes])
+    assert failed[-1].any() and (failed[len(failed) // 2] < failed[-1]).any()
+    assert any(o.metrics["guarded_robots"].any() for o in outcomes)
+    assert not states[-1].alive.all()
 
 
 @pytest.mark.parametrize("name", ["paper_case_1", "paper_case_2", "paper_case_3",
@@ -193,16 +255,31 @@ def test_kernel_equals_numpy_on_the_paper_cases(name: str, observation: str) -> 
     run_both(spec, positions, relay_positions, actions)
 
 
+@pytest.mark.parametrize("fields", [{}, EVERY_FAULT], ids=["exact", "faults"])
 @pytest.mark.parametrize("n", [80, 300])
-def test_kernel_grid_equals_the_kdtree_path(n: int) -> None:
-    """Large swarms: the kernel's grid search against the numpy k-d tree path."""
-    config = make_config(scenario="random_cluster", n_agents=n)
+def test_kernel_grid_equals_the_kdtree_path(n: int, fields: dict) -> None:
+    """Large swarms: the kernel's grid search against the numpy k-d tree path (with per-robot
+    radii, the grid's cells are as wide as the copy's largest radius)."""
+    config = make_config(scenario="random_cluster", n_agents=n, **fields)
     spec = core.make_spec(config)
     rng = np.random.default_rng(n)
     starts, _ = core.start_batch(config, [rng, rng])
     starts[1, 0] += 50.0  # an isolated robot: its nearest distance comes from the fallback
     actions = rng.uniform(-1, 1, (4, 2, n, 2))
     run_both(spec, starts, np.zeros((2, 0, 2)), actions)
+
+
+@pytest.mark.parametrize("name", ["paper_case_2", "paper_case_4"])
+@pytest.mark.parametrize("observation", ["two_hop", "local"])
+def test_kernel_equals_numpy_on_the_paper_cases_with_faults(name: str, observation: str) -> None:
+    """The paper's cases (relays included) under every fault, at a speed the guard acts at."""
+    config = make_config(scenario=name, observation=observation, max_speed=0.9,
+                         enforce_step_rule=False, **EVERY_FAULT)
+    spec = core.make_spec(config)
+    positions, relays = core.start_batch(config, [np.random.default_rng(0)])
+    relay_positions = np.array([x.position for x in relays], float).reshape(1, -1, 2)
+    actions = np.random.default_rng(1).uniform(-1, 1, (20, 1, spec.n_agents, 2))
+    run_both(spec, positions, relay_positions, actions, seed=3)
 
 
 def test_kernel_searches_densely_when_the_swarm_spans_too_many_grid_cells() -> None:
@@ -218,12 +295,13 @@ def test_kernel_searches_densely_when_the_swarm_spans_too_many_grid_cells() -> N
     run_both(spec, starts, np.zeros((1, 0, 2)), actions)
 
 
-def test_auto_resets_equal_numpy() -> None:
+@pytest.mark.parametrize("fields", [{}, EVERY_FAULT], ids=["exact", "faults"])
+def test_auto_resets_equal_numpy(fields: dict) -> None:
     """Batch engine with episodes ending inside the run: obs, rewards and infos agree."""
     runs = {}
     for compiled in (True, False):
         with path(compiled):
-            env = BatchEnv(4, scenario="random_cluster", n_agents=5, max_steps=3)
+            env = BatchEnv(4, scenario="random_cluster", n_agents=5, max_steps=3, **fields)
             obs, infos = env.reset(seed=7)
             rng = np.random.default_rng(0)
             log = [(obs.copy(), infos)]
@@ -231,7 +309,7 @@ def test_auto_resets_equal_numpy() -> None:
                 out = env.step(rng.uniform(-1, 1, (4, 5, 2)))
                 log.append((out[0].copy(), out[1], out[2], out[3], out[4]))
         runs[compiled] = log
-    layout = core.make_spec(make_config(scenario="random_cluster", n_agents=5)).layout
+    layout = core.make_spec(make_config(scenario="random_cluster", n_agents=5, **fields)).layout
     theta = layout.slices["hop_theta"]
     for got, want in zip(runs[True], runs[False], strict=True):
         rest = [s for s in range(layout.size) if not theta.start <= s < theta.stop]
@@ -245,15 +323,18 @@ def test_auto_resets_equal_numpy() -> None:
             assert_equal(got[3], want[3], "truncated")
 
 
+@pytest.mark.parametrize("fields", [{}, EVERY_FAULT], ids=["exact", "faults"])
 @pytest.mark.parametrize("observation", ["two_hop", "local"])
-def test_the_parallel_driver_equals_the_serial_one(observation: str, monkeypatch) -> None:
+def test_the_parallel_driver_equals_the_serial_one(
+    observation: str, fields: dict, monkeypatch
+) -> None:
     """The two compilations of the one driver body give the same bits (the other tests' swarms
     are below kernels.PARALLEL_MIN_ROWS robots, so they run the serial one)."""
     runs = {}
     for parallel in (False, True):
         monkeypatch.setattr(kernels, "PARALLEL_MIN_ROWS", 0 if parallel else 10**9)
         env = BatchEnv(3, scenario="random_cluster", n_agents=70, observation=observation,
-                       max_steps=3)
+                       max_steps=3, **fields)
         log = [env.reset(seed=5)[0]]
         rng = np.random.default_rng(2)
         for _ in range(4):
@@ -341,9 +422,12 @@ def test_the_environment_switch_selects_the_numpy_stages() -> None:
     assert subprocess.run([sys.executable, "-c", code], env=env).returncode == 0
 
 
-def test_faults_take_the_numpy_path() -> None:
+def test_faults_and_the_guard_take_the_compiled_path() -> None:
     assert kernels.supports(make_config())
     for fault in ({"position_noise_std": 0.01}, {"d2_spread": 0.1}, {"failure_rate": 0.01},
-                  {"message_loss": 0.1}):
+                  {"message_loss": 0.1}, {"barrier_guard": True}, EVERY_FAULT):
         spec = core.make_spec(make_config(**fault))
-        assert not core.compiled(spec), fault
+        assert core.compiled(spec), fault
+    connectivity = make_config(protect=PROTECT_CONNECTIVITY, **EVERY_FAULT)
+    assert not kernels.supports(connectivity)
+    assert not core.compiled(core.make_spec(connectivity))

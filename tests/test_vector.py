@@ -57,7 +57,7 @@ EQUALITY_CASES: dict[str, dict[str, Any]] = {
         "d2_spread": 0.1,
         "message_loss": 0.3,
     },
-    # The barrier guard (numpy path) at three times the default speed, beyond the step rule's
+    # The barrier guard at three times the default speed, beyond the step rule's
     # 0.424 m/s, so that it acts.
     "barrier_guard": {
         "scenario": "random_cluster",

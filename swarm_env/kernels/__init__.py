@@ -23,12 +23,12 @@ by an ulp, so ``theta`` fields differ by at most :data:`THETA_BOUND`, the angle 
 :data:`DEGREE_BOUND`, ``hop_theta`` by :data:`THETA32_BOUND`, and the angle potential and the
 rewards by :data:`ANGLE_SUM_BOUND`.
 
-Faults, the barrier guard and the connectivity task take the numpy path, which models them:
-:func:`supports` is the one test (``EnvConfig.faults_on``, ``barrier_guard``, ``protect``;
-per-robot radii, failures, noise, message loss and the guard's step rejection are not in the
-kernel). Its interface leaves room for them: the tables read one squared radius per robot pair
-test, so per-robot radii (the min rule) and an ``alive`` mask would be extra arrays of its
-groups.
+Faults and the barrier guard run in the kernel too, under the same equality. The random draws
+stay numpy's: the caller draws them from the env's generators, in their order, and hands the
+arrays over (``radii``, ``alive`` after this step's failures, ``noise``, ``lost``), so for the
+same actions the positions, the guard's shortened steps, the failures and the link memory are
+bit-identical to the numpy stages'. Only the connectivity task (``protect="connectivity"``,
+whose reward charges the network's cuts) takes the numpy path: :func:`supports` is the one test.
 """
 
 from __future__ import annotations
@@ -40,11 +40,13 @@ from typing import Any
 import numpy as np
 
 from swarm_env.config import PROTECT_LINKS, EnvConfig
+from swarm_env.dynamics import GUARD_HALVINGS
+from swarm_env.faults import REPORTED_FIELDS
 from swarm_env.geometry import HopTable, NeighborTable, Triplets
 from swarm_env.kernels import interface
 from swarm_env.kernels.interface import FLOAT_METRICS, INT_METRICS, LOCAL_FIELDS, TWO_HOP_FIELDS
 from swarm_env.metrics import STEP_METRICS, Band, LostLinks, max_unit_pairs
-from swarm_env.observations import ObservationLayout
+from swarm_env.observations import REACH_FIELD, ObservationLayout
 from swarm_env.rewards import TERM_NAMES, weights
 
 ENV_SWITCH = "SWARM_ENV_KERNELS"
@@ -92,9 +94,10 @@ def set_enabled(value: bool | None) -> None:
 
 
 def supports(config: EnvConfig) -> bool:
-    """Whether the compiled step models ``config``: no fault, no barrier guard, and the task
-    ``protect="links"`` (its reward charges protected links); the numpy stages model the rest."""
-    return not config.faults_on and not config.barrier_guard and config.protect == PROTECT_LINKS
+    """Whether the compiled step models ``config``: the task ``protect="links"`` (its reward
+    charges protected links), with any faults and the barrier guard; the numpy stages model the
+    connectivity task."""
+    return config.protect == PROTECT_LINKS
 
 
 @dataclass(frozen=True)
@@ -124,17 +127,32 @@ def constants(
         d2_sq=d2 * d2, phase_lo=(d1 - tol) ** 2, phase_hi=(d1 + tol) ** 2,
         band_lo=(d1 - eta) ** 2, band_hi=(d1 + eta) ** 2, d1=d1, eta=eta,
         team_ratio=reward.team_ratio, shaped=1.0 if reward.mode == "shaped" else 0.0,
-        max_speed=config.max_speed, dt=config.dt,
+        max_speed=config.max_speed, dt=config.dt, position_bound=layout.position_bound,
+        guard_floor=0.5**GUARD_HALVINGS,
     )
     names = TWO_HOP_FIELDS if layout.kind == "two_hop" else LOCAL_FIELDS
-    if tuple(layout.slices) != names:
-        raise RuntimeError(f"observation layout {tuple(layout.slices)} is not the kernel's {names}")
+    # Drawn radii (and only they) add the reach field, which the kernel fills from them.
+    expected = names + ((REACH_FIELD,) if config.d2_spread > 0 else ())
+    if tuple(layout.slices) != expected:
+        raise RuntimeError(
+            f"observation layout {tuple(layout.slices)} is not the kernel's {expected}"
+        )
+    k = layout.max_neighbors
+    reported = [
+        (layout.slices[name].start, (layout.slices[name].stop - layout.slices[name].start) // k)
+        for name in REPORTED_FIELDS[layout.kind]
+        if name in layout.slices
+    ]
     static = interface.Static(
         params=np.array([*scalars, *weights(reward).tolist()], dtype=np.float64),
         relay_r2=np.asarray(relay_ranges, float) ** 2,
         offsets=np.array([layout.slices[name].start for name in names], np.int64),
         two_hop=layout.kind == "two_hop",
         unit_pairs=max_unit_pairs(n_agents),
+        relay_range=np.array(relay_ranges, float).reshape(-1),
+        reach_at=layout.slices[REACH_FIELD].start if config.d2_spread > 0 else -1,
+        reported=np.array(reported, np.int64).reshape(-1, 2),
+        guard=bool(config.barrier_guard),
     )
     return Constants(static=static, args=tuple(static))
 
@@ -157,6 +175,7 @@ class StepResult:
     terms: dict[str, np.ndarray] | None
     positions: np.ndarray  # (B, N, 2) positions after the step (the start at reset)
     speeds: np.ndarray  # (B, N) commanded speeds (m/s), empty at reset
+    guarded: np.ndarray | None  # (B, N) bool robots whose step the guard shortened; None unguarded
 
 
 _NO_STEP_2 = np.zeros((0, 0), np.float64)
@@ -165,6 +184,9 @@ _NO_STEP_3I = np.zeros((0, 0, 0), np.int64)
 _NO_PREV_I = np.zeros((0, 0, 0), np.int64)
 _NO_PREV_P = np.zeros((0, 0, 0), np.int8)
 _NO_PREV_B = np.zeros((0, 0, 0), bool)
+_NO_RADII = np.zeros((0, 0), np.float64)
+_NO_NOISE = np.zeros((0, 0, 0, 0), np.float64)
+_NO_GUARD = np.zeros((0, 0), bool)
 
 
 def sense_step(
@@ -175,6 +197,11 @@ def sense_step(
     prev: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None,
     actions: np.ndarray | None = None,
     obs_out: np.ndarray | None = None,
+    *,
+    radii: np.ndarray | None = None,
+    alive: np.ndarray | None = None,
+    noise: np.ndarray | None = None,
+    lost: np.ndarray | None = None,
 ) -> StepResult:
     """The compiled reset (``prev`` None) or step, in one kernel call.
 
@@ -188,6 +215,11 @@ def sense_step(
             potential)``; None at reset.
         actions: (B, N, 2) float64 finite normalised actions (clipped here), with ``prev``.
         obs_out: optional caller-owned C-contiguous (B, N, D) float32 observation buffer.
+        radii: (B, N) per-robot sensing radii (m, ``EnvConfig.d2_spread``); None: d2 for all.
+        alive: (B, N) bool, the robots working after this step's failures (they stop, and their
+            reports read empty); None: all.
+        noise: (B, N, K, 2) measurement noise (``faults.StepFaults.noise``); None: none.
+        lost: (B, N, K) bool lost reports (``faults.StepFaults.lost``); None: none.
     """
     from swarm_env.kernels import _step
 
@@ -198,6 +230,11 @@ def sense_step(
     stepping = prev is not None
     use_grid = n >= GRID_MIN_ROBOTS
     state_positions = np.ascontiguousarray(positions, dtype=np.float64)
+    radii = _NO_RADII if radii is None else np.ascontiguousarray(radii, dtype=np.float64)
+    alive = np.ones((batch, n), bool) if alive is None else np.ascontiguousarray(alive)
+    noisy = noise is not None
+    noise = _NO_NOISE if noise is None else np.ascontiguousarray(noise, dtype=np.float64)
+    lost = _NO_PREV_B if lost is None else np.ascontiguousarray(lost)
     # Each array named as its field of kernels.interface (tests/test_kernels.py checks the
     # tuples below against the classes); a few blocks split into arrays allocate less. The
     # kernel allocates its own scratch (interface.GROUPS).
@@ -208,6 +245,7 @@ def sense_step(
         raw_actions = np.ascontiguousarray(actions, dtype=np.float64)
         positions = np.empty((batch, n, 2))
         speeds = np.empty((batch, n))
+        guarded = np.empty((batch, n), bool) if const.static.guard else _NO_GUARD
         dropped = np.empty((batch, n * k, 3), np.int64)
         terms = np.empty((batch, len(TERM_NAMES), n))
         rewards = np.empty((batch, n))
@@ -217,6 +255,7 @@ def sense_step(
         positions = raw_actions = state_positions
         speeds = rewards = _NO_STEP_2
         dropped = _NO_STEP_3I
+        guarded = _NO_GUARD
     # (Indexing a block is faster than unpacking it by iteration.)
     slot_ints = np.empty((2,) + shape, np.int64)
     ids, hop_rows = slot_ints[0], slot_ints[1]
@@ -237,6 +276,11 @@ def sense_step(
     hop_my_slot, hop_pair_slot = pair_slots[0], pair_slots[1]
     pair_angles = np.empty((3,) + pairs)
     triplet_theta, hop_theta, slot_angle = pair_angles[0], pair_angles[1], pair_angles[2]
+    # The measured positions and their angles: the true ones unless there is noise.
+    seen_rel, seen_angle = rel, slot_angle
+    if noisy:
+        seen_rel = np.empty(shape + (2,))
+        seen_angle = np.empty(pairs) if const.two_hop else slot_angle
     per_copy = np.empty((len(INT_METRICS) + 2, batch), np.int64)
     metrics_i = per_copy[: len(INT_METRICS)]
     links_lost_total, n_dropped = per_copy[-2], per_copy[-1]
@@ -247,11 +291,12 @@ def sense_step(
         _check_out(obs_out, (batch, n, layout.size))
         obs = obs_out
     inputs = (stepping, use_grid, state_positions, raw_actions, relay_positions, link_ids,
-              link_phase, link_initial, potential_before)
-    moved = (positions, speeds)
+              link_phase, link_initial, potential_before, radii, alive, noise, lost)
+    moved = (positions, speeds, guarded)
     table = (ids, rel, beta, valid, is_relay, degree, n_in_range, nearest)
     memory = (phase, initial)
-    formation = (band_link, band_triangle, potential, slot_angle, triplet_theta, pair, complete)
+    formation = (band_link, band_triangle, potential, slot_angle, triplet_theta, pair, complete,
+                 seen_rel, seen_angle)
     hop = (hop_rows, hop_self_slot, hop_my_slot, hop_pair_slot, hop_is_my_neighbor, hop_theta)
     outcome = (links_lost, links_lost_total, n_dropped, dropped, metrics_i, metrics_f, terms,
                rewards)
@@ -284,7 +329,7 @@ def sense_step(
         triplets=Triplets(theta=triplet_theta, pair=pair, complete=complete), hop=hop_table,
         band=Band(link=band_link, triangle=band_triangle), obs=obs, potential=potential,
         metrics=metrics, lost=lost, rewards=rewards if stepping else None, terms=reward_terms,
-        positions=positions, speeds=speeds,
+        positions=positions, speeds=speeds, guarded=guarded if guarded.size else None,
     )
 
 
@@ -293,14 +338,20 @@ _NO_DROPS.flags.writeable = False
 
 
 def ordered_metrics(
-    metrics: dict[str, np.ndarray], links_lost: np.ndarray, new_links_dropped: np.ndarray
+    metrics: dict[str, np.ndarray],
+    links_lost: np.ndarray,
+    new_links_dropped: np.ndarray,
+    alive: np.ndarray | None = None,
+    guarded: np.ndarray | None = None,
 ) -> dict[str, np.ndarray]:
-    """The kernel's metrics with the episode totals, in :data:`STEP_METRICS` order."""
+    """The kernel's metrics with the episode totals, in :data:`STEP_METRICS` order, and
+    ``failed_agents`` / ``guarded_robots`` counted from ``alive`` and ``guarded`` (B, N) (zeros
+    when None), as :func:`swarm_env.metrics.step_metrics` reports them."""
+    zeros = np.zeros(links_lost.shape[0], np.int64)
     metrics["links_lost"] = links_lost
     metrics["new_links_dropped"] = new_links_dropped
-    # No robot fails on the compiled path (failures take the numpy path).
-    metrics["failed_agents"] = np.zeros(links_lost.shape[0], np.int64)
-    metrics["guarded_robots"] = np.zeros(links_lost.shape[0], np.int64)  # the guard is numpy's
+    metrics["failed_agents"] = zeros if alive is None else (~alive).sum(axis=-1)
+    metrics["guarded_robots"] = zeros.copy() if guarded is None else guarded.sum(axis=-1)
     return {name: metrics[name] for name in STEP_METRICS}
 
 

@@ -11,7 +11,7 @@ import math
 import numpy as np
 from numba import njit
 
-from swarm_env.kernels._rows import valid_count
+from swarm_env.kernels._rows import pair_r2, valid_count
 from swarm_env.kernels._sums import pairwise
 from swarm_env.kernels.interface import (
     MF_COMPACTNESS,
@@ -27,12 +27,15 @@ from swarm_env.kernels.interface import (
     MI_LINKS,
     MI_OVERFLOW,
     N_POTENTIALS,
+    P_BAND_HI,
+    P_BAND_LO,
+    P_GUARD_FLOOR,
     P_SHAPED,
     P_TEAM_RATIO,
     P_W0,
     T_LINKS_LOST,
 )
-from swarm_env.links import CONFINED
+from swarm_env.links import CONFINED, DISPERSING, NEW, NONE
 from swarm_env.rewards import HALF
 
 GRID_CELL_SLACK = 1.0001
@@ -78,10 +81,106 @@ def copy_grid(pos, d2, cell, order, keys, gy_of):
     return True
 
 
+# -- phase 0: the barrier guard (per copy) ---------------------------------------------------------
+@njit
+def _guard_bounds(b, pos, ids, phase, initial, radii, d2sq, params):
+    """dynamics.guard_step's squared bounds (lo, hi_open, hi), each (N, K), of copy b's links at
+    the positions ``pos`` before the step: a bound a link misses now is dropped (+-inf)."""
+    n = pos.shape[1]
+    kmax = ids.shape[2]
+    lo = np.full((n, kmax), -np.inf)
+    hi_open = np.full((n, kmax), np.inf)
+    hi = np.full((n, kmax), np.inf)
+    for i in range(n):
+        for s in range(kmax):
+            j = ids[b, i, s]
+            kind = phase[b, i, s]
+            if j < 0 or j >= n or kind == NONE:
+                continue
+            low = params[P_BAND_LO] if kind != DISPERSING else -np.inf
+            high_open = params[P_BAND_HI] if kind != NEW else np.inf
+            protected = initial[b, i, s] or kind == CONFINED
+            high = pair_r2(radii, d2sq, b, i, j) if protected else np.inf
+            dx = pos[b, j, 0] - pos[b, i, 0]
+            dy = pos[b, j, 1] - pos[b, i, 1]
+            beta = dx * dx + dy * dy
+            lo[i, s] = low if beta > low else -np.inf
+            hi_open[i, s] = high_open if beta < high_open else np.inf
+            hi[i, s] = high if beta <= high else np.inf
+    return lo, hi_open, hi
+
+
+@njit
+def _guard_hits(b, q, ids, phase, lo, hi_open, hi, hit):
+    """Mark in ``hit`` (N,) both ends of every link of copy b that breaks a kept bound at the
+    copy's positions ``q`` (N, 2); returns whether one did."""
+    n = q.shape[0]
+    kmax = ids.shape[2]
+    hit[:] = False
+    any_bad = False
+    for i in range(n):
+        for s in range(kmax):
+            j = ids[b, i, s]
+            if j < 0 or j >= n or phase[b, i, s] == NONE:
+                continue
+            dx = q[j, 0] - q[i, 0]
+            dy = q[j, 1] - q[i, 1]
+            beta = dx * dx + dy * dy
+            if beta <= lo[i, s] or beta >= hi_open[i, s] or beta > hi[i, s]:
+                hit[i] = True
+                hit[j] = True
+                any_bad = True
+    return any_bad
+
+
+@njit
+def copy_guard_breaks(b, state_pos, pos, ids, phase, initial, radii, d2sq, params):
+    """Whether copy b's commanded step ``pos`` breaks a bound: dynamics.guard_step's first pass."""
+    lo, hi_open, hi = _guard_bounds(b, state_pos, ids, phase, initial, radii, d2sq, params)
+    hit = np.empty(pos.shape[1], np.bool_)
+    return _guard_hits(b, pos[b], ids, phase, lo, hi_open, hi, hit)
+
+
+@njit
+def copy_guard(b, state_pos, pos, ids, phase, initial, radii, d2sq, params, guarded):
+    """dynamics.guard_step of copy b, once some copy's first pass broke a bound: ``pos`` holds the
+    commanded step and is overwritten by the guarded one.
+
+    numpy's loop runs over every copy at once, so from its second pass on every robot's
+    position is ``positions + scale * step`` (the commanded one when scale is 1, but rounded
+    anew): each copy here evaluates its first pass at the commanded positions and every later
+    one at the rescaled positions, as numpy does, and stops when its own links keep their bounds
+    (its positions no longer change after that).
+    """
+    n = pos.shape[1]
+    lo, hi_open, hi = _guard_bounds(b, state_pos, ids, phase, initial, radii, d2sq, params)
+    floor = params[P_GUARD_FLOOR]
+    proposed = pos[b].copy()
+    scale = np.ones(n)
+    hit = np.empty(n, np.bool_)
+    for i in range(n):
+        guarded[b, i] = False
+    bad = _guard_hits(b, proposed, ids, phase, lo, hi_open, hi, hit)
+    while True:
+        if bad:
+            for i in range(n):
+                if hit[i]:
+                    scale[i] = scale[i] * 0.5
+                    if scale[i] < floor:
+                        scale[i] = 0.0
+                    guarded[b, i] = True
+        for i in range(n):
+            for c in range(2):
+                pos[b, i, c] = state_pos[b, i, c] + scale[i] * (proposed[i, c] - state_pos[b, i, c])
+        bad = _guard_hits(b, pos[b], ids, phase, lo, hi_open, hi, hit)
+        if not bad:
+            return
+
+
 # -- phase D: lost links, metrics, rewards (per copy) ----------------------------------------------
 @njit
-def copy_lost(b, pos, prev_ids, prev_phase, prev_init, d2sq, per_robot, lost_total, dropped,
-              n_dropped):
+def copy_lost(b, pos, prev_ids, prev_phase, prev_init, d2sq, radii, per_robot, lost_total,
+              dropped, n_dropped):
     """metrics.lost_links of copy b (rows (i, j) of dropped links in (i, slot) order)."""
     n = pos.shape[1]
     kmax = prev_ids.shape[2]
@@ -96,7 +195,7 @@ def copy_lost(b, pos, prev_ids, prev_phase, prev_init, d2sq, per_robot, lost_tot
                 continue
             dx = pos[b, j, 0] - pos[b, i, 0]
             dy = pos[b, j, 1] - pos[b, i, 1]
-            if not dx * dx + dy * dy > d2sq:
+            if not dx * dx + dy * dy > pair_r2(radii, d2sq, b, i, j):
                 continue
             known = False
             prot = prev_init[b, i, s] or prev_phase[b, i, s] == CONFINED

@@ -43,6 +43,7 @@ from swarm_env.kernels.interface import (
     P_MAX_SPEED,
     P_PHASE_HI,
     P_PHASE_LO,
+    P_POSITION_BOUND,
     T_ANGLE,
     T_BAND_LINKS,
     T_SPACING,
@@ -54,6 +55,28 @@ FADE_SPAN = math.pi - OPEN_GAP
 """The widest gap's charge fades out from OPEN_GAP to pi (swarm_env.rewards, its smoothstep)."""
 W_BETA, W_X, W_Y, W_SPACING, W_BEARING, W_GAPS, W_TERMS, W_ROWS = 0, 1, 2, 3, 4, 5, 6, 7
 """Rows of a work item's (W_ROWS, K) float64 scratch."""
+
+
+# -- radii ----------------------------------------------------------------------------------------
+@njit(inline="always")
+def pair_r2(radii, d2sq, b, i, j):
+    """Squared link radius of robots i and j of copy b (geometry.pair_radius_sq): d2^2, or
+    min(r_i, r_j)^2 under per-robot radii (``radii`` (B, N); empty (0, 0) for a shared d2)."""
+    if radii.shape[0] == 0:
+        return d2sq
+    r = min(radii[b, i], radii[b, j])
+    return r * r
+
+
+@njit(inline="always")
+def cell_radius(radii, d2sq, b):
+    """The largest link radius of copy b (m): the grid's cells are at least this wide."""
+    if radii.shape[0] == 0:
+        return math.sqrt(d2sq)
+    widest = radii[b, 0]
+    for i in range(1, radii.shape[1]):
+        widest = max(widest, radii[b, i])
+    return widest
 
 
 # -- phase A: tables, link memory, band links, potentials (per row) --------------------------------
@@ -77,7 +100,7 @@ def _insert(kb, kid, kx, ky, m, kmax, beta, node, qx, qy):
 
 
 @njit
-def row_table(b, i, pos, relay, r2, d2sq, grid_ok, cell, order, keys, gy_of,
+def row_table(b, i, pos, relay, r2, d2sq, radii, grid_ok, cell, order, keys, gy_of,
                ids, rel, beta, valid, is_relay, degree, n_in_range, nearest, work, kid):
     n = pos.shape[1]
     kmax = ids.shape[2]
@@ -104,7 +127,7 @@ def row_table(b, i, pos, relay, r2, d2sq, grid_ok, cell, order, keys, gy_of,
                 qy = pos[b, j, 1] - py
                 bt = qx * qx + qy * qy
                 best = min(best, bt)
-                if bt <= d2sq:
+                if bt <= pair_r2(radii, d2sq, b, i, j):
                     deg += 1
                     m = _insert(kb, kid, kx, ky, m, kmax, bt, j, qx, qy)
         if deg == 0 and n > 1:
@@ -121,7 +144,7 @@ def row_table(b, i, pos, relay, r2, d2sq, grid_ok, cell, order, keys, gy_of,
             qy = pos[b, j, 1] - py
             bt = qx * qx + qy * qy
             best = min(best, bt)
-            if bt <= d2sq:
+            if bt <= pair_r2(radii, d2sq, b, i, j):
                 deg += 1
                 m = _insert(kb, kid, kx, ky, m, kmax, bt, j, qx, qy)
     total = deg
@@ -265,17 +288,33 @@ def row_angles(b, i, rel, valid, ang):
 
 
 @njit
-def row_transition(b, i, state_pos, actions, params, pos, act, speeds):
-    """core.step's np.clip, velocity scaling, dynamics.integrate and speed norm of one robot."""
+def row_transition(b, i, state_pos, actions, alive, params, pos, act, speeds):
+    """core.step's np.clip, failed robots' stop, velocity scaling, dynamics.integrate and speed
+    norm of one robot."""
     vmax, dt = params[P_MAX_SPEED], params[P_DT]
     ax = min(max(actions[b, i, 0], -1.0), 1.0)
     ay = min(max(actions[b, i, 1], -1.0), 1.0)
+    if not alive[b, i]:
+        ax, ay = 0.0, 0.0
     act[b, i, 0] = ax
     act[b, i, 1] = ay
     vx, vy = vmax * ax, vmax * ay
     pos[b, i, 0] = state_pos[b, i, 0] + dt * vx
     pos[b, i, 1] = state_pos[b, i, 1] + dt * vy
     speeds[b, i] = math.sqrt(vx * vx + vy * vy)
+
+
+@njit
+def row_seen(b, i, rel, valid, noise, params, seen):
+    """faults.measured of one robot: rel + noise in the valid slots, clipped to the observation
+    bound, zeros elsewhere."""
+    bound = params[P_POSITION_BOUND]
+    for s in range(rel.shape[2]):
+        for c in range(2):
+            if valid[b, i, s]:
+                seen[b, i, s, c] = min(max(rel[b, i, s, c] + noise[b, i, s, c], -bound), bound)
+            else:
+                seen[b, i, s, c] = 0.0
 
 
 @njit(inline="always")
@@ -299,10 +338,13 @@ def _slot_in(ids, b, row, node):
 
 
 @njit
-def row_triplets(b, i, pos, relay, r2, d2sq, params, ids, rel, valid, is_relay, n_in_range,
-                 phase, link, two_hop, ttheta, pair, complete, triangle, self_slot, my_slot,
-                 pair_slot, is_my_nb, htheta, obs, offs, band_triangles, complete_pairs,
-                 triangle_error, open_error, ang):
+def row_triplets(b, i, pos, relay, r2, d2sq, radii, params, ids, rel, valid, is_relay,
+                 n_in_range, phase, link, two_hop, ttheta, pair, complete, triangle, self_slot,
+                 my_slot, pair_slot, is_my_nb, htheta, obs, offs, band_triangles, complete_pairs,
+                 triangle_error, open_error, ang, noisy, seen, seen_ang):
+    """geometry's triplets and band_of's triangles of one robot, and under the two-hop
+    observation its hop table and observation (from the measured ``seen`` / ``seen_ang`` when
+    ``noisy``: core.observe_with_faults)."""
     kmax = ids.shape[2]
     blo, bhi = params[P_BAND_LO], params[P_BAND_HI]
     n_complete = 0
@@ -328,7 +370,7 @@ def row_triplets(b, i, pos, relay, r2, d2sq, params, ids, rel, valid, is_relay, 
                 k = ids[b, i, t]
                 dx = pos[b, k, 0] - pos[b, j, 0]
                 dy = pos[b, k, 1] - pos[b, j, 1]
-                is_complete = dx * dx + dy * dy <= d2sq
+                is_complete = dx * dx + dy * dy <= pair_r2(radii, d2sq, b, j, k)
             pair[b, i, s, t] = is_pair
             complete[b, i, s, t] = is_complete
             n_complete += is_complete
@@ -350,15 +392,15 @@ def row_triplets(b, i, pos, relay, r2, d2sq, params, ids, rel, valid, is_relay, 
             if two_hop:
                 pair_slot[b, i, s, t] = slot_st if robot_t else 0
         if two_hop:
-            row_hop(b, i, s, robot_s, j, my_overflow, pos, relay, r2, d2sq, ids, rel, valid,
-                     is_relay, phase, complete, self_slot, my_slot, pair_slot, is_my_nb, htheta,
-                     obs, offs, ang)
+            row_hop(b, i, s, robot_s, j, my_overflow, pos, relay, r2, d2sq, radii, ids, rel,
+                    valid, is_relay, phase, complete, self_slot, my_slot, pair_slot, is_my_nb,
+                    htheta, obs, offs, ang, noisy, seen, seen_ang)
     band_triangles[b, i] = n_triangle // 2
     complete_pairs[b, i] = n_complete // 2
     triangle_error[b, i] = tri_err
     open_error[b, i] = open_err
     if two_hop:
-        row_obs_nbr(b, i, rel, valid, is_relay, phase, obs, offs)
+        row_obs_nbr(b, i, seen, valid, is_relay, phase, obs, offs)
 
 
 @njit(inline="always")
@@ -378,9 +420,12 @@ def _one_hot(obs, b, i, at, ph):
 
 
 @njit(inline="always")
-def row_hop(b, i, s, robot_s, j, my_overflow, pos, relay, r2, d2sq, ids, rel, valid, is_relay,
-             phase, complete, self_slot, my_slot, pair_slot, is_my_nb, htheta, obs, offs, ang):
-    """Row s of geometry._hop for robot i, and its two-hop observation entries."""
+def row_hop(b, i, s, robot_s, j, my_overflow, pos, relay, r2, d2sq, radii, ids, rel, valid,
+            is_relay, phase, complete, self_slot, my_slot, pair_slot, is_my_nb, htheta, obs, offs,
+            ang, noisy, seen, seen_ang):
+    """Row s of geometry._hop for robot i, and its two-hop observation entries: the hop table
+    from the true ``rel`` / ``ang``, the observation's positions and angles from the measured
+    ``seen`` / ``seen_ang`` (the same arrays unless ``noisy``)."""
     n = pos.shape[1]
     kmax = ids.shape[2]
     me = 0
@@ -391,11 +436,14 @@ def row_hop(b, i, s, robot_s, j, my_overflow, pos, relay, r2, d2sq, ids, rel, va
     # j's own angle from i to its t-th node is theta_ijk, bit for bit, unless j's table dropped i
     # or a component of q_ij is 0 (its sign of zero could differ): then it is measured here.
     measure = me == 0 or ax == 0.0 or ay == 0.0
+    sx, sy = -seen[b, i, s, 0], -seen[b, i, s, 1]
+    seen_measure = me == 0 or sx == 0.0 or sy == 0.0
     for t in range(kmax):
         st = s * kmax + t
         other = robot_s and valid[b, j, t] and ids[b, j, t] != i
         mine = 0
         theta = 0.0
+        seen_theta = 0.0
         linked = False
         if other:
             k = ids[b, j, t]
@@ -405,12 +453,19 @@ def row_hop(b, i, s, robot_s, j, my_overflow, pos, relay, r2, d2sq, ids, rel, va
                 theta = math.atan2((ax * by - ay * bx) + 0.0, (ax * bx + ay * by) + 0.0)
             else:
                 theta = ang[b, j, me - 1, t]
+            seen_theta = theta
+            if noisy:
+                if seen_measure:
+                    bx, by = seen[b, j, t, 0], seen[b, j, t, 1]
+                    seen_theta = math.atan2((sx * by - sy * bx) + 0.0, (sx * bx + sy * by) + 0.0)
+                else:
+                    seen_theta = seen_ang[b, j, me - 1, t]
             linked = mine > 0
             if not linked and my_overflow:
                 if k < n:
                     dx = pos[b, k, 0] - pos[b, i, 0]
                     dy = pos[b, k, 1] - pos[b, i, 1]
-                    linked = dx * dx + dy * dy <= d2sq
+                    linked = dx * dx + dy * dy <= pair_r2(radii, d2sq, b, i, k)
                 else:
                     dx = relay[b, k - n, 0] - pos[b, i, 0]
                     dy = relay[b, k - n, 1] - pos[b, i, 1]
@@ -424,8 +479,8 @@ def row_hop(b, i, s, robot_s, j, my_overflow, pos, relay, r2, d2sq, ids, rel, va
         pair_phase = phase[b, j, ps - 1] if ps > 0 else NONE
         _one_hot(obs, b, i, offs[O_NBR_PAIR_PHASE] + 3 * st, pair_phase)
         if robot_s:
-            obs[b, i, offs[O_HOP_REL_POS] + 2 * st] = rel[b, j, t, 0]
-            obs[b, i, offs[O_HOP_REL_POS] + 2 * st + 1] = rel[b, j, t, 1]
+            obs[b, i, offs[O_HOP_REL_POS] + 2 * st] = seen[b, j, t, 0]
+            obs[b, i, offs[O_HOP_REL_POS] + 2 * st + 1] = seen[b, j, t, 1]
             obs[b, i, offs[O_HOP_VALID] + st] = valid[b, j, t]
             obs[b, i, offs[O_HOP_IS_RELAY] + st] = is_relay[b, j, t]
             _one_hot(obs, b, i, offs[O_HOP_PHASE] + 3 * st, phase[b, j, t])
@@ -437,7 +492,7 @@ def row_hop(b, i, s, robot_s, j, my_overflow, pos, relay, r2, d2sq, ids, rel, va
             _one_hot(obs, b, i, offs[O_HOP_PHASE] + 3 * st, NONE)
         obs[b, i, offs[O_HOP_IS_SELF] + st] = me == t + 1
         obs[b, i, offs[O_HOP_IS_MY_NEIGHBOR] + st] = linked
-        obs[b, i, offs[O_HOP_THETA] + st] = np.float32(theta)
+        obs[b, i, offs[O_HOP_THETA] + st] = np.float32(seen_theta)
         my_phase = phase[b, i, mine - 1] if mine > 0 else NONE
         _one_hot(obs, b, i, offs[O_HOP_MY_PHASE] + 3 * st, my_phase)
 
@@ -478,3 +533,34 @@ def row_local(b, i, ids, rel, valid, is_relay, phase, initial, complete, robots,
             obs[b, i, offs[O_NBR_BAND_LINKS] + s] = 0.0
             obs[b, i, offs[O_NBR_BAND_TRIANGLES] + s] = 0.0
 
+
+
+# -- phase D: what faults do to the observation (per row) -----------------------------------------
+@njit
+def row_reports(b, i, ids, valid, is_relay, radii, relay_range, alive, lost, reach_at, reported,
+                obs):
+    """The ``nbr_reach`` field (geometry.slot_reach, per-robot radii only), then
+    faults.drop_reports of one robot: the reported rows of the slots whose neighbour's report is
+    lost or that hold a failed robot read 0 (faults.silent_slots)."""
+    n = ids.shape[1]
+    kmax = ids.shape[2]
+    if reach_at >= 0:
+        for s in range(kmax):
+            reach = 0.0
+            if valid[b, i, s]:
+                node = ids[b, i, s]
+                if is_relay[b, i, s]:
+                    reach = relay_range[node - n]
+                else:
+                    reach = min(radii[b, i], radii[b, node])
+            obs[b, i, reach_at + s] = reach
+    has_lost = lost.shape[0] > 0
+    for s in range(kmax):
+        silent = has_lost and lost[b, i, s]
+        if not silent and valid[b, i, s] and not is_relay[b, i, s]:
+            silent = not alive[b, ids[b, i, s]]
+        if silent:
+            for f in range(reported.shape[0]):
+                start, width = reported[f, 0], reported[f, 1]
+                for c in range(start + s * width, start + (s + 1) * width):
+                    obs[b, i, c] = 0.0

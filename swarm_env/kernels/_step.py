@@ -13,10 +13,18 @@ Rows are flat robot indices ``b * N + i``. A step runs as phases, each a loop ov
 :data:`ROW_CHUNK` rows or over copies (``prange`` in the parallel driver), each reading only what
 earlier phases wrote:
 
-    transition (per row) -> grid (per copy, N >= kernels.GRID_MIN_ROBOTS)
-    -> tables + link memory + band links + potentials + slot angles (per row)
+    transition (per row) -> barrier guard (per copy, EnvConfig.barrier_guard)
+    -> grid (per copy, N >= kernels.GRID_MIN_ROBOTS)
+    -> tables + link memory + band links + potentials + slot angles, measured (noisy) positions
+       and their angles (per row)
     -> triplets, band triangles, two-hop table and its observation (per row)
-    -> local observation (per row) -> lost links, metrics, rewards (per copy)
+    -> local observation (per row) -> reach field and lost reports (per row, faults only)
+    -> lost links, metrics, rewards (per copy)
+
+Faults arrive as arrays numpy drew (``kernels.interface.Inputs``): per-robot radii replace d2 in
+every pair test by ``min(r_i, r_j)``, failed robots stop, noise changes only what the observation
+reads (``seen_rel`` / ``seen_angle``) and lost or failed robots' reports are zeroed last, as
+:func:`swarm_env.core.observe_with_faults` does.
 
 One body, two compilations: :data:`step_serial` and :data:`step_parallel` are :func:`_drive`
 compiled without and with ``parallel=True`` (``prange`` is ``range`` in the first). The driver
@@ -40,7 +48,6 @@ may be deleted at any time.
 from __future__ import annotations
 
 import hashlib
-import math
 import os
 import sys
 import types
@@ -54,17 +61,22 @@ from swarm_env.kernels import _copies, _rows, _sums, interface
 from swarm_env.kernels._copies import (
     GRID_MAX_CELLS_PER_AXIS,
     copy_grid,
+    copy_guard,
+    copy_guard_breaks,
     copy_lost,
     copy_metrics,
     copy_rewards,
 )
 from swarm_env.kernels._rows import (
     W_ROWS,
+    cell_radius,
     row_angles,
     row_hop_rows,
     row_links,
     row_local,
     row_potentials,
+    row_reports,
+    row_seen,
     row_table,
     row_transition,
     row_triplets,
@@ -92,12 +104,13 @@ def _drive(inputs, static, moved, table, memory, formation, hop, outcome, obs):
     others written), and ``obs`` the (B, N, D) float32 observations.
     """
     (stepping, use_grid, state_positions, raw_actions, relay_positions, link_ids, link_phase,
-     link_initial, potential_before) = inputs
-    params, relay_r2, offsets, two_hop, unit_pairs = static
-    positions, speeds = moved
+     link_initial, potential_before, radii, alive, noise, lost) = inputs
+    params, relay_r2, offsets, two_hop, unit_pairs, relay_range, reach_at, reported, guard = static
+    positions, speeds, guarded = moved
     ids, rel, beta, valid, is_relay, degree, n_in_range, nearest = table
     phase, initial = memory
-    band_link, band_triangle, potential, slot_angle, triplet_theta, pair, complete = formation
+    (band_link, band_triangle, potential, slot_angle, triplet_theta, pair, complete, seen_rel,
+     seen_angle) = formation
     hop_rows, hop_self_slot, hop_my_slot, hop_pair_slot, hop_is_my_neighbor, hop_theta = hop
     (links_lost, links_lost_total, n_dropped, dropped, metrics_i, metrics_f, terms,
      rewards) = outcome
@@ -120,45 +133,68 @@ def _drive(inputs, static, moved, table, memory, formation, hop, outcome, obs):
     triangle_error = np.empty((batch, n))  # largest band-triangle angle error (rad)
     open_error = np.empty((batch, n))  # largest open-triplet angle error (rad)
     d2sq = params[P_D2SQ]
+    noisy = noise.shape[0] > 0  # then seen_rel and seen_angle are arrays of their own
+    reports = reach_at >= 0 or lost.shape[0] > 0 or not np.all(alive)
     if stepping:
         for c in prange(chunks):
             for row in range(c * ROW_CHUNK, min((c + 1) * ROW_CHUNK, rows)):
-                row_transition(row // n, row % n, state_positions, raw_actions, params, positions,
-                               actions, speeds)
+                row_transition(row // n, row % n, state_positions, raw_actions, alive, params,
+                               positions, actions, speeds)
+        if guard:
+            breaks = np.empty(batch, np.bool_)
+            for b in prange(batch):
+                breaks[b] = copy_guard_breaks(b, state_positions, positions, link_ids, link_phase,
+                                              link_initial, radii, d2sq, params)
+            guarded[:] = False
+            if np.any(breaks):
+                for b in prange(batch):
+                    copy_guard(b, state_positions, positions, link_ids, link_phase, link_initial,
+                               radii, d2sq, params, guarded)
     for b in prange(batch):
-        grid_ok[b] = use_grid and copy_grid(positions[b], math.sqrt(d2sq), grid_cell[b],
-                                            grid_order[b], grid_keys[b], grid_height[b])
+        grid_ok[b] = use_grid and copy_grid(positions[b], cell_radius(radii, d2sq, b),
+                                            grid_cell[b], grid_order[b], grid_keys[b],
+                                            grid_height[b])
     for c in prange(chunks):
         work = np.empty((W_ROWS, kmax))
         kid = np.empty(kmax, np.int64)
         for row in range(c * ROW_CHUNK, min((c + 1) * ROW_CHUNK, rows)):
             b, i = row // n, row % n
-            row_table(b, i, positions, relay_positions, relay_r2, d2sq, grid_ok, grid_cell,
-                      grid_order, grid_keys, grid_height, ids, rel, beta, valid, is_relay, degree,
-                      n_in_range, nearest, work, kid)
+            row_table(b, i, positions, relay_positions, relay_r2, d2sq, radii, grid_ok,
+                      grid_cell, grid_order, grid_keys, grid_height, ids, rel, beta, valid,
+                      is_relay, degree, n_in_range, nearest, work, kid)
             row_hop_rows(b, i, ids, valid, is_relay, hop_rows)
             row_links(b, i, stepping, link_ids, link_phase, link_initial, ids, beta, valid,
                       is_relay, params, phase, initial)
             row_potentials(b, i, rel, beta, valid, is_relay, phase, initial, params, band_link,
                            robot_neighbors, band_links, potential, work)
             row_angles(b, i, rel, valid, slot_angle)
+            if noisy:
+                row_seen(b, i, rel, valid, noise, params, seen_rel)
+                if two_hop:
+                    row_angles(b, i, seen_rel, valid, seen_angle)
     for c in prange(chunks):
         for row in range(c * ROW_CHUNK, min((c + 1) * ROW_CHUNK, rows)):
             b, i = row // n, row % n
-            row_triplets(b, i, positions, relay_positions, relay_r2, d2sq, params, ids, rel,
-                         valid, is_relay, n_in_range, phase, band_link, two_hop, triplet_theta,
-                         pair, complete, band_triangle, hop_self_slot, hop_my_slot, hop_pair_slot,
-                         hop_is_my_neighbor, hop_theta, obs, offsets, band_triangles,
-                         complete_pairs, triangle_error, open_error, slot_angle)
+            row_triplets(b, i, positions, relay_positions, relay_r2, d2sq, radii, params, ids,
+                         rel, valid, is_relay, n_in_range, phase, band_link, two_hop,
+                         triplet_theta, pair, complete, band_triangle, hop_self_slot, hop_my_slot,
+                         hop_pair_slot, hop_is_my_neighbor, hop_theta, obs, offsets,
+                         band_triangles, complete_pairs, triangle_error, open_error, slot_angle,
+                         noisy, seen_rel, seen_angle)
     if not two_hop:
         for c in prange(chunks):
             for row in range(c * ROW_CHUNK, min((c + 1) * ROW_CHUNK, rows)):
                 b, i = row // n, row % n
-                row_local(b, i, ids, rel, valid, is_relay, phase, initial, complete,
+                row_local(b, i, ids, seen_rel, valid, is_relay, phase, initial, complete,
                           robot_neighbors, band_links, band_triangles, obs, offsets)
+    if reports:
+        for c in prange(chunks):
+            for row in range(c * ROW_CHUNK, min((c + 1) * ROW_CHUNK, rows)):
+                row_reports(row // n, row % n, ids, valid, is_relay, radii, relay_range, alive,
+                            lost, reach_at, reported, obs)
     for b in prange(batch):
         if stepping:
-            copy_lost(b, positions, link_ids, link_phase, link_initial, d2sq, links_lost,
+            copy_lost(b, positions, link_ids, link_phase, link_initial, d2sq, radii, links_lost,
                       links_lost_total, dropped, n_dropped)
             copy_rewards(b, params, potential_before, potential, links_lost, actions, terms,
                          rewards)

@@ -41,6 +41,8 @@ class Params(NamedTuple):
     shaped: float  # 1.0 for shaped rewards (the potentials' change), 0.0 for the potentials
     max_speed: float  # m/s per unit of action
     dt: float  # step (s)
+    position_bound: float  # observation bound (m): a noisy relative position is clipped to it
+    guard_floor: float  # 0.5^GUARD_HALVINGS: a guarded step scaled below it is held still
 
 
 def _param(name: str) -> int:
@@ -52,6 +54,7 @@ P_BAND_LO, P_BAND_HI = _param("band_lo"), _param("band_hi")
 P_D1, P_ETA = _param("d1"), _param("eta")
 P_TEAM_RATIO, P_SHAPED = _param("team_ratio"), _param("shaped")
 P_MAX_SPEED, P_DT = _param("max_speed"), _param("dt")
+P_POSITION_BOUND, P_GUARD_FLOOR = _param("position_bound"), _param("guard_floor")
 P_W0: int = len(Params._fields)
 """Index of the first reward weight in ``params`` (term t at ``P_W0 + t``)."""
 
@@ -125,10 +128,11 @@ if TERM_NAMES != KERNEL_TERMS:
 # -- the driver's argument groups ------------------------------------------------------------------
 # B copies, N robots, R relays, K slots, T reward terms, D observation floats.
 class Inputs(NamedTuple):
-    """What a call reads of the state (empty arrays at a reset, which has none)."""
+    """What a call reads of the state (empty arrays at a reset, which has none) and of the fault
+    draws, which numpy makes (swarm_env.faults: the kernel draws nothing)."""
 
     stepping: bool  # False at reset: no transition, link memory, lost links or rewards
-    use_grid: bool  # find neighbours through a grid of d2 cells (else every pair)
+    use_grid: bool  # find neighbours through a grid of cells >= the largest radius (else pairs)
     state_positions: np.ndarray  # (B, N, 2) float64 before the step (the start at reset)
     raw_actions: np.ndarray  # (B, N, 2) float64 finite normalised actions, not clipped yet
     relay_positions: np.ndarray  # (B, R, 2) float64
@@ -136,6 +140,10 @@ class Inputs(NamedTuple):
     link_phase: np.ndarray  # (B, N, K) int8 its phases
     link_initial: np.ndarray  # (B, N, K) bool its held-since-reset flags
     potential_before: np.ndarray  # (B, 3, N) float64 the potentials before the step
+    radii: np.ndarray  # (B, N) float64 per-robot sensing radii (m); (0, 0): every robot has d2
+    alive: np.ndarray  # (B, N) bool working after this step's failures (a failed robot stops)
+    noise: np.ndarray  # (B, N, K, 2) float64 measurement noise per slot (m); empty: none
+    lost: np.ndarray  # (B, N, K) bool the slot's report is lost; empty: none
 
 
 class Static(NamedTuple):
@@ -146,6 +154,10 @@ class Static(NamedTuple):
     offsets: np.ndarray  # (F,) int64 first column of each observation field (O_*)
     two_hop: bool  # the two-hop observation (else the local one)
     unit_pairs: int  # a(N), metrics.max_unit_pairs: the compactness denominator
+    relay_range: np.ndarray  # (R,) float64 relay ranges (m): a relay slot's nbr_reach
+    reach_at: int  # first column of nbr_reach (per-robot radii only), -1 when absent
+    reported: np.ndarray  # (F, 2) int64 first column and per-slot width of each reported field
+    guard: bool  # the barrier guard (dynamics.guard_step) shortens the transition
 
 
 class Moved(NamedTuple):
@@ -153,6 +165,7 @@ class Moved(NamedTuple):
 
     positions: np.ndarray  # (B, N, 2) float64 positions after the step
     speeds: np.ndarray  # (B, N) float64 commanded speeds (m/s)
+    guarded: np.ndarray  # (B, N) bool the guard shortened the robot's step; (0, 0) unguarded
 
 
 class Table(NamedTuple):
@@ -185,6 +198,8 @@ class Formation(NamedTuple):
     triplet_theta: np.ndarray  # (B, N, K, K) float64 the triplets' angles
     pair: np.ndarray  # (B, N, K, K) bool
     complete: np.ndarray  # (B, N, K, K) bool
+    seen_rel: np.ndarray  # (B, N, K, 2) float64 rel as measured (faults.measured); rel if exact
+    seen_angle: np.ndarray  # (B, N, K, K) float64 slot angles of seen_rel; slot_angle if exact
 
 
 class Hop(NamedTuple):
