@@ -64,6 +64,13 @@ SB3_ROLLOUT_STEPS = 32
 """PPO n_steps of the collection measurement."""
 NUMPY_PATH_ROWS = ((4, 1), (20, 1), (4, 1024))
 """(N, B) at which the numpy stages (the kernel's oracle, SWARM_ENV_KERNELS=0) are also timed."""
+FAULTED_ROWS = ((4, 1), (20, 1), (4, 1024))
+"""(N, B) at which the step under every fault and the barrier guard is timed on both paths."""
+EVERY_FAULT = {
+    "barrier_guard": True, "d2_spread": 0.1, "failure_rate": 0.01, "position_noise_std": 0.02,
+    "message_loss": 0.2,
+}
+"""The robustness runs' heaviest configuration: every fault at once, and the barrier guard."""
 
 
 @dataclass(frozen=True)
@@ -98,6 +105,7 @@ class Plan:
     sb3_copies: int = SB3_COPIES
     cold_start: bool = True
     numpy_rows: tuple[tuple[int, int], ...] = NUMPY_PATH_ROWS
+    faulted_rows: tuple[tuple[int, int], ...] = FAULTED_ROWS
 
 
 def full_plan() -> Plan:
@@ -109,6 +117,7 @@ def quick_plan() -> Plan:
     plan = Plan((4, 20), BATCH_NS, (1, 32), (100, 1_000), (16, 128), MPE2_NS, VMAS_NS, QUICK)
     plan.floor_batch, plan.sb3_copies, plan.cold_start = 32, 4, False
     plan.numpy_rows = ((4, 1),)
+    plan.faulted_rows = ((4, 1),)
     return plan
 
 
@@ -155,10 +164,11 @@ def maxrss_bytes() -> int:
 # -- swarm_env ----------------------------------------------------------------------------------
 
 
-def bench_parallel(n: int, budget: Budget) -> dict[str, Any]:
-    """ParallelEnv step at N robots (max_steps past the run, so no episode ends while timed)."""
+def bench_parallel(n: int, budget: Budget, **config: Any) -> dict[str, Any]:
+    """ParallelEnv step at N robots (max_steps past the run, so no episode ends while timed);
+    ``config``: further EnvConfig fields."""
     steps = calls_needed(budget)
-    env = swarm_env.parallel_env(scenario=SCENARIO, n_agents=n, max_steps=steps + 1)
+    env = swarm_env.parallel_env(scenario=SCENARIO, n_agents=n, max_steps=steps + 1, **config)
     env.reset(seed=SEED)
     rng = np.random.default_rng(SEED)
     actions = rng.uniform(-1.0, 1.0, (steps, n, 2)).astype(np.float32)
@@ -167,10 +177,10 @@ def bench_parallel(n: int, budget: Budget) -> dict[str, Any]:
     return {"n": n, "seconds": seconds, "repeats": repeats}
 
 
-def bench_batch(n: int, batch: int, budget: Budget) -> dict[str, Any]:
-    """Batch engine env-steps/s for B copies of N robots."""
+def bench_batch(n: int, batch: int, budget: Budget, **config: Any) -> dict[str, Any]:
+    """Batch engine env-steps/s for B copies of N robots; ``config``: further EnvConfig fields."""
     steps = calls_needed(budget)
-    engine = BatchEnv(batch, scenario=SCENARIO, n_agents=n, max_steps=steps + 1)
+    engine = BatchEnv(batch, scenario=SCENARIO, n_agents=n, max_steps=steps + 1, **config)
     begin = time.perf_counter()
     engine.reset(seed=SEED)
     reset_seconds = time.perf_counter() - begin
@@ -304,6 +314,26 @@ def bench_numpy_path(n: int, batch: int, budget: Budget) -> dict[str, Any]:
         return {"n": n, "batch": batch, "seconds": r["seconds"], "api": "BatchEnv"}
     finally:
         kernels.set_enabled(None)
+
+
+def bench_faulted(n: int, batch: int, budget: Budget) -> dict[str, Any]:
+    """The step under :data:`EVERY_FAULT`, compiled and through the numpy stages (the fault
+    draws are numpy's on both paths)."""
+    from swarm_env import kernels
+
+    def timed() -> float:
+        if batch == 1:
+            return bench_parallel(n, budget, **EVERY_FAULT)["seconds"]
+        return bench_batch(n, batch, budget, **EVERY_FAULT)["seconds"]
+
+    compiled = timed()
+    kernels.set_enabled(False)
+    try:
+        numpy_seconds = timed()
+    finally:
+        kernels.set_enabled(None)
+    return {"n": n, "batch": batch, "api": "ParallelEnv" if batch == 1 else "BatchEnv",
+            "compiled_seconds": compiled, "numpy_seconds": numpy_seconds}
 
 
 def bench_sb3(copies: int, budget: Budget) -> dict[str, Any] | None:
@@ -572,6 +602,11 @@ def run(plan: Plan) -> dict[str, Any]:
 
     log("== numpy stages (oracle)")
     results["numpy_path"] = [bench_numpy_path(n, b, budget) for n, b in plan.numpy_rows]
+    log("== every fault and the barrier guard, both paths")
+    results["faulted"] = [bench_faulted(n, b, budget) for n, b in plan.faulted_rows]
+    for r in results["faulted"]:
+        log(f"N={r['n']:>3} B={r['batch']:>5}: compiled {r['compiled_seconds'] * MS_PER_S:.3f} ms,"
+            f" numpy {r['numpy_seconds'] * MS_PER_S:.3f} ms")
 
     log("== SB3 adapter")
     results["sb3"] = bench_sb3(plan.sb3_copies, budget)

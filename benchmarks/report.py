@@ -323,6 +323,26 @@ def floor_lines(results: dict[str, Any]) -> list[str]:
                 f"| {r['api']} | {r['n']} | {r['batch']} | {r['seconds'] * MS_PER_S:.3f} | "
                 f"{ours['seconds'] * MS_PER_S:.3f} | {r['seconds'] / ours['seconds']:.1f}x |"
             )
+    if results.get("faulted"):
+        lines += [
+            "",
+            "## Every fault and the barrier guard (measure.EVERY_FAULT), both paths, same run",
+            "",
+            "| API | N | B | numpy stages (ms/step) | compiled (ms/step) | speed-up | compiled, "
+            "faulted / fault-free |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for r in results["faulted"]:
+            if r["batch"] == 1:
+                clean = _find(results["parallel"], n=r["n"])
+            else:
+                clean = _find(results["batch"], n=r["n"], batch=r["batch"])
+            ratio = "–" if clean is None else f"{r['compiled_seconds'] / clean['seconds']:.2f}"
+            lines.append(
+                f"| {r['api']} | {r['n']} | {r['batch']} | {r['numpy_seconds'] * MS_PER_S:.3f} | "
+                f"{r['compiled_seconds'] * MS_PER_S:.3f} | "
+                f"{r['numpy_seconds'] / r['compiled_seconds']:.1f}x | {ratio} |"
+            )
     sb3 = results.get("sb3")
     if sb3:
         lines += [
