@@ -19,7 +19,10 @@ from training.checkpoint import CheckpointError, global_reference, load_training
 from training.policy import PolicyController
 
 SHIPPED = Path(__file__).resolve().parents[1] / "training" / "checkpoints"
-SHIPPED_ZIPS = ("ppo_scratch.zip", "ppo_scratch_no_deadband.zip", "ppo_scratch_n4_equivariant.zip")
+SHIPPED_ZIPS = (
+    "ppo_scratch.zip", "ppo_scratch_no_deadband.zip", "ppo_scratch_n4_equivariant.zip",
+    "ppo_scratch_equivariant.zip",
+)
 TINY_EVAL = ["--seeds", "1", "--n-agents", "4", "--max-steps", "2", "--no-plot"]
 
 
