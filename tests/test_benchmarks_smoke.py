@@ -37,6 +37,25 @@ def test_quick_benchmark_writes_its_reports(tmp_path: Path) -> None:
     assert (tmp_path / "scaling.png").stat().st_size > 0
 
 
+INFOS_MODES_SCRIPT = SCRIPT.parent / "infos_modes.py"
+
+
+@pytest.mark.smoke
+def test_infos_modes_benchmark_times_every_mode(tmp_path: Path) -> None:
+    from swarm_env.config import INFOS_MODES
+
+    out = tmp_path / "infos_modes.json"
+    done = subprocess.run(
+        [sys.executable, str(INFOS_MODES_SCRIPT), "--quick", "--out", str(out)],
+        capture_output=True, text=True, timeout=QUICK_RUN_TIMEOUT_S, check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    rows = json.loads(out.read_text())["rows"]
+    assert rows and all(row[mode] > 0 for row in rows for mode in INFOS_MODES)
+    report = out.with_suffix(".md").read_text()
+    assert all(f"`{mode}` (ms)" in report for mode in INFOS_MODES)
+
+
 ROBUSTNESS = SCRIPT.parent / "robustness.py"
 
 
