@@ -22,8 +22,8 @@ from measure import (
     US_PER_S,
 )
 
-# The issue's targets: ratios of peer time (or our throughput) to ours, and absolute bounds.
-TARGET_PARALLEL_VS_MPE2 = {4: (3, 5.0), 20: (20, 20.0)}
+# Issue 21's targets: ratios of peer time (or our throughput) to ours, and absolute bounds.
+TARGET_PARALLEL_VS_MPE2 = {4: (3, 5.0), 20: (20, 50.0)}
 """Our N -> (MPE2's N, minimum speed-up of our ParallelEnv step)."""
 TARGET_BATCH_VS_VMAS = {(4, 8192): 2.0, (20, 8192): 10.0}
 """(N, B) -> minimum ratio of our env-steps/s to VMAS dispersion's."""
