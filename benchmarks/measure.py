@@ -13,7 +13,8 @@ import resource
 import sys
 import time
 import tracemalloc
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -301,38 +302,45 @@ def bench_bandwidth(budget: Budget) -> dict[str, Any]:
     return {"bytes": buffer.nbytes, "seconds": seconds, "bytes_per_s": buffer.nbytes / seconds}
 
 
-def bench_numpy_path(n: int, batch: int, budget: Budget) -> dict[str, Any]:
-    """The batch step through the numpy stages (the kernel's test oracle), for the record."""
+def step_seconds(n: int, batch: int, budget: Budget, **config: Any) -> float:
+    """Median step (s): the ParallelEnv at B = 1, the batch engine above; ``config``: further
+    EnvConfig fields."""
+    if batch == 1:
+        return bench_parallel(n, budget, **config)["seconds"]
+    return bench_batch(n, batch, budget, **config)["seconds"]
+
+
+def api_name(batch: int) -> str:
+    """The API :func:`step_seconds` times at B copies."""
+    return "ParallelEnv" if batch == 1 else "BatchEnv"
+
+
+@contextmanager
+def numpy_stages() -> Iterator[None]:
+    """Every step inside runs the numpy stages (the kernel's test oracle), not the kernel."""
     from swarm_env import kernels
 
     kernels.set_enabled(False)
     try:
-        if batch == 1:
-            return {"n": n, "batch": 1, "seconds": bench_parallel(n, budget)["seconds"],
-                    "api": "ParallelEnv"}
-        r = bench_batch(n, batch, budget)
-        return {"n": n, "batch": batch, "seconds": r["seconds"], "api": "BatchEnv"}
+        yield
     finally:
         kernels.set_enabled(None)
+
+
+def bench_numpy_path(n: int, batch: int, budget: Budget) -> dict[str, Any]:
+    """The batch step through the numpy stages (the kernel's test oracle), for the record."""
+    with numpy_stages():
+        seconds = step_seconds(n, batch, budget)
+    return {"n": n, "batch": batch, "seconds": seconds, "api": api_name(batch)}
 
 
 def bench_faulted(n: int, batch: int, budget: Budget) -> dict[str, Any]:
     """The step under :data:`EVERY_FAULT`, compiled and through the numpy stages (the fault
     draws are numpy's on both paths)."""
-    from swarm_env import kernels
-
-    def timed() -> float:
-        if batch == 1:
-            return bench_parallel(n, budget, **EVERY_FAULT)["seconds"]
-        return bench_batch(n, batch, budget, **EVERY_FAULT)["seconds"]
-
-    compiled = timed()
-    kernels.set_enabled(False)
-    try:
-        numpy_seconds = timed()
-    finally:
-        kernels.set_enabled(None)
-    return {"n": n, "batch": batch, "api": "ParallelEnv" if batch == 1 else "BatchEnv",
+    compiled = step_seconds(n, batch, budget, **EVERY_FAULT)
+    with numpy_stages():
+        numpy_seconds = step_seconds(n, batch, budget, **EVERY_FAULT)
+    return {"n": n, "batch": batch, "api": api_name(batch),
             "compiled_seconds": compiled, "numpy_seconds": numpy_seconds}
 
 

@@ -88,6 +88,14 @@ def _find(rows: list[dict[str, Any]], **keys: Any) -> dict[str, Any] | None:
     return next((r for r in rows if all(r.get(k) == v for k, v in keys.items())), None)
 
 
+def _compiled_row(results: dict[str, Any], row: dict[str, Any]) -> dict[str, Any] | None:
+    """The run's fault-free compiled measurement at ``row``'s N and B (the ParallelEnv row at
+    B = 1, the batch engine's above), or None when it was not measured."""
+    if row["batch"] == 1:
+        return _find(results["parallel"], n=row["n"])
+    return _find(results["batch"], n=row["n"], batch=row["batch"])
+
+
 def _met(value: float | None, target: float, higher_is_better: bool = True) -> str:
     if value is None:
         return "n/a"
@@ -313,10 +321,7 @@ def floor_lines(results: dict[str, Any]) -> list[str]:
             "|---|---|---|---|---|---|",
         ]
         for r in results["numpy_path"]:
-            if r["batch"] == 1:
-                ours = _find(results["parallel"], n=r["n"])
-            else:
-                ours = _find(results["batch"], n=r["n"], batch=r["batch"])
+            ours = _compiled_row(results, r)
             if ours is None:
                 continue
             lines.append(
@@ -333,10 +338,7 @@ def floor_lines(results: dict[str, Any]) -> list[str]:
             "|---|---|---|---|---|---|---|",
         ]
         for r in results["faulted"]:
-            if r["batch"] == 1:
-                clean = _find(results["parallel"], n=r["n"])
-            else:
-                clean = _find(results["batch"], n=r["n"], batch=r["batch"])
+            clean = _compiled_row(results, r)
             ratio = "–" if clean is None else f"{r['compiled_seconds'] / clean['seconds']:.2f}"
             lines.append(
                 f"| {r['api']} | {r['n']} | {r['batch']} | {r['numpy_seconds'] * MS_PER_S:.3f} | "
