@@ -117,6 +117,26 @@ def test_training_is_seeded_and_resumable(tmp_path: Path) -> None:
     assert resumed.is_file()
 
 
+def test_episode_steps_reached_counts_whole_rollouts() -> None:
+    from training.train import episode_steps_reached
+
+    # 0.5 M timesteps over 735 robots is 681 env steps, rounded up to six 128-step rollouts.
+    assert episode_steps_reached(500_000, 735, 128) == 768
+    assert episode_steps_reached(500_000, 735, None) == 681
+    assert episode_steps_reached(1_102_500, 735, 1500) == 1500
+
+
+@pytest.mark.smoke
+def test_a_stage_shorter_than_an_episode_warns_and_is_recorded(tmp_path: Path) -> None:
+    from training.train import train
+
+    # 384 timesteps over 8 robots: 48 steps (three 16-step rollouts) of 200-step episodes.
+    with pytest.warns(UserWarning, match="reach step 48 of 200-step episodes"):
+        train(_tiny_args(tmp_path, max_steps=200, eval_every=0))
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["episode_steps_reached"] == {"0": 48}
+
+
 @pytest.mark.smoke
 def test_curriculum_trains_every_stage_on_its_n(tmp_path: Path) -> None:
     from training.train import train

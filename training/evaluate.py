@@ -559,7 +559,8 @@ def plot_learning_curves(
                 ax.plot(cols[TIMESTEPS_COLUMN][keep], cols[column][keep], label=label)
         ax.set_title(column, fontsize=9)
         ax.set_xlabel("timesteps (robot steps)", fontsize=8)
-    axes.flat[0].legend(fontsize=7)
+    if axes.flat[0].get_legend_handles_labels()[0]:  # a run whose episodes never ended has none
+        axes.flat[0].legend(fontsize=7)
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

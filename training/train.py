@@ -21,7 +21,9 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -428,6 +430,7 @@ def train(args: TrainArgs) -> Path:
     if imitation is not None:
         callbacks.insert(0, imitation)
     callback = CallbackList(callbacks)
+    reached: dict[int, int] = {}
     try:
         for k in range(stage, len(stages)):
             if k != stage:
@@ -437,6 +440,10 @@ def train(args: TrainArgs) -> Path:
             stage_end = stage_start + stages[k][1]
             remaining = stage_end - int(model.num_timesteps)
             if remaining > 0:
+                reached[k] = _warn_short_stage(
+                    k, remaining, venv.num_envs,
+                    args.n_steps if args.algo == "ppo" else None, args.max_steps,
+                )
                 model.learn(
                     remaining,
                     callback=callback,
@@ -463,6 +470,7 @@ def train(args: TrainArgs) -> Path:
         "wall_s": wall,
         "resumed_at": resumed_at,
         "bc": bc_stats,
+        "episode_steps_reached": reached,
         "final_eval": final_eval,
         "best": evaluator.best,
         "torch_threads": torch.get_num_threads(),
@@ -474,6 +482,40 @@ def train(args: TrainArgs) -> Path:
     if resumed_at is None and (out_dir / "logs" / "progress.csv").is_file():
         plot_learning_curves({out_dir.name: out_dir}, out_dir / "learning_curve.png")
     return path
+
+
+def episode_steps_reached(timesteps: int, robots: int, n_steps: int | None) -> int:
+    """Env steps each sub-env takes in a stage of ``timesteps`` that starts fresh episodes.
+
+    Every stage (and every resumed run) starts its episodes together and the copies step in
+    lockstep, so a stage whose budget is below ``robots * max_steps`` never trains on the states
+    of an episode's later steps: at 735 robot sub-envs and 1500-step episodes a 0.5 M PPO
+    stage of 128-step rollouts stops at step 768.
+
+    Args:
+        timesteps: the stage's robot timesteps in this call.
+        robots: its robot sub-envs (``VecEnv.num_envs``).
+        n_steps: PPO's rollout length (learn() runs whole rollouts); None for off-policy.
+    """
+    steps = math.ceil(timesteps / robots)
+    if n_steps:
+        steps = math.ceil(steps / n_steps) * n_steps
+    return steps
+
+
+def _warn_short_stage(stage: int, timesteps: int, robots: int, n_steps: int | None,
+                      max_steps: int) -> int:
+    """:func:`episode_steps_reached`, with a warning when it ends before the episodes do."""
+    reached = episode_steps_reached(timesteps, robots, n_steps)
+    if reached < max_steps:
+        warnings.warn(
+            f"stage {stage}: {timesteps} timesteps over {robots} robot sub-envs reach step "
+            f"{reached} of {max_steps}-step episodes, so no state after step {reached} is "
+            f"trained on; give at least {robots * max_steps} timesteps, fewer --n-envs or a "
+            "shorter --max-steps",
+            stacklevel=3,
+        )
+    return reached
 
 
 def _next_multiple(timesteps: int, every: int) -> int | None:
