@@ -513,3 +513,58 @@ class LeadingFields(ArrayController):
     def reset(self, seed: int | None = None) -> None:
         """Reset the inner controller."""
         self.inner.reset(seed)
+
+
+class ReachGuarded(ArrayController):
+    """Any controller's actions bent by :func:`guard_reach`, so that no robot link it holds
+    grows past its reach: the scripted laws' guard, as a safety layer for a learned policy.
+
+    Every robot link in a robot's table is held (as :meth:`ObservationController.held_links`
+    by default): both ends run the guard, so a link inside its reach at the start of a step is
+    inside it at the end, whatever the policy wanted. The guard only removes (or scales down)
+    motion that would stretch a link within ``2 * sqrt(2) * max_speed * dt`` of its reach, so
+    away from that edge the actions are the inner controller's own.
+
+    Args:
+        inner: the controller (a learned policy, typically), on the same layout.
+        layout: the env's observation layout (``env.layout``).
+        config: the env's configuration; ``dt``, ``max_speed``, ``d2`` and ``d2_spread`` are
+            read.
+    """
+
+    def __init__(self, inner: ArrayController, layout: ObservationLayout,
+                 config: EnvConfig) -> None:
+        if not isinstance(inner, ArrayController):
+            raise TypeError(f"inner must be an ArrayController, got {type(inner).__name__}")
+        if layout.size != inner.obs_dim:
+            raise ValueError(
+                f"ReachGuarded needs the inner controller's layout ({inner.obs_dim} floats), "
+                f"got one of {layout.size}"
+            )
+        self.inner, self.layout, self.config = inner, layout, config
+        self.obs_dim = layout.size
+        self.name = f"{inner.name}+guard"
+        self.size_hint = inner.size_hint
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        """The inner actions, through :func:`guard_reach` on every robot link."""
+        obs = np.asarray(obs, dtype=np.float32)
+        self.check_obs(obs)
+        actions = np.asarray(self.inner.act(obs), dtype=np.float64)
+        speed = self.config.max_speed
+        robot, _ = slot_kinds(self.layout, obs)
+        v = guard_reach(
+            actions * speed,
+            self.layout.get(obs, "nbr_rel_pos").astype(np.float64),
+            robot,
+            decode_reach(self.layout, obs, self.config),
+            self.config.dt,
+        )
+        a = v / speed
+        # Scaling down keeps guard_reach's bound (a per-component clip would not).
+        a = a / np.maximum(np.abs(a).max(axis=-1, keepdims=True, initial=0.0), 1.0)
+        return a.astype(np.float32)
+
+    def reset(self, seed: int | None = None) -> None:
+        """Reset the inner controller."""
+        self.inner.reset(seed)

@@ -23,7 +23,9 @@ from baselines.bishop import BishopController
 from baselines.extended import adjacent
 from baselines.protocol import (
     REACH_RESERVE,
+    ArrayController,
     Controller,
+    ReachGuarded,
     controller_names,
     decode_phase,
     decode_reach,
@@ -653,6 +655,86 @@ def test_guard_reach_bounds_each_ends_share_of_the_margin() -> None:
     stuck = guard_reach(np.array([[0.1, 0.0]]), rel, np.ones((1, 2), bool),
                         np.full((1, 2), 1.0 + REACH_RESERVE), dt)
     assert stuck[0] == pytest.approx([0.0, 0.0])
+
+
+FLOAT32_POSITION_M = 1e-6
+"""Rounding (m) of a float32 relative position near 1 m, with room (its ulp is 1.2e-7)."""
+
+
+class _Away(ArrayController):
+    """Each robot at ``speed`` (normalised) straight away from its first neighbour slot."""
+
+    def __init__(self, layout: swarm_env.ObservationLayout, speed: float = 1.0) -> None:
+        self.layout, self.obs_dim, self.speed, self.name = layout, layout.size, speed, "away"
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        rel = self.layout.get(obs, "nbr_rel_pos")[:, 0].astype(np.float64)
+        norm = np.maximum(np.linalg.norm(rel, axis=-1, keepdims=True), 1e-12)
+        return (-self.speed * rel / norm).astype(np.float32)
+
+
+def _run(env: swarm_env.CompactFormationEnv, controller: ArrayController, steps: int,
+         seed: int = 0) -> list[float]:
+    """Distances between robots 0 and 1 over ``steps`` steps of ``controller``."""
+    obs, _ = env.reset(seed=seed)
+    out = []
+    for _ in range(steps):
+        obs, *_ = env.step(controller(obs))
+        out.append(float(np.linalg.norm(env.swarm_state.positions[0, 1]
+                                        - env.swarm_state.positions[0, 0])))
+    return out
+
+
+def test_reach_guarded_keeps_a_link_the_policy_pulls_apart() -> None:
+    env = swarm_env.parallel_env(positions=((0.0, 0.0), (1.05, 0.0)))
+    away = _Away(env.layout)
+    plain = _run(env, away, 20)
+    assert max(plain) > env.config.d2  # unguarded, the pair breaks its link
+    guarded = _run(env, ReachGuarded(away, env.layout, env.config), 200)
+    # The guard reads float32 observations: the reserve holds to their rounding (~1e-7 m).
+    assert max(guarded) <= env.config.d2 - REACH_RESERVE + FLOAT32_POSITION_M
+    assert env.swarm_state.links_lost[0] == 0
+    assert guarded[-1] > 1.09  # it still moved out as far as the guard allows
+
+
+def test_reach_guarded_leaves_actions_away_from_the_edge_alone() -> None:
+    env = swarm_env.parallel_env(positions=((0.0, 0.0), (1.0, 0.0)))
+    obs, _ = env.reset(seed=0)
+    stacked = np.stack([obs[a] for a in env.agents])
+    away = _Away(env.layout, speed=0.7)
+    want = away.act(stacked)
+    got = ReachGuarded(away, env.layout, env.config).act(stacked)
+    assert np.array_equal(got, want)
+    assert ReachGuarded(away, env.layout, env.config).name == "away+guard"
+
+
+def test_reach_guarded_random_actions_lose_no_link() -> None:
+    env = swarm_env.parallel_env(scenario="random_cluster", n_agents=7, max_steps=400)
+
+    class Uniform(ArrayController):
+        def __init__(self) -> None:
+            self.obs_dim, self.name, self.rng = env.layout.size, "uniform", np.random.default_rng(0)
+
+        def act(self, obs: np.ndarray) -> np.ndarray:
+            return self.rng.uniform(-1.0, 1.0, (obs.shape[0], 2)).astype(np.float32)
+
+    lost = {}
+    for guard in (False, True):
+        policy: ArrayController = Uniform()
+        if guard:
+            policy = ReachGuarded(policy, env.layout, env.config)
+        run = rollout(env, policy, seed=3, max_steps=400, stop_when_converged=False)
+        lost[guard] = int(run.final_metrics["links_lost"])
+    assert lost[False] > 0 and lost[True] == 0
+
+
+def test_reach_guarded_refuses_another_layout() -> None:
+    env = swarm_env.parallel_env(positions=((0.0, 0.0), (1.0, 0.0)))
+    local = swarm_env.parallel_env(positions=((0.0, 0.0), (1.0, 0.0)), observation="local")
+    with pytest.raises(ValueError, match="ReachGuarded needs the inner controller's layout"):
+        ReachGuarded(_Away(env.layout), local.layout, local.config)
+    with pytest.raises(TypeError, match="inner must be an ArrayController"):
+        ReachGuarded(object(), env.layout, env.config)  # type: ignore[arg-type]
 
 
 REACH_PAIR_M = 1.101

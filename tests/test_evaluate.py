@@ -373,3 +373,21 @@ def test_a_checkpoint_trained_without_drawn_radii_acts_under_d2_spread_on_its_ow
         )
     with pytest.raises(ValueError, match="LeadingFields needs a layout"):
         LeadingFields(PolicyController.load(path), plain.layout)
+
+
+def test_a_guard_suffix_wraps_the_controller_and_names_its_rows() -> None:
+    from baselines.protocol import ReachGuarded
+    from training.evaluate import controller_factory, evaluate
+
+    path = Path(__file__).resolve().parents[1] / "training" / "checkpoints" / "ppo_scratch.zip"
+    env = swarm_env.parallel_env(scenario="random_cluster", n_agents=5)
+    guarded = controller_factory(f"ppo:{path}+guard")(env)
+    assert isinstance(guarded, ReachGuarded) and guarded.name == f"ppo:{path}+guard"
+    report = evaluate(["random", "random+guard"], n_agents=[5], seeds=[4], max_steps=300,
+                      plot=False)
+    assert report.controllers == ["random", "random+guard"]
+    # random is unguarded (the reference of chance): on seed 4 it breaks a link, guarded not.
+    assert report.episodes["random"][5][0]["links_lost"] == 1
+    assert report.episodes["random+guard"][5][0]["links_lost"] == 0
+    with pytest.raises(ValueError, match="unknown controller 'nope'"):
+        controller_factory("nope+guard")

@@ -237,7 +237,9 @@ def add_evaluate_command(subparsers: Any) -> argparse.ArgumentParser:
     parser.add_argument(
         "--controller", action="append", default=None, metavar="SPEC",
         help="a baseline name (sequential, extended, dispersion, zero, random, ...) or ALGO:PATH "
-        f"for a checkpoint (ppo:model.zip); repeat it; default {' '.join(DEFAULT_CONTROLLERS)}",
+        f"for a checkpoint (ppo:model.zip); append +guard (ppo:model.zip+guard) to act "
+        "through the scripted laws' reach guard (baselines.protocol.ReachGuarded); repeat it; "
+        f"default {' '.join(DEFAULT_CONTROLLERS)}",
     )
     parser.add_argument("--n-agents", type=int, nargs="+", default=list(DEFAULT_EVAL_N),
                         help="swarm sizes N (default: %(default)s)")

@@ -29,7 +29,7 @@ import numpy as np
 
 import swarm_env
 from baselines import controller_names, make_controller
-from baselines.protocol import ArrayController, LeadingFields
+from baselines.protocol import ArrayController, LeadingFields, ReachGuarded
 from baselines.scoring import (
     CONFIDENCE,
     DEFAULT_MAX_STEPS,
@@ -47,6 +47,9 @@ from training.args import TRAIN_SEED_BASE, parse_seeds, report_seeds
 from training.threads import INFERENCE_THREADS
 
 SPEC_SEPARATOR = ":"
+GUARD_SUFFIX = "+guard"
+"""A spec ending in this (``ppo:model.zip+guard``) acts through
+:class:`baselines.protocol.ReachGuarded`: the scripted laws' reach guard as a safety layer."""
 RLLIB_ALGO = "rllib"
 """``rllib:PATH``: a checkpoint of ``swarm-env train --backend rllib`` (:mod:`training.rllib`)."""
 PLOT_COLUMNS: int = 4
@@ -154,11 +157,16 @@ def controller_factory(
 ) -> ControllerFactory:
     """``env -> controller`` for a baseline name or ``ALGO:PATH`` (a checkpoint, loaded once).
 
+    Either may end in :data:`GUARD_SUFFIX`: the controller then acts through
+    :class:`baselines.protocol.ReachGuarded`, so that no robot link it holds outgrows its reach.
     A checkpoint loads its weights only (:mod:`training.checkpoint`); ``trust`` also accepts
     one that needs its pickled objects, which runs code from the file (RLlib checkpoints
     always do, so they need ``trust``). A checkpoint acts with ``threads`` torch threads
     (``None``: torch's setting).
     """
+    if spec.endswith(GUARD_SUFFIX):
+        inner = controller_factory(spec[: -len(GUARD_SUFFIX)], trust=trust, threads=threads)
+        return lambda env: ReachGuarded(inner(env), env.layout, env.config)
     algo, sep, path = spec.partition(SPEC_SEPARATOR)
     if sep and algo == RLLIB_ALGO:
         if not trust:
