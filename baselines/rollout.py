@@ -122,7 +122,8 @@ def rollout(
         controller: callable on the observation dict; its ``reset(seed)`` is called if present.
         seed: passed to ``env.reset`` and to the controller's ``reset``.
         options: passed to ``env.reset`` (e.g. ``{"positions": ...}``).
-        max_steps: step budget; ``None`` runs until the env truncates (``config.max_steps``).
+        max_steps: step budget, at most the env's horizon ``config.max_steps``; ``None`` runs
+            until the env truncates.
         stop_when_converged: end the run once converged.
         convergence_speed: speed threshold (m/s); ``None`` takes ``env.config.convergence_speed``.
         convergence_window: consecutive quiet steps needed, ``>= 1``.
@@ -203,6 +204,12 @@ def _loop_limits(
     tolerance = config.convergence_speed if convergence_speed is None else convergence_speed
     if not tolerance > 0:
         raise ValueError(f"convergence_speed must be > 0 m/s, got {convergence_speed!r}")
+    if max_steps is not None and max_steps > config.max_steps:
+        # The env truncates at its own horizon: a longer budget would end there silently.
+        raise ValueError(
+            f"max_steps={max_steps!r} exceeds the env's horizon (EnvConfig.max_steps = "
+            f"{config.max_steps}); build the env with max_steps={max_steps}"
+        )
     return tolerance, config.max_steps if max_steps is None else int(max_steps)
 
 

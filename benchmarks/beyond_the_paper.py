@@ -311,7 +311,8 @@ def task_cells(
 def case_outcome(case: str, controller: str, protect: str, budget: int | None) -> dict:
     """One Case run: hops from the base at the start and after compaction (robots then relays,
     -1 unreachable, from ``env.metrics()``), and the run's connectivity measures."""
-    env = swarm_env.parallel_env(scenario=case, protect=protect)
+    horizon = {} if budget is None else {"max_steps": budget}
+    env = swarm_env.parallel_env(scenario=case, protect=protect, **horizon)
     env.reset(seed=0)
     start = env.metrics()
     r = rollout(env, make_controller(controller, env), seed=0, max_steps=budget)

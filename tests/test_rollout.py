@@ -61,6 +61,20 @@ def test_truncation_ends_the_run() -> None:
     assert run.n_steps == 12 and run.truncated and not run.terminated
 
 
+def test_a_budget_past_the_env_horizon_is_refused() -> None:
+    # The env would truncate at its own horizon, so the run would end there without a word.
+    env = swarm_env.parallel_env(scenario="paper_case_1", max_steps=12)
+    with pytest.raises(ValueError, match=r"max_steps=13 exceeds the env's horizon"):
+        rollout(env, make_controller("zero", env), seed=0, max_steps=13)
+
+
+def test_reproduction_runs_take_their_budget_as_the_env_horizon() -> None:
+    from baselines.reproduction.runs import Runs
+
+    run = Runs().get("chain", "zero", n_agents=3, max_steps=3500)
+    assert run.env.config.max_steps == 3500
+
+
 def test_plain_callable_policy_without_reset() -> None:
     env = swarm_env.parallel_env(scenario="paper_case_5")
 

@@ -42,6 +42,10 @@ class Runs:
         key = (scenario, controller, seed, max_steps, tuple(sorted(config.items())))
         if key not in self.cache:
             kwargs = dict(config) if scenario is None else {"scenario": scenario, **config}
+            if max_steps is not None:
+                # The env's horizon is the budget: a longer run would be truncated at the
+                # default horizon (EnvConfig.max_steps).
+                kwargs.setdefault("max_steps", max_steps)
             env = swarm_env.parallel_env(**kwargs)
             result = rollout(
                 env,
