@@ -515,6 +515,28 @@ class LeadingFields(ArrayController):
         self.inner.reset(seed)
 
 
+def guard_actions(
+    actions: np.ndarray, layout: ObservationLayout, obs: np.ndarray, config: EnvConfig
+) -> np.ndarray:
+    """(M, 2) float32 normalised ``actions`` (clipped to the action box first, as the env
+    does) bent by :func:`guard_reach` so that no robot link in each robot's table outgrows its
+    reach in the step; ``obs`` (M, ``layout.size``) are the observations they answer."""
+    speed = config.max_speed
+    a = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
+    robot, _ = slot_kinds(layout, obs)
+    v = guard_reach(
+        a * speed,
+        layout.get(obs, "nbr_rel_pos").astype(np.float64),
+        robot,
+        decode_reach(layout, obs, config),
+        config.dt,
+    )
+    a = v / speed
+    # Scaling down keeps guard_reach's bound (a per-component clip would not).
+    a = a / np.maximum(np.abs(a).max(axis=-1, keepdims=True, initial=0.0), 1.0)
+    return a.astype(np.float32)
+
+
 class ReachGuarded(ArrayController):
     """Any controller's actions bent by :func:`guard_reach`, so that no robot link it holds
     grows past its reach: the scripted laws' guard, as a safety layer for a learned policy.
@@ -547,23 +569,10 @@ class ReachGuarded(ArrayController):
         self.size_hint = inner.size_hint
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """The inner actions, through :func:`guard_reach` on every robot link."""
+        """The inner actions, through :func:`guard_actions`."""
         obs = np.asarray(obs, dtype=np.float32)
         self.check_obs(obs)
-        actions = np.asarray(self.inner.act(obs), dtype=np.float64)
-        speed = self.config.max_speed
-        robot, _ = slot_kinds(self.layout, obs)
-        v = guard_reach(
-            actions * speed,
-            self.layout.get(obs, "nbr_rel_pos").astype(np.float64),
-            robot,
-            decode_reach(self.layout, obs, self.config),
-            self.config.dt,
-        )
-        a = v / speed
-        # Scaling down keeps guard_reach's bound (a per-component clip would not).
-        a = a / np.maximum(np.abs(a).max(axis=-1, keepdims=True, initial=0.0), 1.0)
-        return a.astype(np.float32)
+        return guard_actions(self.inner.act(obs), self.layout, obs, self.config)
 
     def reset(self, seed: int | None = None) -> None:
         """Reset the inner controller."""

@@ -117,6 +117,16 @@ def test_training_is_seeded_and_resumable(tmp_path: Path) -> None:
     assert resumed.is_file()
 
 
+@pytest.mark.smoke
+def test_training_through_the_reach_guard(tmp_path: Path) -> None:
+    from training.train import train
+
+    path = train(_tiny_args(tmp_path, reach_guard=True))
+    assert path.is_file()
+    assert json.loads((tmp_path / "args.json").read_text())["reach_guard"] is True
+    assert (tmp_path / "eval_during_training.jsonl").is_file()
+
+
 def test_episode_steps_reached_counts_whole_rollouts() -> None:
     from training.train import episode_steps_reached
 

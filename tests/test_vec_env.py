@@ -389,3 +389,40 @@ def test_runs_under_each_infos_mode(mode: str, full_infos: bool) -> None:
                 assert "metric/degree" not in extra
     logged = venv.pop_log_terms()
     assert (not logged) if mode == "none" else "metric/compactness" in logged
+
+
+def test_the_reach_guard_steps_the_guarded_actions() -> None:
+    from baselines.protocol import guard_actions
+
+    config = {"scenario": "random_cluster", "n_agents": 5, "max_steps": 400}
+    guarded = SwarmVecEnv(BatchEnv(2, **config), reach_guard=True)
+    plain = SwarmVecEnv(BatchEnv(2, **config))
+    rng = np.random.default_rng(0)
+    for venv in (guarded, plain):
+        venv.seed(SEED)
+    obs, obs_plain = guarded.reset(), plain.reset()
+    engine = guarded.engines[0]
+    lost = {True: 0, False: 0}
+    for _ in range(300):
+        actions = rng.uniform(-ACTION_SCALE, ACTION_SCALE, (guarded.num_envs, 2))
+        want = guard_actions(actions, engine.layout, obs, engine.config)
+        # The plain adapter stepped with the guarded actions by hand lands where the guard does.
+        obs, *_ = guarded.step(actions)
+        obs_plain, *_ = plain.step(want)
+        assert np.array_equal(engine.swarm_state.positions, plain.engines[0].swarm_state.positions)
+        assert np.array_equal(obs, obs_plain)
+    lost[True] = int(engine.swarm_state.links_lost.sum())
+    unguarded = SwarmVecEnv(BatchEnv(2, **config))
+    unguarded.seed(SEED)
+    unguarded.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        unguarded.step(rng.uniform(-ACTION_SCALE, ACTION_SCALE, (unguarded.num_envs, 2)))
+    lost[False] = int(unguarded.engines[0].swarm_state.links_lost.sum())
+    assert lost[True] == 0 < lost[False]
+
+
+def test_the_reach_guard_needs_a_reset_first() -> None:
+    venv = SwarmVecEnv(BatchEnv(1, scenario="paper_case_3"), reach_guard=True)
+    with pytest.raises(RuntimeError, match="reset\\(\\) before step\\(\\)"):
+        venv.step(np.zeros((venv.num_envs, 2)))

@@ -151,6 +151,11 @@ class TrainArgs:
     deadband: float = 0.0
     """PPO: norm (normalised units) below which the mean action is shrunk to exactly zero
     (training.policy.SettlingPolicy), in training and evaluation alike; 0 is SB3's policy."""
+    reach_guard: bool = False
+    """Train through the scripted laws' reach guard (:func:`baselines.protocol.guard_actions`):
+    the env steps each robot's action bent so that no robot link in its table outgrows its
+    reach, and the validation episodes act the same way. Evaluate the policy as
+    ``ppo:PATH+guard``."""
     buffer_size: int = 50_000
     """SAC: replay buffer size (samples); each holds two observations."""
     learning_starts: int = 5_000
@@ -425,6 +430,7 @@ def _check_rllib_fields(args: TrainArgs) -> None:
         "critic": (args.critic != "local", "the team critic is an SB3 policy"),
         "action_head": (args.action_head != LINEAR_HEAD, "the equivariant head is an SB3 policy"),
         "imitation_weight": (args.imitation_weight != 0, "the imitation term acts on SB3"),
+        "reach_guard": (args.reach_guard, "the guard is part of the SB3 adapter"),
     }
     bad = [f"{name} ({why})" for name, (hit, why) in refused.items() if hit]
     if bad:

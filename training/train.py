@@ -35,6 +35,7 @@ from stable_baselines3.common.logger import configure
 from stable_baselines3.common.utils import set_random_seed
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor
 
+from baselines.protocol import ArrayController, ReachGuarded
 from baselines.scoring import EPISODE_METRICS, score, summarise, validation_score
 from swarm_env.vector import BatchEnv
 from training.args import LINEAR_HEAD, SEED_STRIDE, TRAIN_SEED_BASE, TrainArgs
@@ -89,6 +90,7 @@ def make_vec_env(args: TrainArgs, stage: int = 0) -> VecEnv:
         SwarmVecEnv(
             [BatchEnv(copies, config) for config, copies in engines],
             critic_state=args.critic == "team",
+            reach_guard=args.reach_guard,
         )
     )
 
@@ -290,12 +292,16 @@ class _PeriodicEval(BaseCallback):
     def run(self) -> dict[int, dict[str, dict[str, float]]]:
         a = self.args
         policy = PolicyController(self.model, name="training")
+
+        def factory(env: Any) -> ArrayController:
+            return ReachGuarded(policy, env.layout, env.config) if a.reach_guard else policy
+
         seeds = range(a.eval_seed_offset, a.eval_seed_offset + a.eval_seeds)
         out = {}
         for n in a.eval_n_agents or a.training_n_agents():
             summary = summarise(
                 score(
-                    lambda env: policy, n, seeds, scenario=a.scenarios[0],
+                    factory, n, seeds, scenario=a.scenarios[0],
                     max_steps=a.eval_max_steps, env_overrides=a.env,
                 )
             )

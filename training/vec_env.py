@@ -42,6 +42,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvStepReturn,
 )
 
+from baselines.protocol import guard_actions
 from swarm_env.env import AGENT_PREFIX
 from swarm_env.vector import FINAL_INFO_KEY, FINAL_OBS_KEY, FINAL_STATE_KEY, BatchEnv
 from training.critic import critic_size, team_view
@@ -113,6 +114,11 @@ class SwarmVecEnv(VecEnv):
         critic_state: append to every robot's observation its view of the team state
             (:func:`training.critic.team_view`, for a centralised critic); terminal
             observations carry the view of the ended episode's last state.
+        reach_guard: step each robot's action through the scripted laws' reach guard
+            (:func:`baselines.protocol.guard_actions`, on the observation it answers), so that
+            no robot link in its table outgrows its reach; the policy trains with the safety
+            layer it will act with (``ppo:PATH+guard``). The buffer keeps the policy's own
+            action: the guard is part of the environment the policy sees.
     """
 
     def __init__(
@@ -122,6 +128,7 @@ class SwarmVecEnv(VecEnv):
         full_infos: bool = False,
         track_terms: bool = True,
         critic_state: bool = False,
+        reach_guard: bool = False,
     ) -> None:
         self.engines: tuple[BatchEnv, ...] = (
             (engines,) if isinstance(engines, BatchEnv) else tuple(engines)
@@ -162,6 +169,9 @@ class SwarmVecEnv(VecEnv):
         super().__init__(int(self._offsets[-1]), observation_space, action_space)
         self._actions: np.ndarray | None = None
         self._obs_dim = int(observation_space.shape[0])
+        self.reach_guard = bool(reach_guard)
+        # Each robot's last observation (its own part), which the guard bends its action by.
+        self._last_robot_obs: np.ndarray | None = None
         self._sums: dict[str, float] = {}
         self._counts: dict[str, int] = {}
 
@@ -197,7 +207,26 @@ class SwarmVecEnv(VecEnv):
             self._store_reset_infos(k, infos, np.ones(engine.num_envs, bool))
         self._reset_seeds()
         self._reset_options()
+        self._remember(obs)
         return obs
+
+    def _remember(self, obs: np.ndarray) -> None:
+        """Keep a copy of what the guard reads (the returned array is the caller's)."""
+        if self.reach_guard:
+            self._last_robot_obs = obs[:, : self.robot_obs_size].copy()
+
+    def _guarded(self, k: int, block: np.ndarray, start: int, stop: int) -> np.ndarray:
+        """Engine ``k``'s (B, N, 2) actions through the reach guard, from the last observation."""
+        if not self.reach_guard:
+            return block
+        if self._last_robot_obs is None:
+            raise RuntimeError("reset() before step(): the reach guard needs an observation")
+        engine = self.engines[k]
+        guarded = guard_actions(
+            block.reshape(-1, ACTION_DIM), engine.layout, self._last_robot_obs[start:stop],
+            engine.config,
+        )
+        return guarded.reshape(block.shape)
 
     def step_async(self, actions: np.ndarray) -> None:
         """Store the actions, (num_envs, 2), for :meth:`step_wait`."""
@@ -221,7 +250,9 @@ class SwarmVecEnv(VecEnv):
         for k, engine in enumerate(self.engines):
             start, n = int(self._offsets[k]), engine.n_agents
             stop = start + engine.num_envs * n
-            block = actions[start:stop].reshape(engine.num_envs, n, ACTION_DIM)
+            block = self._guarded(
+                k, actions[start:stop].reshape(engine.num_envs, n, ACTION_DIM), start, stop
+            )
             if self.critic_state:
                 robot_obs, b_rew, term, trunc, b_infos = engine.step(block)
                 obs[start:stop, : self.robot_obs_size] = robot_obs.reshape(-1, self.robot_obs_size)
@@ -257,6 +288,7 @@ class SwarmVecEnv(VecEnv):
                 self._store_reset_infos(k, b_infos, done)
             if self.track_terms:
                 self._accumulate(step_infos, done)
+        self._remember(obs)
         return obs, rewards, dones, infos
 
     def close(self) -> None:
