@@ -117,12 +117,25 @@ def run_tasks(
         for k, task in enumerate(tasks):
             finish(k, fn(*task))
     else:
-        import multiprocessing
-
-        with multiprocessing.get_context().Pool(min(workers, len(tasks))) as pool:
+        with process_context().Pool(min(workers, len(tasks))) as pool:
             for k, result in enumerate(pool.imap(_call, [(fn, t) for t in tasks])):
                 finish(k, result)
     return results
+
+
+def process_context() -> Any:
+    """The multiprocessing context of a local pool: ``forkserver`` once torch is loaded, else
+    the platform's default.
+
+    A child forked from a process whose torch has started its OpenMP thread pool (loading a
+    checkpoint does) hangs at its first parallel torch op, e.g. the weight initialisation of the
+    next policy it builds; a forkserver's children fork from a clean server process instead.
+    Without torch, forking is safe and the cheapest start.
+    """
+    import multiprocessing
+    import sys
+
+    return multiprocessing.get_context("forkserver" if "torch" in sys.modules else None)
 
 
 def connect_ray(address: str) -> Any:

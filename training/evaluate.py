@@ -42,7 +42,7 @@ from baselines.scoring import (
     score,
     summarise,
 )
-from baselines.tasks import Progress, run_tasks
+from baselines.tasks import Progress, process_context, run_tasks
 from training.args import TRAIN_SEED_BASE, parse_seeds, report_seeds
 from training.threads import INFERENCE_THREADS
 
@@ -328,7 +328,8 @@ def evaluate(
     else:
         from concurrent.futures import ProcessPoolExecutor
 
-        with ProcessPoolExecutor(max_workers=min(workers, len(cells))) as pool:
+        with ProcessPoolExecutor(max_workers=min(workers, len(cells)),
+                                 mp_context=process_context()) as pool:
             futures = {
                 cell: pool.submit(_score_cell, cell[0], cell[1], seed_list, options, trust)
                 for cell in cells
