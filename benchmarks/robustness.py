@@ -2,12 +2,13 @@
 
 For each controller, fault and level (plus the fault-free row), every episode is scored by
 :func:`baselines.scoring.score` (the one rollout loop) with that fault as an env override; only a
-checkpoint row (``ppo:PATH``, the default's third) imports ``training`` (and torch) to load it, so
-a table of scripted controllers never does. The table gives the mean ± 95 % CI of the final
+checkpoint row (``ppo:PATH``, the default's last three; ``+guard`` acts through
+:class:`baselines.protocol.ReachGuarded`) imports ``training`` (and torch) to load it, so a table
+of scripted controllers never does. The table gives the mean ± 95 % CI of the final
 compactness, the in_G rate, the protected links lost and whether the working robots' graph is
 connected at the end, plus the first level at which each controller loses a protected link.
 
-    python benchmarks/robustness.py                      # the README's table (~30 min, 2 cores)
+    python benchmarks/robustness.py                      # the README's table (~55 min, 2 cores)
     python benchmarks/robustness.py --seeds 2 --levels 1 --max-steps 200 --out /tmp/r  # smoke
     python benchmarks/robustness.py --controller lattice --merge     # add one controller's rows
     python benchmarks/robustness.py --controller lattice --fault d2_spread --merge  # one fault
@@ -37,6 +38,8 @@ DEFAULT_CONTROLLERS = (
     "sequential",
     "extended",
     f"ppo:{ROOT / 'training' / 'checkpoints' / 'ppo_scratch.zip'}",
+    f"ppo:{ROOT / 'training' / 'checkpoints' / 'ppo_scratch_equivariant.zip'}",
+    f"ppo:{ROOT / 'training' / 'checkpoints' / 'ppo_scratch_equivariant.zip'}+guard",
 )
 FAULT_LEVELS: dict[str, tuple[float, ...]] = {
     "position_noise_std": (0.005, 0.02, 0.05),  # m: 0.5, 2 and 5 % of d1
