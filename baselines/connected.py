@@ -5,7 +5,7 @@ CONFINED must survive (Theorem 3.2), and from most random starts at N >= 20 that
 out: four mutually linked robots cannot hold all six links in psi's band, and a robot caged
 behind early-confined links never gets out. Under ``protect="connectivity"`` only the network
 must stay connected. This law is :class:`baselines.lattice.LatticeController` (its pair and angle
-parts, damping and safeguard) with three changes, each checkable from the two-hop observation:
+parts, damping and safeguard) with four changes, each checkable from the two-hop observation:
 
 1. **Release of redundant links.** Robot ``i`` lets its link to ``j`` go this step when ``j`` has
    a *witness* ``k``: a common neighbour whose links ``i-k`` and ``j-k`` nobody releases this
@@ -31,6 +31,15 @@ parts, damping and safeguard) with three changes, each checkable from the two-ho
    work: its velocity is bent (its outward component removed, a small inward one added, its
    speed not raised) so that its distance to every relay it hears does not grow over the step.
    A relay link once made is kept; the range itself need not be known.
+4. **Open rhombi are closed.** A robot ``i`` in no triangle (no two of its robot neighbours
+   linked) whose two-hop view shows a robot ``m`` it has no link to, within
+   ``d2 + near_window`` and reported by two of its neighbours ``j``, ``k`` (``i-j-m-k`` is a
+   four-cycle with neither diagonal: two triangles short of the lattice), is pulled to ``m`` by
+   the NEW-link spring, as if the link already existed, until the link forms and the lattice law
+   takes it. Without it a rhombus whose short diagonal rests just beyond ``d2`` stays open when
+   the rest of the swarm holds its sides compressed (seen on seed 30000 at N = 20: diagonal
+   1.105 m, sides 0.97 m, the robot on two links). The pull is part of the pair sum, so the
+   damping and the safeguard act on it as on any other link, and it releases nothing.
 
 Long chains and stars have no redundant link: they fold through the lattice law's own angle
 term, which this law does not change.
@@ -43,10 +52,10 @@ from dataclasses import replace
 import numpy as np
 
 from baselines.dispersion import MIN_BETA
-from baselines.lattice import LatticeController
+from baselines.lattice import STIFFNESS_STEP, LatticeController
 from baselines.protocol import ObsView, positive, register, slot_kinds
 from swarm_env.config import EnvConfig
-from swarm_env.links import CONFINED, DISPERSING, NEW
+from swarm_env.links import CONFINED, DISPERSING, NEW, NONE
 from swarm_env.observations import ObservationLayout
 
 RELEASED: int = -1
@@ -56,6 +65,13 @@ DEFAULT_STRAINED: float = 0.3
 and may be released. A settled lattice's links lie within a few mm of d1; a frustrated cluster's
 confined links sit 2-4 cm off it (measured by hand on seed 20002, N = 7: a tuning seed of the
 held-out range, so the held-out numbers at N = 7 are not fully blind)."""
+DEFAULT_NEAR_WINDOW: float = 0.08
+"""How far beyond ``d2`` (m) an unlinked robot that two of a robot's neighbours report still
+pulls it (item 4): eta, the band's half-width, so an open rhombus of sides in the band whose
+short diagonal is within it of ``d2`` (a sector of up to 74 degrees at sides of ``d1``)."""
+NEAR_MATCH: float = 1.0e-3
+"""Two neighbours' reports are of the same robot when its positions they give agree to this (m):
+far above the float32 rounding of the observation, far below any two robots' distance."""
 DEFAULT_CALM: float = 0.2
 """A CONFINED link whose ``|r - d1|`` is at most this fraction of eta may witness a release.
 Below ``DEFAULT_STRAINED``, so no link is both released and a witness in one step."""
@@ -94,6 +110,47 @@ def release_mask(
     has_witness = witness.any(axis=-1)
     strained_link = (phase == CONFINED) & (deviation >= strained * eta)
     return robot & has_witness & (strained_link | (phase == NEW))
+
+
+def linked_pairs(view: ObsView) -> np.ndarray:
+    """(N, K, K) bool: pairs of distinct robot neighbour slots linked to each other."""
+    k = view.nbr_robot.shape[-1]
+    both = view.nbr_robot[:, :, None] & view.nbr_robot[:, None, :] & ~np.eye(k, dtype=bool)
+    return both & (view.pair_phase != NONE)
+
+
+def near_misses(view: ObsView, *, reach: float) -> tuple[np.ndarray, np.ndarray]:
+    """Robots two neighbours of a robot in no triangle report, within ``reach``, that it has no
+    link to (item 4); only robots in no triangle (no two robot neighbours linked) look.
+
+    Args:
+        view: the decoded two-hop observation.
+        reach: largest distance (m) of such a robot.
+
+    Returns:
+        (N, K, K, 2) the reported robots' positions relative to this robot (m), and (N, K, K)
+        each report's weight: ``1 / c`` for a robot that ``c >= 2`` neighbours report, so each
+        counts once, else 0.
+    """
+    position = view.nbr_rel[:, :, None, :] + view.hop_rel  # (N, K, K, 2): q_m - q_i
+    r = np.linalg.norm(position, axis=-1)
+    candidate = view.hop_robot & (view.hop_my_phase == NONE) & (r <= reach)
+    n, k = r.shape[0], r.shape[1]
+    weight = np.zeros((n, k * k))
+    looks = (candidate.reshape(n, -1).sum(axis=-1) >= 2) & ~linked_pairs(view).any(axis=(-2, -1))
+    rows = np.flatnonzero(looks)
+    if rows.size:
+        # Only the few robots that look pay for the (K*K)^2 comparison of the reports.
+        flat = position[rows].reshape(rows.size, k * k, 2)
+        ok = candidate[rows].reshape(rows.size, k * k)
+        same = np.linalg.norm(flat[:, :, None, :] - flat[:, None, :, :], axis=-1) <= NEAR_MATCH
+        slot = np.repeat(np.arange(k), k)
+        # Reports by distinct neighbours (one neighbour reports a robot once); a robot in no
+        # triangle has no two neighbours linked, so the reporters span a rhombus.
+        apart = slot[:, None] != slot[None, :]
+        count = 1 + (same & apart & ok[:, :, None] & ok[:, None, :]).sum(axis=-1)
+        weight[rows] = np.where(ok & (count >= 2), 1.0 / count, 0.0)
+    return position, weight.reshape(n, k, k)
 
 
 def hold_relays(
@@ -146,6 +203,8 @@ class ConnectedLatticeController(LatticeController):
         strained: release threshold of a CONFINED link, as a fraction of eta, in (0, 1].
         calm: witness threshold, as a fraction of eta, in (0, strained).
         hold_relay_links: bend each robot's velocity so its relay links are kept (item 3).
+        close_rhombi: pull to robots two neighbours report just beyond reach (item 4).
+        near_window: how far beyond ``d2`` such a robot still pulls (m), ``> 0``.
         **lattice: the parameters of :class:`baselines.lattice.LatticeController`.
     """
 
@@ -157,6 +216,8 @@ class ConnectedLatticeController(LatticeController):
         strained: float = DEFAULT_STRAINED,
         calm: float = DEFAULT_CALM,
         hold_relay_links: bool = True,
+        close_rhombi: bool = True,
+        near_window: float = DEFAULT_NEAR_WINDOW,
         **lattice: object,
     ) -> None:
         super().__init__(layout, config, **lattice)  # type: ignore[arg-type]
@@ -170,6 +231,8 @@ class ConnectedLatticeController(LatticeController):
                 f"calm={calm!r}, strained={strained!r}"
             )
         self.hold_relay_links = bool(hold_relay_links)
+        self.close_rhombi = bool(close_rhombi)
+        self.near_window = positive("near_window", near_window)
 
     def held_view(self, view: ObsView) -> ObsView:
         """``view`` with the links released this step marked :data:`RELEASED`."""
@@ -184,6 +247,21 @@ class ConnectedLatticeController(LatticeController):
         x = np.maximum(beta, MIN_BETA) / self.config.d1**2 - 1.0
         no_spring = push - self.k_dispersing * np.minimum(x, 0.0)
         return np.where(phase == RELEASED, no_spring, coefficient)
+
+    def pair_velocity(self, view: ObsView) -> tuple[np.ndarray, np.ndarray]:
+        """The lattice law's pair part and stiffness, plus the pull to near misses (item 4)."""
+        velocity, stiffness = super().pair_velocity(view)
+        if not self.close_rhombi:
+            return velocity, stiffness
+        position, weight = near_misses(view, reach=self.config.d2 + self.near_window)
+        beta = np.maximum(np.einsum("nstd,nstd->nst", position, position), MIN_BETA)
+        new = np.full(beta.shape, NEW, dtype=np.int8)
+        c = self._law_coefficient(beta, new)
+        h = STIFFNESS_STEP * beta
+        dc = (self._law_coefficient(beta + h, new) - self._law_coefficient(beta - h, new)) / (2 * h)
+        velocity = velocity + 2.0 * np.einsum("nst,nst,nstd->nd", weight, c, position)
+        near_stiffness = weight * np.abs(2.0 * c + 4.0 * beta * dc)
+        return velocity, stiffness + near_stiffness.sum(axis=(-2, -1))
 
     def margins(self, view: ObsView, reach: np.ndarray | float | None = None) -> np.ndarray:
         """(N,) smallest margin (m) of each robot's held links: to the band's edge for a
@@ -224,4 +302,6 @@ class ConnectedLatticeController(LatticeController):
             "strained": self.strained,
             "calm": self.calm,
             "hold_relay_links": self.hold_relay_links,
+            "close_rhombi": self.close_rhombi,
+            "near_window": self.near_window,
         }

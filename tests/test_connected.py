@@ -1,8 +1,9 @@
 """Tests of baselines.connected: the lattice law for the connectivity task (``protect``).
 
-The release rule and the relay hold are checked on hand-built observations (three and four
-robots, a relay straight behind a robot), the controller on a frustrated start that the plain
-``lattice`` law cannot unfold, and on Case 1, where ``lattice`` loses the operator.
+The release rule, the relay hold and the rhombus pull are checked on hand-built observations
+(three and four robots, a relay straight behind a robot, an open rhombus), the controller on a
+frustrated start that the plain ``lattice`` law cannot unfold, and on Case 1, where ``lattice``
+loses the operator.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ import pytest
 
 import swarm_env
 from baselines import make_controller
-from baselines.connected import RELEASED, hold_relays, release_mask
+from baselines.connected import RELEASED, hold_relays, near_misses, release_mask
 from baselines.protocol import read_view
 from baselines.rollout import rollout
 from swarm_env.links import CONFINED, DISPERSING
@@ -109,6 +110,54 @@ def test_the_controller_is_registered_and_checks_its_thresholds() -> None:
     with pytest.raises(ValueError, match="strained must lie in"):
         make_controller("lattice-connect", env, strained=1.5)
     assert RELEASED not in (CONFINED, DISPERSING)
+
+
+def _rhombus(diagonal: float, side: float = 0.97) -> tuple:
+    """Robots 0 and 3 at ``diagonal`` apart on the x axis, 1 and 2 at ``side`` from both."""
+    h = float(np.sqrt(side**2 - (diagonal / 2.0) ** 2))
+    return ((0.0, 0.0), (diagonal / 2.0, h), (diagonal / 2.0, -h), (diagonal, 0.0))
+
+
+def _pull(positions: tuple, reach: float = 1.18) -> np.ndarray:
+    """(N, 2) sum of each robot's weighted near-miss positions (m)."""
+    view, _ = _view(positions, {})
+    position, weight = near_misses(view, reach=reach)
+    return np.einsum("nst,nstd->nd", weight, position)
+
+
+def test_an_open_rhombus_pulls_its_short_diagonal_together() -> None:
+    positions = _rhombus(1.12)  # beyond d2 = 1.1; 1-2 are 1.58 m apart, unlinked
+    pull = _pull(positions)
+    # Robot 0 sees robot 3 once (two reports of weight 1/2), at its true relative position.
+    np.testing.assert_allclose(pull[0], [1.12, 0.0], atol=1e-5)
+    np.testing.assert_allclose(pull[3], [-1.12, 0.0], atol=1e-5)
+    np.testing.assert_allclose(pull[1:3], 0.0)  # 1 and 2 are two hops apart, out of reach
+
+
+def test_no_pull_beyond_the_window_nor_on_one_report() -> None:
+    np.testing.assert_allclose(_pull(_rhombus(1.12), reach=1.11), 0.0)
+    # Without robot 2, robot 3 is reported by robot 1 alone: a path, not a rhombus.
+    np.testing.assert_allclose(_pull(_rhombus(1.12)[:2] + _rhombus(1.12)[3:]), 0.0)
+
+
+def test_a_robot_in_a_triangle_is_not_pulled() -> None:
+    # Robot 4 closes a triangle with 0 and 1; robot 0 is then in a triangle and stays put.
+    positions = _rhombus(1.12) + ((-0.4, 0.7),)
+    pull = _pull(positions)
+    np.testing.assert_allclose(pull[0], 0.0)
+    np.testing.assert_allclose(pull[3], [-1.12, 0.0], atol=1e-5)
+
+
+def test_the_controller_steers_an_open_rhombus_shut() -> None:
+    env = swarm_env.parallel_env(positions=_rhombus(1.12), protect="connectivity")
+    obs, _ = env.reset(seed=0)
+    stacked = np.stack([obs[a] for a in env.agents])
+    on = make_controller("lattice-connect", env).velocities(stacked)
+    off = make_controller("lattice-connect", env, close_rhombi=False).velocities(stacked)
+    # Robots 0 and 3 close in along the diagonal faster with the pull than without it.
+    assert on[0, 0] > off[0, 0] + 0.01 and on[3, 0] < off[3, 0] - 0.01
+    with pytest.raises(ValueError, match="near_window"):
+        make_controller("lattice-connect", env, near_window=0.0)
 
 
 def _final(name: str, seed: int = FRUSTRATED_SEED, **config) -> dict:
