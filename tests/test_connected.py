@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 import swarm_env
 from baselines import make_controller
@@ -146,6 +148,24 @@ def test_a_robot_in_a_triangle_is_not_pulled() -> None:
     pull = _pull(positions)
     np.testing.assert_allclose(pull[0], 0.0)
     np.testing.assert_allclose(pull[3], [-1.12, 0.0], atol=1e-5)
+
+
+@settings(max_examples=20, deadline=None)
+@given(
+    angle=st.floats(-np.pi, np.pi),
+    shift=st.tuples(st.floats(-5.0, 5.0), st.floats(-5.0, 5.0)),
+    order=st.permutations(range(4)),
+)
+def test_the_rhombus_pull_turns_with_the_swarm_and_follows_its_robots(
+    angle: float, shift: tuple[float, float], order: list[int]
+) -> None:
+    # Rotating, translating and relabelling the robots rotates and relabels each robot's pull.
+    base = np.array(_rhombus(1.12))
+    c, s_ = np.cos(angle), np.sin(angle)
+    moved = (base @ np.array([[c, s_], [-s_, c]]) + np.array(shift))[order]
+    pull = _pull(tuple(map(tuple, moved)))
+    expected = (_pull(tuple(map(tuple, base))) @ np.array([[c, s_], [-s_, c]]))[order]
+    np.testing.assert_allclose(pull, expected, atol=1e-4)
 
 
 def test_the_controller_steers_an_open_rhombus_shut() -> None:
