@@ -52,7 +52,7 @@ from dataclasses import replace
 import numpy as np
 
 from baselines.dispersion import MIN_BETA
-from baselines.lattice import STIFFNESS_STEP, LatticeController
+from baselines.lattice import LatticeController, coefficient_and_stiffness
 from baselines.protocol import ObsView, positive, register, slot_kinds
 from swarm_env.config import EnvConfig
 from swarm_env.links import CONFINED, DISPERSING, NEW, NONE
@@ -256,12 +256,9 @@ class ConnectedLatticeController(LatticeController):
         position, weight = near_misses(view, reach=self.config.d2 + self.near_window)
         beta = np.maximum(np.einsum("nstd,nstd->nst", position, position), MIN_BETA)
         new = np.full(beta.shape, NEW, dtype=np.int8)
-        c = self._law_coefficient(beta, new)
-        h = STIFFNESS_STEP * beta
-        dc = (self._law_coefficient(beta + h, new) - self._law_coefficient(beta - h, new)) / (2 * h)
+        c, near_stiffness = coefficient_and_stiffness(self._law_coefficient, beta, new)
         velocity = velocity + 2.0 * np.einsum("nst,nst,nstd->nd", weight, c, position)
-        near_stiffness = weight * np.abs(2.0 * c + 4.0 * beta * dc)
-        return velocity, stiffness + near_stiffness.sum(axis=(-2, -1))
+        return velocity, stiffness + (weight * near_stiffness).sum(axis=(-2, -1))
 
     def margins(self, view: ObsView, reach: np.ndarray | float | None = None) -> np.ndarray:
         """(N,) smallest margin (m) of each robot's held links: to the band's edge for a

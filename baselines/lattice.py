@@ -91,6 +91,7 @@ seeds recorded in ``docs/beyond_the_paper.md`` and scored on disjoint held-out s
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import replace
 
 import numpy as np
@@ -182,6 +183,20 @@ def pair_coefficient(
         [g_dispersing + push, g + psi + spring, g + spring],
         0.0,
     )
+
+
+def coefficient_and_stiffness(
+    coefficient: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    beta: np.ndarray,
+    phase: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``c`` (1/s) of ``coefficient(beta, phase)`` and the radial stiffness
+    ``|d(2 c r)/dr|`` (1/s) of its pair force (item 3), by a central difference in beta."""
+    c = coefficient(beta, phase)
+    h = STIFFNESS_STEP * beta
+    dc = (coefficient(beta + h, phase) - coefficient(beta - h, phase)) / (2 * h)
+    # d(2 c r)/dr = 2 c + 2 r dc/dbeta 2 r.
+    return c, np.abs(2.0 * c + 4.0 * beta * dc)
 
 
 def lattice_gate(view: ObsView) -> np.ndarray:
@@ -322,12 +337,8 @@ class LatticeController(ObservationController):
         """(N, 2) unweighted pair part ``sum_j 2 c_ij q_ij`` (m/s) and (N,) stiffness H_i (1/s)."""
         rel, phase = view.nbr_rel, view.nbr_phase
         beta = np.maximum(np.einsum("nkd,nkd->nk", rel, rel), MIN_BETA)
-        coeff = self._coefficient(beta, phase)
+        coeff, stiffness = coefficient_and_stiffness(self._coefficient, beta, phase)
         velocity = 2.0 * np.einsum("nk,nkd->nd", coeff, rel)
-        h = STIFFNESS_STEP * beta
-        dc = (self._coefficient(beta + h, phase) - self._coefficient(beta - h, phase)) / (2 * h)
-        # d(2 c r)/dr = 2 c + 2 r dc/dbeta 2 r.
-        stiffness = np.abs(2.0 * coeff + 4.0 * beta * dc)
         counted = (phase > 0) | (phase == FAILED)
         return velocity, np.where(counted, stiffness, 0.0).sum(axis=-1)
 

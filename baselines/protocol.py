@@ -221,6 +221,24 @@ def guard_reach(
     return v * scale[:, None]
 
 
+def guard_observed(
+    velocity: np.ndarray,
+    layout: ObservationLayout,
+    obs: np.ndarray,
+    config: EnvConfig,
+    held: np.ndarray,
+) -> np.ndarray:
+    """:func:`guard_reach` of ``velocity`` (N, 2, m/s) for the ``held`` (N, K) links, each
+    robot's link positions and reaches read from its observation ``obs`` (N, layout.size)."""
+    return guard_reach(
+        velocity,
+        layout.get(obs, "nbr_rel_pos").astype(np.float64),
+        held,
+        decode_reach(layout, obs, config),
+        config.dt,
+    )
+
+
 def silent_neighbours(layout: ObservationLayout, obs: np.ndarray) -> np.ndarray:
     """(..., K) bool: robot slots whose one-hop report is empty this step.
 
@@ -404,13 +422,7 @@ class ObservationController(ArrayController):
         :func:`velocities_to_actions`."""
         v = self.velocities(obs)
         if self.guards_reach and REACH_FIELD in self.layout.slices:
-            v = guard_reach(
-                v,
-                self.layout.get(obs, "nbr_rel_pos").astype(np.float64),
-                self.held_links(obs),
-                decode_reach(self.layout, obs, self.config),
-                self.config.dt,
-            )
+            v = guard_observed(v, self.layout, obs, self.config, self.held_links(obs))
         return velocities_to_actions(v, self.config.max_speed)
 
     def held_links(self, obs: np.ndarray) -> np.ndarray:
@@ -524,14 +536,7 @@ def guard_actions(
     speed = config.max_speed
     a = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
     robot, _ = slot_kinds(layout, obs)
-    v = guard_reach(
-        a * speed,
-        layout.get(obs, "nbr_rel_pos").astype(np.float64),
-        robot,
-        decode_reach(layout, obs, config),
-        config.dt,
-    )
-    a = v / speed
+    a = guard_observed(a * speed, layout, obs, config, robot) / speed
     # Scaling down keeps guard_reach's bound (a per-component clip would not).
     a = a / np.maximum(np.abs(a).max(axis=-1, keepdims=True, initial=0.0), 1.0)
     return a.astype(np.float32)
